@@ -1,0 +1,43 @@
+"""Capture: frames from a source, as the ingest system stores them."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Frame:
+    """One frame from a source.
+
+    t_device : device timestamp in seconds (the device's own clock);
+    t_engine : engine clock time the frame arrived (set by the source or ingest);
+    positions : (J, 3) float64 joint positions in the source's units and axes, or None;
+    rotations : (J, 4) float64 local joint rotations (x, y, z, w) relative to rest, or None;
+    translations : (J, 3) float64 local translations (root motion), or None;
+    confidence : (J,) float32 in [0, 1], or None for "all 1"."""
+
+    t_device: float
+    t_engine: float = 0.0
+    positions: np.ndarray | None = None
+    rotations: np.ndarray | None = None
+    translations: np.ndarray | None = None
+    confidence: np.ndarray | None = None
+    tick: int = -1
+
+
+@dataclass
+class CaptureRing:
+    """The latest frame per source and a ring of the last ``capacity`` frames."""
+
+    capacity: int = 256
+    latest: Frame | None = None
+    frames: list = field(default_factory=list)
+    total: int = 0
+
+    def push(self, frame: Frame) -> None:
+        self.latest = frame
+        self.frames.append(frame)
+        self.total += 1
+        if len(self.frames) > self.capacity:
+            del self.frames[: len(self.frames) - self.capacity]

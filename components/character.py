@@ -1,0 +1,41 @@
+"""Character: what a user animates and edits — a skeleton, its skin, its modeling pose, its
+bindings into a motion library. Scenes build them, edits change them, the World packs them."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import quat
+from .binding import ChainBinding, empty_bindings
+from .motion import MotionTrack
+from .skeleton import Skeleton
+from .skin import Skin
+
+
+@dataclass
+class Character:
+    """skeleton; skin (or None); modeling : (J, 4) float64 modeling rotations;
+    bindings : BINDING_DTYPE rows (one per bound bone); chains : how each chain binding was made;
+    tracks : the motion library (MotionTrack list, indexed by ``bindings['track']``);
+    default_binds : (source chain names, target chain names) pairs a scene suggests."""
+
+    name: str
+    skeleton: Skeleton
+    skin: Skin | None = None
+    modeling: np.ndarray | None = None
+    bindings: np.ndarray = field(default_factory=lambda: empty_bindings(0))
+    chains: list[ChainBinding] = field(default_factory=list)
+    tracks: list[MotionTrack] = field(default_factory=list)
+    default_binds: list[tuple[list[str], list[str]]] = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.modeling is None:
+            self.modeling = quat.identity(self.skeleton.joint_count)
+        self.modeling = np.asarray(self.modeling, dtype=np.float64).reshape(-1, 4)
+
+    def shapes(self) -> list[list[str]]:
+        """Joint names of each connected shape (one per root), in joint order."""
+        sk = self.skeleton
+        return [[sk.names[i] for i in sk.subtree(r)] for r in sk.roots()]

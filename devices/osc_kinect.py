@@ -1,0 +1,273 @@
+"""Kinect through the OSC bridges Linux users run: OSCeleton, KinectV2-OSC and NI mate.
+
+All three are decoded from raw datagrams (:mod:`devices.oscwire`), because NI mate's addresses
+lack the leading slash that python-osc's dispatcher needs.
+
+- **OSCeleton** (port 7110): ``/joint s i f f f [f]`` = joint name, user id, x, y, z
+  [, confidence]; ``/new_user i``, ``/new_skel i``, ``/lost_user i``. Quartz mode
+  ``/joint/{name}/{user} f f f`` too. Joint names are OpenNI's (``r_shoulder``...), decoded into
+  the Kinect v1 set; ``HipCenter``, which OpenNI does not send, is the midpoint of the hips.
+- **KinectV2-OSC** (port 12345): ``/bodies/{id}/joints/{Name} f f f s`` = x, y, z, tracking
+  state (Tracked 1, Inferred 0.5, NotTracked 0 confidence), Kinect v2 joint names.
+- **NI mate** (port 7000 by default; any): ``{Joint}`` or ``{Joint}_{user}`` with 3 floats
+  (basic) or 7 (basic + orientation, position first), names such as ``Left_Hand``; a
+  ``/NI_mate_sync`` message ends a frame.
+
+Frames: one per person, assembled from the per-joint messages. A frame ends at a sync marker,
+at the end of a bundle, when a joint repeats, when as many joints arrived as in the last full
+frame, or 50 ms after its first message. Joints a frame lacks have confidence 0 (position 0).
+
+:class:`OscKinectBridge` listens and is a Source for the first person it tracks (the primary
+performer, kept until lost). ``bridge.people`` maps each person's stable id (the bridge's user
+or body id) to their own :class:`PersonSource`; each has its own queue and status, so polling
+one never takes frames from another.
+"""
+from __future__ import annotations
+
+import re
+import threading
+
+import numpy as np
+
+from devices import joint_sets, oscwire
+from devices.filters import LiveSource
+from devices.source import LOST, Topology
+
+NTP_EPOCH_OFFSET = 2208988800  # seconds from 1900 (NTP) to 1970 (Unix)
+STATE_CONFIDENCE = {"tracked": 1.0, "inferred": 0.5, "nottracked": 0.0}
+BRIDGES = {"osceleton": 7110, "kinectv2-osc": 12345, "nimate": 7000}
+FRAME_TIMEOUT = 0.05
+
+
+class PersonSource(LiveSource):
+    """One tracked person of a bridge (frames come from the bridge's listener thread)."""
+
+    lost_after = 2.0
+
+    def __init__(self, name: str, topology: Topology, person_id) -> None:
+        super().__init__(name, topology)
+        self.person_id = person_id
+
+    def _start(self) -> None:
+        self.link(True)
+
+    def _stop(self) -> None:
+        pass
+
+
+class _Assembly:
+    """The joints of one person's frame gathered so far."""
+
+    def __init__(self, joint_count: int) -> None:
+        self.pos = np.zeros((joint_count, 3))
+        self.conf = np.zeros(joint_count, dtype=np.float32)
+        self.seen: set[int] = set()
+        self.first = 0.0
+        self.last = 0.0
+        self.t_device: float | None = None
+
+
+class OscKinectBridge(LiveSource):
+    """Listener for one bridge ``kind`` ("osceleton", "kinectv2-osc", "nimate").
+
+    port None → the bridge's usual port; 0 → a free port (``self.port`` after ``open``)."""
+
+    lost_after = 5.0
+
+    def __init__(self, kind: str = "osceleton", port: int | None = None, listen: str = "127.0.0.1",
+                 units: float = 1.0) -> None:
+        if kind not in BRIDGES:
+            raise ValueError(f"unknown OSC Kinect bridge {kind!r} (one of {', '.join(BRIDGES)})")
+        rows = joint_sets.KINECT_V2 if kind == "kinectv2-osc" else joint_sets.KINECT_V1
+        self.kind = kind
+        self._skeleton = joint_sets.skeleton(rows)
+        self._index = {n: i for i, n in enumerate(self._skeleton.names)}
+        self._lookup = self._build_lookup()
+        super().__init__(kind, self._topology(units))
+        self.units = units
+        self.listen = listen
+        self.port = BRIDGES[kind] if port is None else int(port)
+        self.people: dict[object, PersonSource] = {}
+        self.ignored = 0  # messages for joints or addresses this bridge does not use
+        self._asm: dict[object, _Assembly] = {}
+        self._expected = 0
+        self._primary = None
+        self._plock = threading.RLock()
+        self._rx: oscwire.UdpReceiver | None = None
+
+    def _topology(self, units: float) -> Topology:
+        # Kinect camera space: +Y up, the sensor looks along +Z (toward the performer).
+        return Topology(self._skeleton, units=units, forward=np.array([0.0, 0.0, 1.0]), kind="positions")
+
+    def _build_lookup(self) -> dict[str, int]:
+        """Normalised incoming joint name → joint index."""
+        table = {}
+        for name, i in self._index.items():
+            table[name.lower()] = i
+        if self.kind != "kinectv2-osc":
+            for alias, name in joint_sets.OPENNI_TO_V1.items():
+                table[alias] = self._index[name]
+        return table
+
+    def _joint(self, raw: str) -> int | None:
+        key = raw.strip("/").lower()
+        if key.startswith("skeleton_"):
+            key = key[len("skeleton_"):]
+        if key.startswith("joint_"):
+            key = key[len("joint_"):]
+        key = key.replace("left_", "l_").replace("right_", "r_")
+        return self._lookup.get(key)
+
+    # -- listener ------------------------------------------------------------------------
+    def _start(self) -> None:
+        try:
+            self._rx = oscwire.UdpReceiver(self.handle_datagram, self.listen, self.port, self.kind)
+        except OSError as err:
+            self.link(False, LOST, f"cannot listen on {self.listen}:{self.port}: {err.strerror or err}")
+            return
+        self.port = self._rx.port
+        self._rx.start()
+        self.link(True)
+
+    def _stop(self) -> None:
+        if self._rx is not None:
+            self._rx.stop()
+            self._rx = None
+
+    def handle_datagram(self, data: bytes, arrival: float) -> None:
+        """Decode one datagram (called by the listener thread; public for tests and benchmarks)."""
+        try:
+            messages = oscwire.decode(data)
+        except oscwire.OscError as err:
+            self.fault(f"bad datagram: {err}")
+            return
+        with self._plock:
+            for m in messages:
+                try:
+                    self._message(m, arrival)
+                except (TypeError, ValueError, IndexError) as err:
+                    self.fault(f"{m.address}: {err}")
+            if len(messages) > 1 or data.startswith(oscwire.BUNDLE_TAG):
+                self._flush_all(arrival)
+
+    def _message(self, m: oscwire.Message, arrival: float) -> None:
+        addr, args = m.address, m.args
+        t_dev = None
+        if m.timetag != oscwire.IMMEDIATE:
+            t_dev = (m.timetag >> 32) - NTP_EPOCH_OFFSET + (m.timetag & 0xFFFFFFFF) / 2 ** 32
+        if self.kind == "osceleton":
+            if addr == "/joint" and len(args) >= 5 and isinstance(args[0], str):
+                conf = float(args[5]) if len(args) > 5 else 1.0
+                self._add(int(args[1]), args[0], args[2:5], conf, arrival, t_dev)
+            elif addr.startswith("/joint/") and len(args) >= 3:
+                _, _, name, user = addr.split("/", 3)
+                self._add(int(user), name, args[:3], 1.0, arrival, t_dev)
+            elif addr in ("/new_user", "/new_skel") and args:
+                self._person(int(args[0]))
+            elif addr == "/lost_user" and args:
+                self._lose(int(args[0]), arrival)
+            else:
+                self.ignored += 1
+        elif self.kind == "kinectv2-osc":
+            parts = addr.split("/")
+            if len(parts) == 5 and parts[1] == "bodies" and parts[3] == "joints" and len(args) >= 3:
+                state = str(args[3]).lower() if len(args) > 3 else "tracked"
+                self._add(parts[2], parts[4], args[:3], STATE_CONFIDENCE.get(state, 0.0), arrival, t_dev)
+            else:
+                self.ignored += 1
+        else:
+            key = addr.strip("/")
+            if key.lower() == "ni_mate_sync":
+                self._flush_all(arrival)
+                return
+            user = 1
+            if args and isinstance(args[0], int):
+                user, args = args[0], args[1:]
+            match = re.fullmatch(r"(.*?)_(\d+)", key)
+            if match and self._joint(match.group(1)) is not None:
+                key, user = match.group(1), int(match.group(2))
+            if len(args) in (3, 7):
+                self._add(user, key, args[:3], 1.0, arrival, t_dev)
+            else:
+                self.ignored += 1
+
+    def _person(self, pid) -> PersonSource:
+        p = self.people.get(pid)
+        if p is None:
+            p = PersonSource(f"{self.kind}:{pid}", self._topology(self.units), pid)
+            p.open()
+            self.people[pid] = p
+        else:
+            p.link(True)
+        return p
+
+    def _lose(self, pid, arrival: float) -> None:
+        self._flush(pid, arrival)
+        p = self.people.get(pid)
+        if p is not None:
+            p.link(False, LOST, f"the bridge lost user {pid}")
+        if self._primary == pid:
+            self._primary = None
+
+    def _add(self, pid, name: str, xyz, conf: float, arrival: float, t_dev) -> None:
+        j = self._joint(name)
+        if j is None:
+            self.ignored += 1
+            return
+        try:
+            v = np.array([float(x) for x in xyz])
+        except (TypeError, ValueError):
+            self.fault(f"joint {name!r} of {pid}: coordinates are not numbers")
+            return
+        asm = self._asm.get(pid)
+        if asm is not None and j in asm.seen:
+            self._flush(pid, arrival, learn=True)
+            asm = None
+        if asm is None:
+            asm = self._asm[pid] = _Assembly(self._skeleton.joint_count)
+            asm.first = arrival
+        asm.last = arrival
+        asm.t_device = t_dev
+        asm.seen.add(j)
+        if np.all(np.isfinite(v)) and np.isfinite(conf):
+            asm.pos[j] = v
+            asm.conf[j] = np.float32(min(max(conf, 0.0), 1.0))
+        else:
+            self.fault(f"non-finite value for joint {name!r} of {pid}")
+        if self._expected and len(asm.seen) >= self._expected:
+            self._flush(pid, arrival)
+
+    def _flush_all(self, arrival: float) -> None:
+        for pid in list(self._asm):
+            self._flush(pid, arrival, learn=True)
+
+    def _flush(self, pid, arrival: float, learn: bool = False) -> None:
+        asm = self._asm.pop(pid, None)
+        if asm is None:
+            return
+        if learn:
+            self._expected = max(self._expected, len(asm.seen))
+        pos, conf = asm.pos, asm.conf
+        if self.kind != "kinectv2-osc":
+            hc, hl, hr = (self._index[n] for n in ("HipCenter", "HipLeft", "HipRight"))
+            if conf[hc] == 0 and conf[hl] > 0 and conf[hr] > 0:
+                pos[hc] = 0.5 * (pos[hl] + pos[hr])
+                conf[hc] = min(conf[hl], conf[hr])
+        t_dev = asm.last if asm.t_device is None else asm.t_device
+        person = self._person(pid)
+        person.emit(t_dev, asm.last, positions=pos, confidence=conf)
+        if self._primary is None or self.people[self._primary].status.state == LOST:
+            self._primary = pid
+        if pid == self._primary:
+            self.emit(t_dev, asm.last, positions=pos.copy(), confidence=conf.copy())
+
+    def _on_poll(self, now: float) -> None:
+        with self._plock:
+            for pid, asm in list(self._asm.items()):
+                if now - asm.first > FRAME_TIMEOUT:
+                    self._flush(pid, asm.last)
+
+    @property
+    def primary(self):
+        """The stable id of the person this source's own frames follow (None before any)."""
+        return self._primary

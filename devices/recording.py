@@ -1,0 +1,403 @@
+"""The engine's recording format: timestamped multi-stream logs in MCAP (https://mcap.dev).
+
+A recording holds one or more streams ("routes"). Stream ``<name>`` has three MCAP channels:
+
+``/<name>/topology`` — message encoding ``json``: one message, written first, an object
+    ``{"format": "animesh.topology/1", "source": name, "kind": "rotations" | "positions",
+    "joints": [J names], "parents": [J ints], "offsets": [[x, y, z] × J],
+    "rest_rotations": [[x, y, z, w] × J], "units": metres per unit, "up": [3],
+    "forward": [3], "handedness": "right" | "left"}``;
+``/<name>/frames`` — message encoding ``animesh.frame/1``, one message per Frame, log_time and
+    publish_time = the frame's device timestamp in integer nanoseconds (clamped at 0), the
+    exact float in the payload. Payload, little-endian::
+
+        offset  size  field
+        0       4     magic b"AMF1"
+        4       4     uint32  J (joint count)
+        8       8     float64 t_device (seconds)
+        16      8     float64 t_engine (seconds)
+        24      8     int64   tick
+        32      1     uint8   flags: 1 positions, 2 rotations, 4 translations, 8 confidence
+        33      3     zero padding
+        36      …     the present arrays in this order, C order: positions (J, 3) float64,
+                      rotations (J, 4) float64 (x, y, z, w), translations (J, 3) float64,
+                      confidence (J,) float32
+
+``/<name>/faults`` — message encoding ``json``: fault and status events, free-form objects.
+
+Crash safety: messages are written unchunked, each as a complete MCAP record, and the file is
+flushed to the operating system whenever a second of device time (or of wall time) has passed
+since the last flush, and after every topology and event. A writer killed with SIGKILL therefore
+leaves a valid MCAP prefix holding at least everything up to the last second; :func:`read_recording`
+reads records in order without needing the summary or footer and drops a torn last record (or
+chunk, for chunked files from other writers) with a warning.
+"""
+from __future__ import annotations
+
+import json
+import os
+import struct
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.records import Channel, Footer, Message
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer as McapWriter
+
+from components.capture import Frame
+from components.motion import Clip
+from components.skeleton import Skeleton
+from devices.source import Topology
+from engine.errors import FormatError, UserError
+
+FRAME_ENCODING = "animesh.frame/1"
+TOPOLOGY_FORMAT = "animesh.topology/1"
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_FRAME_MAGIC = b"AMF1"
+_HEAD = struct.Struct("<4sIddqB3x")
+_POS, _ROT, _TRA, _CONF = 1, 2, 4, 8
+_JSON_SCHEMA = json.dumps({"type": "object"}).encode()
+
+
+# ------------------------------------------------------------------ message encodings
+
+def topology_to_json(name: str, topology: Topology) -> dict:
+    sk = topology.skeleton
+    return {
+        "format": TOPOLOGY_FORMAT, "source": name, "kind": topology.kind,
+        "joints": list(sk.names), "parents": [int(p) for p in sk.parent],
+        "offsets": sk.offset.tolist(), "rest_rotations": sk.rest_rotation.tolist(),
+        "units": float(topology.units), "up": np.asarray(topology.up, dtype=float).tolist(),
+        "forward": np.asarray(topology.forward, dtype=float).tolist(),
+        "handedness": topology.handedness,
+    }
+
+
+def topology_from_json(obj: dict) -> Topology:
+    """Inverse of :func:`topology_to_json`; raises ValueError/KeyError/TypeError on bad input."""
+    if obj.get("format") != TOPOLOGY_FORMAT:
+        raise ValueError(f"unknown topology format {obj.get('format')!r}")
+    sk = Skeleton(obj["joints"], obj["parents"], obj["offsets"], obj.get("rest_rotations"))
+    kind = obj.get("kind", "rotations")
+    if kind not in ("rotations", "positions"):
+        raise ValueError(f"unknown stream kind {kind!r}")
+    return Topology(skeleton=sk, units=float(obj.get("units", 1.0)),
+                    up=np.asarray(obj.get("up", [0, 1, 0]), dtype=np.float64).reshape(3),
+                    forward=np.asarray(obj.get("forward", [0, 0, -1]), dtype=np.float64).reshape(3),
+                    kind=kind, handedness=str(obj.get("handedness", "right")))
+
+
+def encode_frame(frame: Frame, joint_count: int) -> bytes:
+    """One Frame as an ``animesh.frame/1`` payload (layout in the module docstring)."""
+    j = int(joint_count)
+    parts, flags = [], 0
+    for bit, arr, width, dt in ((_POS, frame.positions, 3, "<f8"), (_ROT, frame.rotations, 4, "<f8"),
+                                (_TRA, frame.translations, 3, "<f8"), (_CONF, frame.confidence, 1, "<f4")):
+        if arr is None:
+            continue
+        a = np.ascontiguousarray(arr, dtype=dt)
+        if a.size != j * width:
+            raise ValueError(f"frame array of shape {np.shape(arr)} does not fit {j} joints")
+        parts.append(a.tobytes())
+        flags |= bit
+    head = _HEAD.pack(_FRAME_MAGIC, j, float(frame.t_device), float(frame.t_engine), int(frame.tick), flags)
+    return head + b"".join(parts)
+
+
+def decode_frame(data: bytes) -> Frame:
+    """Inverse of :func:`encode_frame`; raises ValueError on a malformed payload."""
+    if len(data) < _HEAD.size:
+        raise ValueError(f"frame message of {len(data)} bytes is shorter than its header")
+    magic, j, t_dev, t_eng, tick, flags = _HEAD.unpack_from(data, 0)
+    if magic != _FRAME_MAGIC:
+        raise ValueError(f"frame message starts with {magic!r}, not {_FRAME_MAGIC!r}")
+    if flags & ~0xF:
+        raise ValueError(f"frame message has unknown flags {flags:#x}")
+    layout = [(b, w, dt, sz) for b, w, dt, sz in ((_POS, 3, "<f8", 8), (_ROT, 4, "<f8", 8),
+                                                    (_TRA, 3, "<f8", 8), (_CONF, 1, "<f4", 4)) if flags & b]
+    need = _HEAD.size + sum(j * w * sz for _, w, _, sz in layout)
+    if len(data) != need:
+        raise ValueError(f"frame message has {len(data)} bytes, its header says {need}")
+    out = {}
+    off = _HEAD.size
+    for bit, w, dt, sz in layout:
+        a = np.frombuffer(data, dtype=dt, count=j * w, offset=off).copy()
+        out[bit] = a.reshape(j, w) if w > 1 else a
+        off += j * w * sz
+    conf = out.get(_CONF)
+    return Frame(t_device=t_dev, t_engine=t_eng, tick=tick,
+                 positions=None if _POS not in out else out[_POS].astype(np.float64),
+                 rotations=out.get(_ROT), translations=out.get(_TRA),
+                 confidence=None if conf is None else conf.astype(np.float32))
+
+
+def _ns(t: float) -> int:
+    return max(0, int(round(float(t) * 1e9))) if np.isfinite(t) else 0
+
+
+# ------------------------------------------------------------------------------ writer
+
+class RecordingWriter:
+    """Append-only MCAP writer for one or more streams.
+
+    ``flush_interval`` seconds of device time (or wall time, by ``clock``) between flushes to
+    the operating system; a killed process keeps everything written before the last flush."""
+
+    def __init__(self, path, *, flush_interval: float = 1.0, clock=time.monotonic) -> None:
+        self.path = os.fspath(path)
+        try:
+            self._fh = open(self.path, "wb")
+        except OSError as e:
+            raise UserError(f"{self.path}: cannot write: {e.strerror or e}") from None
+        self._mcap = McapWriter(self._fh, use_chunking=False, compression=CompressionType.NONE)
+        self._mcap.start(profile="animesh", library="animesh recording 1")
+        self._json_schema = self._mcap.register_schema("animesh.json", "jsonschema", _JSON_SCHEMA)
+        self._streams: dict[str, dict] = {}
+        self._interval = float(flush_interval)
+        self._clock = clock
+        self._last_flush_wall = clock()
+        self._last_flush_dev: float | None = None
+        self._last_t = 0.0
+        self._closed = False
+        self.flush()
+
+    def __enter__(self) -> "RecordingWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def add_stream(self, name: str, topology: Topology) -> None:
+        """Declare stream ``name``; its topology is written (and flushed) at once."""
+        if self._closed:
+            raise ValueError("recording is closed")
+        if name in self._streams:
+            raise ValueError(f"stream {name!r} already added")
+        if not name or "/" in name:
+            raise ValueError(f"stream name {name!r} must be non-empty and without '/'")
+        ids = {
+            "topology": self._mcap.register_channel(f"/{name}/topology", "json", self._json_schema),
+            "frames": self._mcap.register_channel(f"/{name}/frames", FRAME_ENCODING, 0),
+            "faults": self._mcap.register_channel(f"/{name}/faults", "json", self._json_schema),
+        }
+        self._streams[name] = {"ids": ids, "joints": topology.skeleton.joint_count, "seq": 0}
+        payload = json.dumps(topology_to_json(name, topology)).encode()
+        self._mcap.add_message(ids["topology"], 0, payload, 0)
+        self.flush()
+
+    def write_frame(self, name: str, frame: Frame) -> None:
+        st = self._stream(name)
+        data = encode_frame(frame, st["joints"])
+        ns = _ns(frame.t_device)
+        self._mcap.add_message(st["ids"]["frames"], ns, data, ns, sequence=st["seq"] & 0xFFFFFFFF)
+        st["seq"] += 1
+        t = float(frame.t_device)
+        if np.isfinite(t):
+            self._last_t = t
+            if self._last_flush_dev is None:
+                self._last_flush_dev = t
+        if (self._last_flush_dev is not None and t - self._last_flush_dev >= self._interval) \
+                or self._clock() - self._last_flush_wall >= self._interval:
+            self.flush()
+
+    def write_event(self, name: str, event: dict) -> None:
+        """A fault or status event (a JSON-serialisable dict); flushed at once."""
+        st = self._stream(name)
+        t = event.get("t_device", self._last_t)
+        ns = _ns(t if isinstance(t, (int, float)) else self._last_t)
+        self._mcap.add_message(st["ids"]["faults"], ns, json.dumps(event).encode(), ns)
+        self.flush()
+
+    def flush(self) -> None:
+        self._fh.flush()
+        self._last_flush_wall = self._clock()
+        self._last_flush_dev = self._last_t if self._last_flush_dev is not None else None
+
+    def close(self) -> None:
+        """Write the summary and footer and close the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._mcap.finish()
+        self._fh.close()
+
+    def _stream(self, name: str) -> dict:
+        if self._closed:
+            raise ValueError("recording is closed")
+        try:
+            return self._streams[name]
+        except KeyError:
+            raise ValueError(f"no stream {name!r}: call add_stream first") from None
+
+
+# ------------------------------------------------------------------------------ reader
+
+@dataclass
+class Recording:
+    """streams : {name: (Topology, [Frame, …])} in the order they were added;
+    events : fault/status dicts, each with ``stream`` and ``log_time_ns`` added;
+    warnings : one line each (a torn tail, a missing footer, ignored topics)."""
+
+    streams: dict[str, tuple[Topology, list[Frame]]] = field(default_factory=dict)
+    events: list[dict] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    path: str = ""
+
+
+class _Torn(Exception):
+    pass
+
+
+class _StrictFile:
+    """A file whose short reads raise, so a torn last record is never decoded as a short one."""
+
+    def __init__(self, fh, size: int) -> None:
+        self._fh = fh
+        self._size = size
+        self.pos = 0
+
+    def read(self, n: int = -1) -> bytes:
+        if n is not None and n > self._size - self.pos:
+            raise _Torn()  # also spares allocating a garbage length
+        data = self._fh.read(n)
+        if n is not None and n >= 0 and len(data) < n:
+            raise _Torn()
+        self.pos += len(data)
+        return data
+
+
+def read_recording(path) -> Recording:
+    """Read a recording, tolerating a file cut off at any byte (see the module docstring)."""
+    where = os.fspath(path)
+    rec = Recording(path=where)
+    try:
+        fh = open(where, "rb")
+    except OSError as e:
+        raise FormatError(f"{where}: cannot read: {e.strerror or e}") from None
+    with fh:
+        start = fh.read(len(_MCAP_MAGIC))
+        if start != _MCAP_MAGIC[:len(start)]:
+            raise FormatError(f"{where}: byte 0: not an MCAP recording (wrong magic)")
+        if len(start) < len(_MCAP_MAGIC):
+            rec.warnings.append(f"{where}: ends after {len(start)} bytes, before any record (an interrupted writer)")
+            return rec
+        fh.seek(0)
+        size = os.fstat(fh.fileno()).st_size
+        strict = _StrictFile(fh, size)
+        channels: dict[int, tuple[str, str, str]] = {}  # id -> (stream, role, encoding)
+        topo: dict[str, Topology] = {}
+        frames: dict[str, list[Frame]] = {}
+        ignored: set[str] = set()
+        footer = False
+        frame_count = 0
+        try:
+            for record in StreamReader(strict).records:
+                if isinstance(record, Channel):
+                    parts = record.topic.split("/")
+                    if len(parts) == 3 and parts[0] == "" and parts[2] in ("topology", "frames", "faults"):
+                        channels[record.id] = (parts[1], parts[2], record.message_encoding)
+                    else:
+                        ignored.add(record.topic)
+                elif isinstance(record, Message):
+                    ch = channels.get(record.channel_id)
+                    if ch is None:
+                        continue
+                    _take_message(rec, where, strict.pos, ch, record, topo, frames)
+                    frame_count += ch[1] == "frames"
+                elif isinstance(record, Footer):
+                    footer = True
+        except _Torn:
+            rec.warnings.append(f"{where}: cut off inside a record at byte {strict.pos} of {size} "
+                                f"(an interrupted writer); kept the {frame_count} frames before it")
+        except (McapError, struct.error, ValueError, UnicodeDecodeError) as e:
+            raise FormatError(f"{where}: byte {strict.pos}: not a readable MCAP record ({e})") from None
+        else:
+            if not footer:
+                rec.warnings.append(f"{where}: no footer, the writer did not close the file; "
+                                    f"kept all {frame_count} frames")
+    for name, fl in frames.items():
+        if name not in topo:
+            rec.warnings.append(f"{where}: stream {name!r} has frames but no topology; skipped")
+    for name, tp in topo.items():
+        rec.streams[name] = (tp, frames.get(name, []))
+    if ignored:
+        rec.warnings.append(f"{where}: ignored topics not in the animesh layout: {', '.join(sorted(ignored))}")
+    return rec
+
+
+def _take_message(rec, where, pos, ch, msg, topo, frames) -> None:
+    name, role, encoding = ch
+    if role == "frames":
+        if encoding != FRAME_ENCODING:
+            raise FormatError(f"{where}: byte {pos}: stream {name!r} frames use unknown encoding {encoding!r}")
+        try:
+            frame = decode_frame(msg.data)
+        except ValueError as e:
+            raise FormatError(f"{where}: byte {pos}: bad frame on stream {name!r}: {e}") from None
+        tp = topo.get(name)
+        if tp is not None and frame_joint_count(frame) not in (None, tp.skeleton.joint_count):
+            raise FormatError(f"{where}: byte {pos}: frame on stream {name!r} has "
+                              f"{frame_joint_count(frame)} joints, its topology {tp.skeleton.joint_count}")
+        frames.setdefault(name, []).append(frame)
+        return
+    try:
+        obj = json.loads(msg.data)
+        if not isinstance(obj, dict):
+            raise ValueError("not a JSON object")
+        if role == "topology":
+            if name in topo:
+                return  # a repeated topology (a reconnect) keeps the first
+            topo[name] = topology_from_json(obj)
+        else:
+            obj.setdefault("stream", name)
+            obj.setdefault("log_time_ns", int(msg.log_time))
+            rec.events.append(obj)
+    except (ValueError, KeyError, TypeError) as e:
+        raise FormatError(f"{where}: byte {pos}: bad {role} message on stream {name!r}: {e}") from None
+
+
+def frame_joint_count(frame: Frame) -> int | None:
+    for a in (frame.rotations, frame.positions, frame.translations, frame.confidence):
+        if a is not None:
+            return int(np.shape(a)[0])
+    return None
+
+
+def recording_to_clip(rec: Recording, stream: str | None = None) -> Clip:
+    """One stream as a Clip: times from 0 at its first frame; rotations-kind streams give
+    local_rotations (identity where a frame has none), positions-kind streams give
+    world_positions with identity rotations; translations default to the skeleton's offsets.
+    ``clip.meta`` gets ``stream``, ``kind``, ``units``, ``up``, ``forward``, ``t0`` (the first
+    device time) and ``confidence`` (F, J) float32."""
+    if not rec.streams:
+        raise FormatError(f"{rec.path or 'recording'}: holds no stream")
+    if stream is None:
+        stream = next(iter(rec.streams))
+    if stream not in rec.streams:
+        raise UserError(f"{rec.path or 'recording'}: no stream {stream!r} (streams: {', '.join(rec.streams)})")
+    tp, frames = rec.streams[stream]
+    sk = tp.skeleton
+    j, f = sk.joint_count, len(frames)
+    t = np.array([fr.t_device for fr in frames], dtype=np.float64)
+    rot = np.zeros((f, j, 4))
+    rot[..., 3] = 1.0
+    tra = np.broadcast_to(sk.offset, (f, j, 3)).copy()
+    conf = np.ones((f, j), dtype=np.float32)
+    pos = np.full((f, j, 3), np.nan) if tp.kind == "positions" else None
+    for i, fr in enumerate(frames):
+        if fr.rotations is not None and tp.kind == "rotations":
+            rot[i] = fr.rotations
+        if fr.translations is not None:
+            tra[i] = fr.translations
+        if fr.confidence is not None:
+            conf[i] = fr.confidence
+        if pos is not None and fr.positions is not None:
+            pos[i] = fr.positions
+    t0 = float(t[0]) if f else 0.0
+    clip = Clip(skeleton=sk, times=t - t0, local_rotations=rot, local_translations=tra,
+                name=stream, world_positions=pos, warnings=list(rec.warnings))
+    clip.meta.update(stream=stream, kind=tp.kind, units=tp.units, up=np.asarray(tp.up).copy(),
+                     forward=np.asarray(tp.forward).copy(), t0=t0, confidence=conf, source=rec.path)
+    return clip

@@ -1,0 +1,192 @@
+"""VMC (Virtual Motion Capture protocol, OSC over UDP, port 39539): receive and send poses.
+
+Received messages (performer side: VSeeFace, VirtualMotionCapture, XR Animator …):
+
+- ``/VMC/Ext/Root/Pos s f f f f f f f [...]`` — "root", position x y z, rotation x y z w;
+- ``/VMC/Ext/Bone/Pos s f f f f f f f`` — a Unity HumanBodyBones name, local position, local
+  rotation (x y z w);
+- ``/VMC/Ext/T f`` — the sender's time in seconds (used as the device clock when present);
+- ``/VMC/Ext/OK i ...`` — the avatar is loaded (noted, not needed).
+
+A bundle (what senders emit per frame) is one frame; unbundled messages end a frame at
+``/VMC/Ext/T`` or when a bone repeats. Bones not yet received have confidence 0.
+
+Axes. Unity is left-handed, +Y up, +Z forward. We are right-handed, +Y up, and a character
+faces +Z (as in glTF). The conversion is the mirror x → -x, the one UniVRM uses for glTF:
+a position (x, y, z) becomes (-x, y, z) and a rotation (x, y, z, w) becomes (x, -y, -z, w)
+(mirroring turns a rotation axis a into -M·a and keeps the angle). The mirror is its own
+inverse, so the sender applies the same map.
+
+Topology: ``joint_sets.UNITY_HUMANOID`` ("Root" + the 55 HumanBodyBones), kind "rotations",
+metres; frames carry local rotations, local translations and confidence.
+"""
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import numpy as np
+
+from components import quat
+from devices import joint_sets, oscwire
+from devices.filters import LiveSource
+from devices.source import LOST, Topology
+
+DEFAULT_PORT = 39539
+_SKELETON = joint_sets.skeleton(joint_sets.UNITY_HUMANOID)
+_INDEX = {n: i for i, n in enumerate(_SKELETON.names)}
+
+
+def unity_to_ours(position: np.ndarray, rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 3) positions and (..., 4) rotations from Unity's axes to ours (and back: the map
+    is an involution)."""
+    p = np.array(position, dtype=np.float64, copy=True)
+    q = np.array(rotation, dtype=np.float64, copy=True)
+    p[..., 0] *= -1.0
+    q[..., 1] *= -1.0
+    q[..., 2] *= -1.0
+    return p, q
+
+
+ours_to_unity = unity_to_ours
+
+
+def vmc_topology() -> Topology:
+    return Topology(_SKELETON, units=1.0, forward=np.array([0.0, 0.0, 1.0]), kind="rotations")
+
+
+class VmcSource(LiveSource):
+    """A VMC receiver (the "Performer" → this "Marionette")."""
+
+    lost_after = 5.0
+
+    def __init__(self, port: int | None = None, listen: str = "127.0.0.1") -> None:
+        super().__init__("vmc", vmc_topology())
+        self.port = DEFAULT_PORT if port is None else int(port)
+        self.listen = listen
+        self.ignored = 0
+        self.avatar_loaded: bool | None = None
+        j = _SKELETON.joint_count
+        self._rot = quat.identity(j)
+        self._tra = _SKELETON.offset.copy()
+        self._conf = np.zeros(j, dtype=np.float32)
+        self._pending: set[int] = set()
+        self._t_sender: float | None = None
+        self._last_arrival_msg = 0.0
+        self._mlock = threading.Lock()
+        self._rx: oscwire.UdpReceiver | None = None
+
+    def _start(self) -> None:
+        try:
+            self._rx = oscwire.UdpReceiver(self.handle_datagram, self.listen, self.port, "vmc")
+        except OSError as err:
+            self.link(False, LOST, f"cannot listen on {self.listen}:{self.port}: {err.strerror or err}")
+            return
+        self.port = self._rx.port
+        self._rx.start()
+        self.link(True)
+
+    def _stop(self) -> None:
+        if self._rx is not None:
+            self._rx.stop()
+            self._rx = None
+
+    def handle_datagram(self, data: bytes, arrival: float) -> None:
+        try:
+            messages = oscwire.decode(data)
+        except oscwire.OscError as err:
+            self.fault(f"bad datagram: {err}")
+            return
+        with self._mlock:
+            for m in messages:
+                try:
+                    self._message(m, arrival)
+                except (TypeError, ValueError) as err:
+                    self.fault(f"{m.address}: {err}")
+            if data.startswith(oscwire.BUNDLE_TAG):
+                self._flush(arrival)
+
+    def _pose(self, i: int, args: tuple) -> None:
+        v = np.array([float(a) for a in args[1:8]])
+        if v.shape != (7,) or not np.all(np.isfinite(v)):
+            self.fault(f"bone {args[0]!r}: position and rotation must be 7 finite numbers")
+            return
+        p, q = unity_to_ours(v[:3], v[3:7])
+        n = np.linalg.norm(q)
+        if n < 1e-6:
+            self.fault(f"bone {args[0]!r}: zero quaternion")
+            return
+        self._tra[i] = p
+        self._rot[i] = q / n
+        self._conf[i] = 1.0
+        self._pending.add(i)
+
+    def _message(self, m: oscwire.Message, arrival: float) -> None:
+        addr, args = m.address, m.args
+        if addr == "/VMC/Ext/Bone/Pos" and len(args) >= 8:
+            i = _INDEX.get(str(args[0]))
+            if i is None:
+                self.ignored += 1
+                return
+            if i in self._pending:
+                self._flush(arrival)
+            self._pose(i, args)
+        elif addr == "/VMC/Ext/Root/Pos" and len(args) >= 8:
+            if 0 in self._pending:
+                self._flush(arrival)
+            self._pose(0, args)
+        elif addr == "/VMC/Ext/T" and args:
+            self._t_sender = float(args[0])
+            self._flush(arrival)
+        elif addr == "/VMC/Ext/OK" and args:
+            self.avatar_loaded = bool(args[0])
+        else:
+            self.ignored += 1
+
+    def _flush(self, arrival: float) -> None:
+        if not self._pending:
+            return
+        self._pending.clear()
+        t = arrival if self._t_sender is None else self._t_sender
+        self.emit(t, arrival, rotations=self._rot.copy(), translations=self._tra.copy(),
+                  confidence=self._conf.copy())
+
+
+class VmcSender:
+    """Send a pose as VMC (we are the "Performer"): one bundle per :meth:`send`.
+
+    names : the joint names of the pose; bones whose name is a HumanBodyBones name are sent,
+    others are skipped (map a puppet's joints onto humanoid names first)."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT) -> None:
+        self.address = (host, int(port))
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._t0 = time.monotonic()
+        self.sent = 0
+
+    def close(self) -> None:
+        self._sock.close()
+
+    def encode(self, names: list[str], rotations: np.ndarray, translations: np.ndarray | None = None,
+               root_position=(0.0, 0.0, 0.0), root_rotation=(0.0, 0.0, 0.0, 1.0), t: float | None = None) -> bytes:
+        """The bundle for one pose. rotations (J, 4) local, our axes; translations (J, 3) local
+        positions (default: the humanoid rest offsets)."""
+        rotations = np.asarray(rotations, dtype=np.float64)
+        parts = [oscwire.encode_message("/VMC/Ext/OK", 1),
+                 oscwire.encode_message("/VMC/Ext/T", float(time.monotonic() - self._t0 if t is None else t))]
+        rp, rq = ours_to_unity(np.asarray(root_position, float), np.asarray(root_rotation, float))
+        parts.append(oscwire.encode_message("/VMC/Ext/Root/Pos", "root", *map(float, rp), *map(float, rq)))
+        for j, name in enumerate(names):
+            i = _INDEX.get(name)
+            if i is None or i == 0:
+                continue
+            local = _SKELETON.offset[i] if translations is None else np.asarray(translations[j], float)
+            p, q = ours_to_unity(local, rotations[j])
+            parts.append(oscwire.encode_message("/VMC/Ext/Bone/Pos", name, *map(float, p), *map(float, q)))
+        return oscwire.encode_bundle(parts)
+
+    def send(self, names, rotations, translations=None, root_position=(0.0, 0.0, 0.0),
+             root_rotation=(0.0, 0.0, 0.0, 1.0), t: float | None = None) -> None:
+        self._sock.sendto(self.encode(names, rotations, translations, root_position, root_rotation, t), self.address)
+        self.sent += 1

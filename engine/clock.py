@@ -1,0 +1,124 @@
+"""Fixed-timestep time and the drivers that advance it (DESIGN §2)."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+DEFAULT_DT = 1.0 / 120.0
+MAX_FRAME_DELTA = 0.25
+MAX_STEPS = 8
+
+
+@dataclass
+class FixedClock:
+    """Accumulator clock: ``advance(frame_delta)`` returns how many fixed steps to run (at most
+    ``max_steps``, the frame delta clamped to ``max_delta``) and leaves ``alpha`` for render
+    interpolation. ``time`` is the simulated time of the last fixed step."""
+
+    dt: float = DEFAULT_DT
+    max_delta: float = MAX_FRAME_DELTA
+    max_steps: int = MAX_STEPS
+    time: float = 0.0
+    tick: int = 0
+    accumulator: float = 0.0
+    alpha: float = 0.0
+    dropped_time: float = 0.0
+    frame_end: float = 0.0  # the time this frame's fixed steps will reach (what ingest polls up to)
+
+    def advance(self, frame_delta: float) -> int:
+        d = min(max(frame_delta, 0.0), self.max_delta)
+        self.dropped_time += max(frame_delta, 0.0) - d
+        self.accumulator += d
+        steps = int(self.accumulator // self.dt)
+        if steps > self.max_steps:
+            self.dropped_time += (steps - self.max_steps) * self.dt
+            self.accumulator -= (steps - self.max_steps) * self.dt
+            steps = self.max_steps
+        self.accumulator -= steps * self.dt
+        self.alpha = self.accumulator / self.dt
+        return steps
+
+    def step(self) -> None:
+        self.tick += 1
+        self.time = self.tick * self.dt
+
+
+class Loop:
+    """Runs a Schedule on a World: ingest once per frame, then N fixed steps, interpolate, skin,
+    render. The World's ``clock`` resource is the FixedClock."""
+
+    def __init__(self, world, schedule, clock: FixedClock | None = None) -> None:
+        self.world = world
+        self.schedule = schedule
+        self.clock = clock or FixedClock()
+        world.insert_resource("clock", self.clock)
+        self._started = False
+
+    def startup(self) -> None:
+        if not self._started:
+            self.schedule.run_stage(self.world, "startup")
+            self._started = True
+
+    def frame(self, frame_delta: float) -> int:
+        self.startup()
+        t0 = time.perf_counter()
+        steps = self.clock.advance(frame_delta)
+        self.clock.frame_end = (self.clock.tick + steps) * self.clock.dt
+        self.schedule.run_stage(self.world, "ingest")
+        for _ in range(steps):
+            self.clock.step()
+            self.schedule.run_stage(self.world, "fixed")
+        for stage in ("interpolate", "skin", "render"):
+            self.schedule.run_stage(self.world, stage)
+        self.schedule.telemetry.record("frame", time.perf_counter() - t0)
+        return steps
+
+
+class HeadlessDriver:
+    """Simulated time: each frame advances by exactly ``frame_delta`` seconds, as fast as the CPU
+    goes, until ``until(world)`` says stop or ``max_frames`` ran. Deterministic."""
+
+    def __init__(self, loop: Loop, frame_delta: float | None = None) -> None:
+        self.loop = loop
+        self.frame_delta = frame_delta if frame_delta is not None else loop.clock.dt
+
+    def run(self, seconds: float | None = None, max_frames: int = 10**9, until=None) -> int:
+        frames = 0
+        while frames < max_frames:
+            if seconds is not None and self.loop.clock.time + 1e-12 >= seconds:
+                break
+            if until is not None and until(self.loop.world):
+                break
+            self.loop.frame(self.frame_delta)
+            frames += 1
+        return frames
+
+
+class RealtimeDriver:
+    """Wall clock (time.perf_counter) frames at up to ``fps``; ``stop()`` or ``seconds`` end it."""
+
+    def __init__(self, loop: Loop, fps: float = 60.0) -> None:
+        self.loop = loop
+        self.fps = fps
+        self._stop = False
+
+    def stop(self) -> None:
+        self._stop = True
+
+    def run(self, seconds: float | None = None, on_frame=None) -> int:
+        frames = 0
+        start = last = time.perf_counter()
+        period = 1.0 / self.fps
+        while not self._stop:
+            now = time.perf_counter()
+            if seconds is not None and now - start >= seconds:
+                break
+            self.loop.frame(now - last)
+            last = now
+            frames += 1
+            if on_frame is not None and on_frame(self.loop.world) is False:
+                break
+            spare = period - (time.perf_counter() - now)
+            if spare > 0:
+                time.sleep(spare)
+        return frames

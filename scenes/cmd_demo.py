@@ -1,0 +1,141 @@
+"""``animesh demo``: the squid driven by the built-in walk, in a window or as a GIF."""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from engine.errors import UserError
+from engine.jit import warm_up
+from .loaders import load_stream
+from .replay import build_world
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--headless", action="store_true", help="render offscreen and write DIR/demo.gif")
+    p.add_argument("--seconds", type=float, default=4.0, help="how long to run (default 4; window: until closed if 0)")
+    p.add_argument("--out", default="out", metavar="DIR", help="where the GIF and telemetry go (default ./out)")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second of the GIF (default 30)")
+    p.add_argument("--size", default="480x360", help="image size WxH (default 480x360)")
+    p.add_argument("--stream", default="walk", help="the motion (default: the built-in CMU walk)")
+    p.add_argument("--device", default=None, metavar="ROUTE", help="drive the squid from a live device route instead")
+    p.add_argument("--vertices", type=int, default=24000, help="squid mesh resolution (default 24000)")
+
+
+def _process_age() -> float:
+    """Seconds since this process started (from /proc; 0 where unknown)."""
+    try:
+        with open("/proc/self/stat") as f:
+            start_ticks = float(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime") as f:
+            uptime = float(f.read().split()[0])
+        return max(uptime - start_ticks / os.sysconf("SC_CLK_TCK"), 0.0)
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UserError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 480x360") from None
+    if w < 64 or h < 48:
+        raise UserError(f"--size {text}: at least 64x48")
+    return w, h
+
+
+def _source(args, clip):
+    if args.device:
+        try:
+            from devices.routes import open_route
+        except ImportError as e:
+            raise UserError(f"--device needs the device routes ({e})") from None
+        return open_route(args.device)
+    from devices.clip_source import ClipSource
+    return ClipSource(clip, loop=True)
+
+
+def run(args) -> int:
+    from scenes.squid import build_squid
+    from systems.render import Camera, Renderer, display_available
+    from .gif import contact_sheet, write_gif, write_png
+
+    width, height = _size(args.size)
+    if args.seconds < 0 or args.fps <= 0:
+        raise UserError("--seconds must be ≥ 0 and --fps > 0")
+    warm = warm_up()
+    character = build_squid(args.vertices)
+    clip = load_stream(args.stream)
+    pairs = character.default_binds
+    source = _source(args, clip)
+    if args.device:
+        pairs = character.meta.get("device_binds", {}).get(args.device, pairs)
+    world, loop, ce = build_world(character, source, pairs)
+    cam = character.meta.get("camera", {})
+    camera = Camera(eye=cam.get("eye", (0, 0.2, 4.5)), target=cam.get("target", (0, 0.2, 0)),
+                    up=cam.get("up", (0, 1, 0)), aspect=width / height)
+    has_display, _ = display_available()
+    headless = args.headless or not has_display
+    renderer = Renderer(width, height, headless=True if headless else None)
+    joints = world.table("joints")
+    rows = joints.rows(ce)
+    parents = character.skeleton.parent
+    skin = character.skin
+    tel = loop.schedule.telemetry
+
+    def draw():
+        t0 = time.perf_counter()
+        img = renderer.render(skin.vertices, skin.normals, skin.triangles, joints.columns["world_pos"][rows],
+                              parents, camera, colors=skin.colors, readback=headless)
+        tel.record("render", time.perf_counter() - t0)
+        return img
+
+    first_frame_s = None
+    if headless:
+        os.makedirs(args.out, exist_ok=True)
+        n = max(int(round(args.seconds * args.fps)), 30)
+        frames = []
+        for i in range(n):
+            loop.frame(0.0 if i == 0 else 1.0 / args.fps)
+            frames.append(draw())
+            if first_frame_s is None:
+                first_frame_s = _process_age()
+        gif = write_gif(os.path.join(args.out, "demo.gif"), frames, fps=args.fps)
+        still = write_png(os.path.join(args.out, "demo.png"),
+                          contact_sheet(frames[:: max(len(frames) // 8, 1)][:8], cols=4))
+    else:
+        from engine.clock import RealtimeDriver
+        renderer.open_window("animesh — squid")
+        driver = RealtimeDriver(loop, fps=args.fps)
+
+        def on_frame(w):
+            nonlocal first_frame_s
+            draw()
+            renderer.present()
+            if first_frame_s is None:
+                first_frame_s = _process_age()
+            return not renderer.has_exit
+        driver.run(seconds=args.seconds or None, on_frame=on_frame)
+        gif = still = None
+    source.close()
+    summary = tel.summary()
+    out = {"backend": renderer.backend, "gl": renderer.gl_info(), "frames_rendered": tel.summary()["systems"].get("render", {}).get("n"),
+           "first_frame_s": round(first_frame_s or 0.0, 3), "jit_warmup_s": {k: round(v, 4) for k, v in warm.items()},
+           "vertices": skin.vertex_count, "joints": character.skeleton.joint_count,
+           "bindings": [{"source": s, "target": t} for s, t in pairs], "telemetry": summary,
+           "source": {"name": getattr(source, "name", ""), "state": source.status.state, "frames": source.status.frames}}
+    if headless:
+        os.makedirs(args.out, exist_ok=True)
+        tpath = os.path.join(args.out, "telemetry.json")
+        with open(tpath + ".tmp", "w") as f:
+            json.dump(out, f, indent=1)
+        os.replace(tpath + ".tmp", tpath)
+        print(f"wrote {gif} ({len(frames)} frames, {width}x{height}, {renderer.backend} rendering)")
+        print(f"wrote {still} (a contact sheet of the GIF)")
+        print(f"wrote {tpath}")
+        tick = summary["systems"]
+        print(f"first frame after {out['first_frame_s']:.2f} s; render p50 {tick.get('render', {}).get('p50_ms')} ms; "
+              f"skin p50 {tick.get('skin', {}).get('p50_ms')} ms")
+    return 0

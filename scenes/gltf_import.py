@@ -1,0 +1,724 @@
+"""glTF 2.0 import (``.gltf`` with external or embedded buffers, ``.glb``) of skinned characters.
+
+The container and accessors are decoded here with numpy (strides, sparse, normalized integers),
+so every problem in a file becomes one :class:`engine.errors.FormatError` line naming the place.
+
+Skeleton: every joint of every skin plus the nodes between two joints, in depth-first order; a
+joint whose parent is not in the skeleton becomes a root whose rest transform is its world rest
+transform (the ancestors are baked in). Uniform node scale is baked into the offsets (and into
+the inverse bind matrices); a non-uniform scale is approximated by its mean, with a warning.
+Animations become :class:`components.motion.Clip` objects relative to the rest rotations.
+"""
+from __future__ import annotations
+
+import base64
+import json
+import struct
+import urllib.parse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from components import quat
+from components.character import Character
+from components.motion import Clip
+from components.skeleton import Skeleton
+from components.skin import Skin
+from engine.errors import FormatError, UserError
+
+COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_UNORM = {np.uint8: 255.0, np.uint16: 65535.0, np.uint32: 4294967295.0}
+_SNORM = {np.int8: 127.0, np.int16: 32767.0}
+MAX_KEYS_PER_SECOND = 60.0
+
+
+@dataclass
+class GltfAsset:
+    """What a glTF file holds, in the engine's terms.
+
+    character : skeleton (joints in depth-first order) and combined skin (or None);
+    skins : one Skin per skinned mesh node (and per mesh rigidly attached to a joint), in the
+        skeleton's joint indexing; clips : animation name → Clip of ``character.skeleton``;
+    counts : vertices, triangles, joints (distinct skin joints), nodes (skeleton joints);
+    node_of_joint : (J,) glTF node index of each skeleton joint."""
+
+    character: Character
+    skins: list[Skin]
+    clips: dict[str, Clip]
+    warnings: list[str]
+    counts: dict[str, int]
+    node_of_joint: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+
+class GltfFile:
+    """A parsed glTF document and its buffers; ``accessor(i)`` decodes one accessor."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.where = self.path.name
+        self.doc, glb_bin = _read_container(self.path)
+        self.buffers = self._load_buffers(glb_bin)
+        self._cache: dict[int, np.ndarray] = {}
+
+    def fail(self, what: str) -> FormatError:
+        return FormatError(f"{self.where}: {what}")
+
+    def items(self, kind: str) -> list:
+        v = self.doc.get(kind, [])
+        if not isinstance(v, list):
+            raise self.fail(f"'{kind}' must be a list")
+        return v
+
+    def ref(self, kind: str, i, where: str) -> dict:
+        """``doc[kind][i]`` with a one-line error when ``i`` is not a valid index."""
+        lst = self.items(kind)
+        if not isinstance(i, int) or isinstance(i, bool) or not 0 <= i < len(lst):
+            raise self.fail(f"{where} refers to {kind}[{i}], index out of range (there are {len(lst)})")
+        return lst[i]
+
+    def _load_buffers(self, glb_bin: bytes | None) -> list[bytes]:
+        out = []
+        for i, b in enumerate(self.items("buffers")):
+            n = int(b.get("byteLength", 0))
+            uri = b.get("uri")
+            if uri is None:
+                if i != 0 or glb_bin is None:
+                    raise self.fail(f"buffer {i} has no uri and there is no GLB binary chunk")
+                data = glb_bin
+            elif uri.startswith("data:"):
+                try:
+                    data = base64.b64decode(uri.split(",", 1)[1], validate=False)
+                except (IndexError, ValueError) as e:
+                    raise self.fail(f"buffer {i}: bad data URI ({e})") from None
+            else:
+                f = self.path.parent / urllib.parse.unquote(uri)
+                try:
+                    data = f.read_bytes()
+                except OSError:
+                    raise self.fail(f"buffer {i}: external file {uri!r} not found next to the glTF") from None
+            if len(data) < n:
+                raise self.fail(f"buffer {i} has {len(data)} bytes, byteLength says {n} (truncated?)")
+            out.append(data)
+        return out
+
+    def _view(self, bv_index: int, where: str) -> tuple[bytes, int, int, int | None]:
+        bv = self.ref("bufferViews", bv_index, where)
+        buf = self.buffers[_checked_index(self, "buffers", bv.get("buffer"), f"bufferView {bv_index}")]
+        off, length = int(bv.get("byteOffset", 0)), int(bv.get("byteLength", 0))
+        if off + length > len(buf):
+            raise self.fail(f"bufferView {bv_index} ends at byte {off + length}, past its buffer's {len(buf)} bytes")
+        return buf, off, length, bv.get("byteStride")
+
+    def _read(self, bv_index, byte_offset, count, dtype, ncomp, where, elem_bytes=None):
+        buf, off, length, stride = self._view(bv_index, where)
+        item = np.dtype(dtype).itemsize
+        elem = elem_bytes or item * ncomp
+        stride = int(stride) if stride else elem
+        need = byte_offset + stride * (count - 1) + elem if count else 0
+        if need > length:
+            raise self.fail(f"{where} reads {need} bytes from bufferView {bv_index}, which has {length}")
+        if elem_bytes is not None:  # matrix columns padded to 4 bytes: read raw rows, then pick
+            raw = np.ndarray((count, elem), np.uint8, buf, off + byte_offset, (stride, 1)).copy()
+            return raw
+        a = np.ndarray((count, ncomp), dtype, buf, off + byte_offset, (stride, item))
+        return np.array(a)
+
+    def accessor(self, i: int, where: str = "") -> np.ndarray:
+        """Decoded accessor ``i`` as (count, ncomp); float64 for float or normalized data, else
+        the integer dtype. NaN / infinity and out-of-range sparse indices raise FormatError."""
+        if i in self._cache:
+            return self._cache[i]
+        acc = self.ref("accessors", i, where or "an attribute")
+        name = f"accessor {i}" + (f" ({acc['name']})" if acc.get("name") else "")
+        try:
+            dtype = COMPONENT[acc["componentType"]]
+            ncomp = NCOMP[acc["type"]]
+            count = int(acc["count"])
+        except KeyError as e:
+            raise self.fail(f"{name} has a bad or missing {e}") from None
+        elem_bytes = _matrix_elem_bytes(acc["type"], np.dtype(dtype).itemsize)
+        if "bufferView" in acc:
+            a = self._read(acc["bufferView"], int(acc.get("byteOffset", 0)), count, dtype, ncomp, name, elem_bytes)
+            if elem_bytes is not None:
+                a = _unpad_matrix(a, acc["type"], dtype)
+        else:
+            a = np.zeros((count, ncomp), dtype)
+        sp = acc.get("sparse")
+        if sp:
+            n = int(sp.get("count", 0))
+            ia, va = sp.get("indices", {}), sp.get("values", {})
+            idt = COMPONENT.get(ia.get("componentType"))
+            if idt is None or idt == np.float32:
+                raise self.fail(f"{name}: sparse indices have a bad componentType")
+            idx = self._read(ia.get("bufferView"), int(ia.get("byteOffset", 0)), n, idt, 1, f"{name} sparse indices")[:, 0]
+            vals = self._read(va.get("bufferView"), int(va.get("byteOffset", 0)), n, dtype, ncomp, f"{name} sparse values")
+            if n and int(idx.max()) >= count:
+                raise self.fail(f"{name}: sparse index {int(idx.max())} out of range (count {count})")
+            a = a.copy()
+            a[idx.astype(np.int64)] = vals
+        if acc.get("normalized"):
+            if dtype in _UNORM:
+                a = a.astype(np.float64) / _UNORM[dtype]
+            elif dtype in _SNORM:
+                a = np.maximum(a.astype(np.float64) / _SNORM[dtype], -1.0)
+            else:
+                raise self.fail(f"{name}: float data cannot be normalized")
+        elif dtype == np.float32:
+            a = a.astype(np.float64)
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            bad = int(np.argmax(~np.all(np.isfinite(a), axis=1)))
+            raise self.fail(f"{name} contains NaN or infinity (element {bad})")
+        self._cache[i] = a
+        return a
+
+
+def _checked_index(g: GltfFile, kind: str, i, where: str) -> int:
+    g.ref(kind, i, where)
+    return int(i)
+
+
+def _matrix_elem_bytes(typ: str, item: int) -> int | None:
+    # Matrix columns start on 4-byte boundaries (spec 3.6.2.4): only small components pad.
+    if typ == "MAT2" and item == 1:
+        return 8
+    if typ == "MAT3" and item in (1, 2):
+        return 12 if item == 1 else 24
+    return None
+
+
+def _unpad_matrix(raw: np.ndarray, typ: str, dtype) -> np.ndarray:
+    n = 2 if typ == "MAT2" else 3
+    item = np.dtype(dtype).itemsize
+    col = raw.shape[1] // n
+    cols = [raw[:, c * col:c * col + n * item].copy().view(dtype) for c in range(n)]
+    return np.concatenate(cols, axis=1)
+
+
+def _read_container(path: Path) -> tuple[dict, bytes | None]:
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise FormatError(f"{path}: cannot read ({e.strerror})") from None
+    where = path.name
+    if data[:4] == b"glTF":
+        if len(data) < 20:
+            raise FormatError(f"{where}: truncated GLB ({len(data)} bytes, the header alone is 20)")
+        _, version, total = struct.unpack_from("<4sII", data, 0)
+        if version != 2:
+            raise FormatError(f"{where}: GLB version {version}, only 2 is supported")
+        if total > len(data):
+            raise FormatError(f"{where}: truncated GLB: header says {total} bytes, file has {len(data)}")
+        pos, js, binchunk = 12, None, None
+        while pos + 8 <= total:
+            n, kind = struct.unpack_from("<II", data, pos)
+            if pos + 8 + n > total:
+                raise FormatError(f"{where}: truncated GLB: chunk at byte {pos} needs {n} bytes, {total - pos - 8} left")
+            chunk = data[pos + 8:pos + 8 + n]
+            if kind == 0x4E4F534A and js is None:
+                js = chunk
+            elif kind == 0x004E4942 and binchunk is None:
+                binchunk = chunk
+            pos += 8 + n
+        if js is None:
+            raise FormatError(f"{where}: GLB has no JSON chunk")
+    else:
+        js, binchunk = data, None
+    try:
+        doc = json.loads(js.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise FormatError(f"{where}: not valid glTF JSON ({e})") from None
+    if not isinstance(doc, dict) or not str(doc.get("asset", {}).get("version", "")).startswith("2"):
+        raise FormatError(f"{where}: not a glTF 2.0 file (asset.version missing or not 2.x)")
+    return doc, binchunk
+
+
+# --------------------------------------------------------------------------- node graph
+
+def node_parents(g: GltfFile) -> np.ndarray:
+    """(N,) parent node of each node, -1 for roots; a node with two parents or a cycle is an error."""
+    nodes = g.items("nodes")
+    parent = np.full(len(nodes), -1, dtype=np.int64)
+    for i, nd in enumerate(nodes):
+        for c in nd.get("children", []):
+            g.ref("nodes", c, f"node {i} children")
+            if c == i or parent[c] >= 0:
+                raise g.fail(f"node {c} has two parents ({int(parent[c]) if parent[c] >= 0 else i} and {i}): "
+                             "the node graph must be a tree")
+            parent[c] = i
+    for i in range(len(nodes)):
+        seen, p = 0, i
+        while p >= 0:
+            p = parent[p]
+            seen += 1
+            if seen > len(nodes):
+                raise g.fail(f"cyclic node graph: node {i} is its own ancestor")
+    return parent
+
+
+def node_trs(g: GltfFile, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local translation (3,), rotation (4,) and scale (3,) of node ``i`` (TRS or matrix)."""
+    nd = g.items("nodes")[i]
+    if "matrix" in nd:
+        m = np.asarray(nd["matrix"], dtype=np.float64)
+        if m.shape != (16,) or not np.all(np.isfinite(m)):
+            raise g.fail(f"node {i}: matrix must be 16 finite numbers")
+        m = m.reshape(4, 4).T  # stored column-major
+        t = m[:3, 3].copy()
+        s = np.linalg.norm(m[:3, :3], axis=0)
+        if np.any(s < 1e-12):
+            raise g.fail(f"node {i}: matrix has a zero scale")
+        r3 = m[:3, :3] / s
+        if np.linalg.det(r3) < 0:  # a mirror: fold it into the scale of x
+            s[0] = -s[0]
+            r3[:, 0] = -r3[:, 0]
+        return t, quat.from_matrix(r3), s
+    vals = []
+    for key, default in (("translation", (0.0, 0.0, 0.0)), ("rotation", (0.0, 0.0, 0.0, 1.0)), ("scale", (1.0, 1.0, 1.0))):
+        v = np.asarray(nd.get(key, default), dtype=np.float64)
+        if v.shape != (len(default),) or not np.all(np.isfinite(v)):
+            raise g.fail(f"node {i}: {key} must be {len(default)} finite numbers")
+        vals.append(v)
+    return vals[0], quat.normalize(vals[1]), vals[2]
+
+
+def _depth_first(parent: np.ndarray, g: GltfFile) -> list[int]:
+    nodes = g.items("nodes")
+    order: list[int] = []
+    stack = [i for i in range(len(nodes)) if parent[i] < 0][::-1]
+    while stack:
+        i = stack.pop()
+        order.append(i)
+        stack.extend(reversed(nodes[i].get("children", [])))
+    return order
+
+
+def _uniform(s: np.ndarray) -> float:
+    return float(np.cbrt(abs(np.prod(s)))) if np.all(s != 0) else 0.0
+
+
+def build_skeleton(g: GltfFile, warnings: list[str]):
+    """Skeleton of all skin joints (+ connecting nodes). Returns (skeleton, node_of_joint (J,),
+    joint_of_node (N,) -1 outside, world scale per node (N,), node world (R (N,4), p (N,3)))."""
+    nodes = g.items("nodes")
+    parent = node_parents(g)
+    order = _depth_first(parent, g)
+    is_joint = np.zeros(len(nodes), dtype=bool)
+    for si, sk in enumerate(g.items("skins")):
+        js = sk.get("joints", [])
+        if not js:
+            raise g.fail(f"skin {si} has no joints")
+        for j in js:
+            g.ref("nodes", j, f"skin {si} joints")
+            is_joint[j] = True
+    trs = [node_trs(g, i) for i in range(len(nodes))]
+    anc = np.zeros(len(nodes), dtype=bool)     # has a joint strictly above
+    for i in order:
+        p = parent[i]
+        anc[i] = p >= 0 and (anc[p] or is_joint[p])
+    desc = np.zeros(len(nodes), dtype=bool)    # has a joint strictly below
+    for i in reversed(order):
+        p = parent[i]
+        if p >= 0 and (desc[i] or is_joint[i]):
+            desc[p] = True
+    keep = is_joint | (anc & desc)
+    # World rigid transforms and uniform scales of every node (for roots and rigid meshes).
+    wr, wp, ws = quat.identity(len(nodes)), np.zeros((len(nodes), 3)), np.ones(len(nodes))
+    nonuni = []
+    for i in order:
+        t, r, s = trs[i]
+        su = _uniform(s)
+        if np.ptp(np.abs(s)) > 1e-4 * max(abs(su), 1e-12) or np.any(s < 0):
+            nonuni.append(i)
+        p = parent[i]
+        if p < 0:
+            wr[i], wp[i], ws[i] = r, t, su
+        else:
+            wr[i] = quat.multiply(wr[p], r)
+            wp[i] = wp[p] + ws[p] * quat.rotate(wr[p], t)
+            ws[i] = ws[p] * su
+    if any(keep[i] or desc[i] for i in nonuni):
+        warnings.append(f"nodes {nonuni[:5]} have a non-uniform or negative scale: approximated by a uniform one")
+    sel = [i for i in order if keep[i]]
+    joint_of_node = np.full(len(nodes), -1, dtype=np.int64)
+    joint_of_node[sel] = np.arange(len(sel))
+    names, used = [], set()
+    for i in sel:
+        nm = str(nodes[i].get("name") or f"node{i}")
+        if nm in used:
+            nm = f"{nm}_{i}"
+        used.add(nm)
+        names.append(nm)
+    par = np.array([joint_of_node[parent[i]] if parent[i] >= 0 else -1 for i in sel], dtype=np.int64)
+    offset = np.zeros((len(sel), 3))
+    rest = quat.identity(len(sel))
+    for k, i in enumerate(sel):
+        t, r, _ = trs[i]
+        p = parent[i]
+        if par[k] >= 0:
+            offset[k] = ws[p] * t
+            rest[k] = r
+        else:  # root: its world rest transform (ancestors outside the skeleton baked in)
+            offset[k], rest[k] = wp[i], wr[i]
+    skel = Skeleton(names, par, offset, quat.normalize(rest))
+    return skel, np.array(sel, dtype=np.int64), joint_of_node, ws, (wr, wp), parent, trs
+
+
+# --------------------------------------------------------------------------- meshes and skins
+
+def vertex_normals(v: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (V, 3) float64; +Y where a vertex has no area."""
+    n = np.zeros_like(v, dtype=np.float64)
+    if len(tri):
+        fn = np.cross(v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]])
+        for c in range(3):
+            np.add.at(n, tri[:, c], fn)
+    ln = np.linalg.norm(n, axis=1)
+    n[ln < 1e-20] = (0.0, 1.0, 0.0)
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def read_mesh(g: GltfFile, mi: int, where: str, warnings: list[str]) -> dict:
+    """Mesh ``mi``'s primitives concatenated: positions (V,3), normals (V,3), triangles (T,3),
+    colors (V,3) or None, joints / weights lists of (V,4) per set (empty when unskinned)."""
+    mesh = g.ref("meshes", mi, where)
+    pos, nrm, tris, cols, js, wts, base = [], [], [], [], [], [], 0
+    for pi, prim in enumerate(mesh.get("primitives", [])):
+        at = prim.get("attributes", {})
+        pw = f"mesh {mi} primitive {pi}"
+        if "POSITION" not in at:
+            raise g.fail(f"{pw} has no POSITION")
+        v = g.accessor(at["POSITION"], f"{pw} POSITION")[:, :3].astype(np.float64)
+        nv = len(v)
+        if "indices" in prim:
+            idx = g.accessor(prim["indices"], f"{pw} indices")[:, 0].astype(np.int64)
+            if len(idx) and (idx.max() >= nv or idx.min() < 0):
+                raise g.fail(f"{pw}: vertex index {int(idx.max())} out of range ({nv} vertices)")
+        else:
+            idx = np.arange(nv)
+        mode = prim.get("mode", 4)
+        if mode == 4:
+            t = idx[: len(idx) // 3 * 3].reshape(-1, 3)
+        elif mode == 5 and len(idx) >= 3:
+            k = np.arange(len(idx) - 2)
+            t = np.stack([idx[k], idx[k + 1 + (k % 2)], idx[k + 2 - (k % 2)]], axis=1)
+        elif mode == 6 and len(idx) >= 3:
+            k = np.arange(1, len(idx) - 1)
+            t = np.stack([np.full_like(k, idx[0]), idx[k], idx[k + 1]], axis=1)
+        else:
+            warnings.append(f"{pw}: mode {mode} has no triangles; only its vertices are kept")
+            t = np.zeros((0, 3), dtype=np.int64)
+        n = g.accessor(at["NORMAL"], f"{pw} NORMAL")[:, :3] if "NORMAL" in at else vertex_normals(v, t)
+        c = g.accessor(at["COLOR_0"], f"{pw} COLOR_0")[:, :3].astype(np.float64) if "COLOR_0" in at else None
+        sets = []
+        while f"JOINTS_{len(sets)}" in at and f"WEIGHTS_{len(sets)}" in at:
+            k = len(sets)
+            sets.append((g.accessor(at[f"JOINTS_{k}"], f"{pw} JOINTS_{k}"), g.accessor(at[f"WEIGHTS_{k}"], f"{pw} WEIGHTS_{k}")))
+        for a, nm in [(x, f"JOINTS/WEIGHTS_{i}") for i, s in enumerate(sets) for x in s] + [(n, "NORMAL")] + ([(c, "COLOR_0")] if c is not None else []):
+            if len(a) != nv:
+                raise g.fail(f"{pw}: {nm} has {len(a)} elements, POSITION has {nv}")
+        pos.append(v)
+        nrm.append(n)
+        tris.append(t + base)
+        cols.append(c)
+        js.append(np.concatenate([s[0] for s in sets], axis=1) if sets else None)
+        wts.append(np.concatenate([s[1] for s in sets], axis=1).astype(np.float64) if sets else None)
+        base += nv
+    if not pos:
+        raise g.fail(f"mesh {mi} has no primitives")
+    if any(x is None for x in js) and not all(x is None for x in js):
+        raise g.fail(f"mesh {mi}: some primitives have JOINTS_0/WEIGHTS_0 and others do not")
+    width = max((x.shape[1] for x in js if x is not None), default=0)
+    pad = lambda a: np.pad(a, ((0, 0), (0, width - a.shape[1])))  # noqa: E731
+    colors = None
+    if any(c is not None for c in cols):
+        colors = np.concatenate([c if c is not None else np.ones((len(p), 3)) for c, p in zip(cols, pos)])
+    return {"positions": np.concatenate(pos), "normals": np.concatenate(nrm), "triangles": np.concatenate(tris),
+            "colors": colors, "joints": np.concatenate([pad(x) for x in js]) if width else None,
+            "weights": np.concatenate([pad(x) for x in wts]) if width else None}
+
+
+def _rigid(r: np.ndarray, p: np.ndarray, s: float = 1.0) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = quat.to_matrix(r) * s
+    m[:3, 3] = p
+    return m
+
+
+def _influences(g, si, jl, w, table, warnings):
+    """Skin-local joints / weights (V, 4k) → 4 largest in skeleton indexing, renormalised."""
+    where = f"skin {si}"
+    w = np.where(w > 0, w, 0.0)
+    nz = w > 0
+    if np.any(nz & (jl >= len(table))) or np.any(jl < 0):
+        raise g.fail(f"{where}: joint index {int(jl[nz].max())} out of range ({len(table)} joints)")
+    jl = np.where(nz, jl, 0).astype(np.int64)
+    if w.shape[1] > 4:
+        many = int(np.sum(np.count_nonzero(nz, axis=1) > 4))
+        if many:
+            warnings.append(f"{where}: {many} vertices have more than 4 influences; the 4 largest are kept")
+        order = np.argsort(-w, axis=1, kind="stable")[:, :4]
+        w = np.take_along_axis(w, order, 1)
+        jl = np.take_along_axis(jl, order, 1)
+    elif w.shape[1] < 4:
+        w = np.pad(w, ((0, 0), (0, 4 - w.shape[1])))
+        jl = np.pad(jl, ((0, 0), (0, 4 - jl.shape[1])))
+    tot = w.sum(axis=1)
+    zero = tot <= 0
+    if np.any(zero):
+        warnings.append(f"{where}: {int(zero.sum())} vertices have no weight; bound to the skin's first joint")
+        w[zero] = (1.0, 0.0, 0.0, 0.0)
+        jl[zero] = 0
+        tot = w.sum(axis=1)
+    off = np.abs(tot - 1.0)
+    if np.max(off) > 2e-2:  # beyond what 8-bit quantisation explains
+        warnings.append(f"{where}: weights of {int(np.sum(off > 2e-2))} vertices do not sum to 1 (up to {np.max(off):.3g} off); renormalised")
+    return table[jl], w / tot[:, None], jl
+
+
+def build_skins(g, skel, node_of_joint, joint_of_node, ws, world, parent, warnings):
+    """One Skin per skinned mesh node and per mesh rigidly under a joint, and their union.
+
+    Every Skin shares one inverse bind matrix per skeleton joint: the first skin's (scale folded
+    in); a skin whose matrices differ has its rest vertices moved so skinning gives the same
+    result (exact unless one vertex mixes joints whose matrices differ differently)."""
+    wr, wp = world
+    jn = skel.joint_count
+    rest_rigid = np.array([_rigid(wr[n], wp[n]) for n in node_of_joint])
+    canon = np.linalg.inv(rest_rigid)
+    have = np.zeros(jn, dtype=bool)
+    skin_ib = []
+    for si, sk in enumerate(g.items("skins")):
+        joints = np.asarray(sk["joints"], dtype=np.int64)
+        if "inverseBindMatrices" in sk:
+            m = g.accessor(sk["inverseBindMatrices"], f"skin {si} inverseBindMatrices")
+            if m.shape[1] != 16 or len(m) < len(joints):
+                raise g.fail(f"skin {si}: inverseBindMatrices needs {len(joints)} MAT4, has {len(m)}")
+            ib = m[: len(joints)].reshape(-1, 4, 4).transpose(0, 2, 1)
+        else:
+            ib = np.broadcast_to(np.eye(4), (len(joints), 4, 4)).copy()
+        sc = np.ones((len(joints), 4))
+        sc[:, :3] = ws[joints][:, None]
+        ib = sc[:, :, None] * ib  # joint world = rigid · scale, so the scale goes into the bind
+        table = joint_of_node[joints]
+        for k, j in enumerate(table):
+            if not have[j]:
+                canon[j], have[j] = ib[k], True
+        skin_ib.append((table, ib))
+    nodes = g.items("nodes")
+    skins = []
+    for ni, nd in enumerate(nodes):
+        if "mesh" not in nd:
+            continue
+        m = read_mesh(g, nd["mesh"], f"node {ni} mesh", warnings)
+        v, n = m["positions"], m["normals"]
+        if "skin" in nd:
+            si = _checked_index(g, "skins", nd["skin"], f"node {ni} skin")
+            if m["joints"] is None:
+                raise g.fail(f"node {ni} has skin {si} but mesh {nd['mesh']} has no JOINTS_0/WEIGHTS_0")
+            table, ib = skin_ib[si]
+            jj, w, jl = _influences(g, si, m["joints"], m["weights"], table, warnings)
+            corr = np.linalg.inv(canon[table]) @ ib  # (K,4,4), identity when the binds agree
+            if not np.allclose(corr, np.eye(4), atol=1e-7):
+                cv = np.einsum("vk,vkab->vab", w, corr[jl])
+                spread = np.max(np.abs(corr[jl] - cv[:, None]) * (w[:, :, None, None] > 0))
+                if spread > 1e-5:
+                    warnings.append(f"skin {si}: its bind pose differs from the shared one per joint; vertices re-bound approximately")
+                v = np.einsum("vab,vb->va", cv[:, :3, :3], v) + cv[:, :3, 3]
+                n = np.einsum("vab,vb->va", cv[:, :3, :3], n)
+            name = str(g.items("skins")[si].get("name") or nd.get("name") or f"skin{si}")
+        else:
+            a = ni
+            while a >= 0 and joint_of_node[a] < 0:
+                a = parent[a]
+            if a < 0:
+                warnings.append(f"mesh on node {ni} is not skinned nor under a joint; ignored")
+                continue
+            j = joint_of_node[a]
+            bind = np.linalg.inv(canon[j]) @ np.linalg.inv(rest_rigid[j]) @ _rigid(wr[ni], wp[ni], ws[ni])
+            v = v @ bind[:3, :3].T + bind[:3, 3]
+            n = n @ bind[:3, :3].T
+            jj = np.zeros((len(v), 4), dtype=np.int64)
+            jj[:, 0] = j
+            w = np.zeros((len(v), 4))
+            w[:, 0] = 1.0
+            name = str(nd.get("name") or f"node{ni}")
+        ln = np.linalg.norm(n, axis=1, keepdims=True)
+        n = np.where(ln > 1e-20, n / np.where(ln > 1e-20, ln, 1.0), (0.0, 1.0, 0.0))
+        skins.append(Skin(v, n, m["triangles"], jj, w, canon.copy(), colors=m["colors"], name=name))
+    if not skins:
+        return skins, None
+    if len(skins) == 1:
+        return skins, skins[0]
+    base = np.cumsum([0] + [s.vertex_count for s in skins])
+    colors = None
+    if any(s.colors is not None for s in skins):
+        colors = np.concatenate([s.colors if s.colors is not None else np.ones((s.vertex_count, 3)) for s in skins])
+    combined = Skin(np.concatenate([s.rest_vertices for s in skins]), np.concatenate([s.rest_normals for s in skins]),
+                    np.concatenate([s.triangles + b for s, b in zip(skins, base)]),
+                    np.concatenate([s.joints for s in skins]), np.concatenate([s.weights for s in skins]),
+                    canon.copy(), colors=colors, name="+".join(s.name for s in skins))
+    return skins, combined
+
+
+# --------------------------------------------------------------------------- animation
+
+def _sample(times: np.ndarray, key_t: np.ndarray, vals: np.ndarray, interp: str, is_rot: bool) -> np.ndarray:
+    """Values (len(times), C) of a glTF sampler at ``times`` (clamped outside its keys)."""
+    n = len(key_t)
+    if interp == "CUBICSPLINE":
+        vals = vals.reshape(n, 3, -1)
+        a_in, v, b_out = vals[:, 0], vals[:, 1], vals[:, 2]
+    else:
+        v = vals
+    if n == 1:
+        return np.repeat(v[:1], len(times), axis=0)
+    k = np.clip(np.searchsorted(key_t, times, side="right") - 1, 0, n - 2)
+    t0, t1 = key_t[k], key_t[k + 1]
+    dt = np.maximum(t1 - t0, 1e-12)
+    u = np.clip((times - t0) / dt, 0.0, 1.0)
+    if interp == "STEP":
+        out = np.where((u >= 1.0)[:, None], v[k + 1], v[k])
+    elif interp == "CUBICSPLINE":
+        u2, u3 = u * u, u * u * u
+        h00, h10 = 2 * u3 - 3 * u2 + 1, u3 - 2 * u2 + u
+        h01, h11 = -2 * u3 + 3 * u2, u3 - u2
+        d = dt[:, None]
+        out = h00[:, None] * v[k] + h10[:, None] * d * b_out[k] + h01[:, None] * v[k + 1] + h11[:, None] * d * a_in[k + 1]
+    elif is_rot:
+        out = quat.slerp(v[k], v[k + 1], u)
+    else:
+        out = v[k] + u[:, None] * (v[k + 1] - v[k])
+    return quat.normalize(out) if is_rot else out
+
+
+def _animation_clip(g, ai, anim, skel, node_of_joint, joint_of_node, ws, world, parent, trs, warnings) -> Clip:
+    name = str(anim.get("name") or f"animation{ai}")
+    samplers = anim.get("samplers", [])
+    chans = []
+    all_keys, smooth = [], False
+    for ci, ch in enumerate(anim.get("channels", [])):
+        tgt = ch.get("target", {})
+        path = tgt.get("path")
+        s = samplers[_idx(g, samplers, ch.get("sampler"), f"animation {ai} channel {ci} sampler")]
+        if "node" not in tgt:
+            continue
+        g.ref("nodes", tgt["node"], f"animation {ai} channel {ci} target")
+        interp = s.get("interpolation", "LINEAR")
+        if interp not in ("LINEAR", "STEP", "CUBICSPLINE"):
+            raise g.fail(f"animation {ai} sampler: unknown interpolation {interp!r}")
+        key_t = g.accessor(s.get("input"), f"animation {ai} sampler input")[:, 0]
+        if len(key_t) == 0 or np.any(np.diff(key_t) <= 0):
+            raise g.fail(f"animation {ai} ({name}): sampler input times must increase strictly")
+        vals = g.accessor(s.get("output"), f"animation {ai} sampler output").astype(np.float64)
+        per = 3 if interp == "CUBICSPLINE" else 1
+        if path in ("rotation", "translation", "scale") and len(vals) != per * len(key_t):
+            raise g.fail(f"animation {ai} ({name}) channel {ci}: {len(vals)} outputs for {len(key_t)} keys")
+        j = joint_of_node[tgt["node"]]
+        if path == "weights":
+            continue
+        if j < 0:
+            warnings.append(f"animation {name!r}: node {tgt['node']} is not part of the skeleton; its {path} channel is ignored")
+            continue
+        if path == "scale":
+            rest_s = trs[tgt["node"]][2]
+            if np.max(np.abs(vals[per - 1::per] - rest_s)) > 1e-4 * max(np.max(np.abs(rest_s)), 1.0):
+                warnings.append(f"animation {name!r}: scale of node {tgt['node']} is animated; ignored")
+            continue
+        all_keys.append(key_t)
+        smooth |= interp != "LINEAR"
+        chans.append((j, path, key_t, vals, interp))
+    if not all_keys:
+        times = np.zeros(1)
+    else:
+        keys = np.unique(np.concatenate(all_keys))
+        span = keys[-1] - keys[0]
+        if smooth or len(keys) > span * MAX_KEYS_PER_SECOND + 2:
+            # Curves between keys matter: sample uniformly (keys kept so nothing is cut off).
+            n = int(np.ceil(span * MAX_KEYS_PER_SECOND)) + 1
+            keys = np.unique(np.concatenate([keys, np.linspace(keys[0], keys[-1], max(n, 2))]))
+            keys = keys[np.concatenate([[True], np.diff(keys) > 1e-6])]
+        times = keys
+    f, jn = len(times), skel.joint_count
+    rel = quat.identity((f, jn))
+    trans = np.broadcast_to(skel.offset, (f, jn, 3)).copy()
+    rest_local = np.array([trs[n][1] for n in node_of_joint]).reshape(-1, 4)
+    for j, path, key_t, vals, interp in chans:
+        v = _sample(times, key_t, vals, interp, path == "rotation")
+        nd = node_of_joint[j]
+        p = parent[nd]
+        if path == "rotation":
+            rel[:, j] = quat.multiply(quat.conjugate(rest_local[j]), v)
+        elif skel.parent[j] >= 0:
+            trans[:, j] = ws[p] * v
+        elif p >= 0:
+            trans[:, j] = world[1][p] + ws[p] * quat.rotate(world[0][p], v)
+        else:
+            trans[:, j] = v
+    rel = quat.hemisphere_continuous(rel, axis=0)
+    return Clip(skel, times - times[0], rel, trans, name=name, meta={"time_offset": float(times[0]), "source": g.where})
+
+
+def _idx(g, lst, i, where) -> int:
+    if not isinstance(i, int) or not 0 <= i < len(lst):
+        raise g.fail(f"{where} index {i} out of range (there are {len(lst)})")
+    return i
+
+
+# --------------------------------------------------------------------------- public API
+
+def load_gltf(path: str | Path, animation: str | None = None) -> GltfAsset:
+    """Read a skinned glTF / GLB. ``animation``: sample only that animation (UserError when the
+    file has none by that name). A file without skins becomes a single-joint static character."""
+    g = GltfFile(path)
+    warnings: list[str] = []
+    if not g.items("skins"):
+        from .static_mesh import gltf_static_character
+        ch = gltf_static_character(g, warnings)
+        counts = {"vertices": ch.skin.vertex_count if ch.skin else 0,
+                  "triangles": len(ch.skin.triangles) if ch.skin else 0, "joints": 0, "nodes": 1}
+        ch.meta["warnings"] = warnings
+        return GltfAsset(ch, [ch.skin] if ch.skin else [], {}, warnings, counts, np.zeros(1, dtype=np.int64))
+    skel, node_of_joint, joint_of_node, ws, world, parent, trs = build_skeleton(g, warnings)
+    skins, combined = build_skins(g, skel, node_of_joint, joint_of_node, ws, world, parent, warnings)
+    clips: dict[str, Clip] = {}
+    anims = g.items("animations")
+    names = [str(a.get("name") or f"animation{i}") for i, a in enumerate(anims)]
+    if animation is not None and animation not in names:
+        raise UserError(f"{g.where} has no animation {animation!r} (it has: {', '.join(names) or 'none'})")
+    for ai, a in enumerate(anims):
+        if animation is not None and names[ai] != animation:
+            continue
+        clip = _animation_clip(g, ai, a, skel, node_of_joint, joint_of_node, ws, world, parent, trs, warnings)
+        key = clip.name if clip.name not in clips else f"{clip.name}_{ai}"
+        clips[key] = clip
+    ch = Character(name=g.path.stem, skeleton=skel, skin=combined)
+    ch.meta.update({"source": str(g.path), "clips": clips, "warnings": warnings})
+    n_joints = len({j for sk in g.items("skins") for j in sk.get("joints", [])})
+    counts = {"vertices": combined.vertex_count if combined else 0,
+              "triangles": len(combined.triangles) if combined else 0,
+              "joints": n_joints, "nodes": skel.joint_count}
+    return GltfAsset(ch, skins, clips, warnings, counts, node_of_joint)
+
+
+def split_spec(spec: str) -> tuple[str, str | None]:
+    """``"Fox.glb#Walk"`` → ("Fox.glb", "Walk"); without ``#`` the name is None."""
+    path, _, name = str(spec).partition("#")
+    return path, (name or None)
+
+
+def load_gltf_clip(spec: str) -> Clip:
+    """The clip ``FILE.glb#Name`` (without ``#Name``: the file's first animation)."""
+    path, name = split_spec(spec)
+    asset = load_gltf(path, animation=name)
+    if not asset.clips:
+        raise UserError(f"{Path(path).name} has no animations")
+    clip = next(iter(asset.clips.values()))
+    clip.warnings.extend(asset.warnings)
+    return clip
+
+
+def load_gltf_character(spec: str) -> Character:
+    """The character of ``FILE.glb`` (``#Name`` ignored here; its clips are in ``meta['clips']``)."""
+    return load_gltf(split_spec(spec)[0]).character

@@ -1,0 +1,109 @@
+"""Headless, deterministic replay of a stream onto a target.
+
+Two paths give the same poses: ``replay_batch`` samples every tick in one kernel call (the
+``animesh replay`` default: as fast as the CPU goes), ``replay_loop`` runs the engine loop tick by
+tick with the stream as a live source (ingest → live tracks → retarget → FK), as the demo and
+live devices do. A test holds them equal."""
+from __future__ import annotations
+
+import hashlib
+import time
+
+import numpy as np
+
+from engine.clock import DEFAULT_DT, FixedClock, HeadlessDriver, Loop
+from engine.errors import UserError
+from engine.telemetry import Telemetry
+from engine.world import World
+from systems import puppet, retarget
+from .loaders import check_chain
+
+
+def resolve_pairs(character, clip, binds):
+    """The (source chain, target chain) pairs: the given ``--bind`` ones or the scene's defaults."""
+    pairs = list(binds) if binds else list(character.default_binds)
+    if not pairs:
+        raise UserError(f"target {character.name!r} has no default bindings: give --bind SRC=TGT")
+    for src, tgt in pairs:
+        check_chain(clip.skeleton, src, "source")
+        check_chain(character.skeleton, tgt, "target")
+    return pairs
+
+
+def tick_times(clip, dt: float) -> np.ndarray:
+    n = int(np.floor(clip.duration / dt + 1e-9)) + 1
+    return np.arange(n) * dt
+
+
+def poses_digest(times, names, positions, rotations) -> str:
+    h = hashlib.sha256()
+    for a in (np.ascontiguousarray(times, np.float64), np.ascontiguousarray(positions, np.float64),
+              np.ascontiguousarray(rotations, np.float64)):
+        h.update(a.tobytes())
+    h.update("\0".join(names).encode())
+    return h.hexdigest()
+
+
+def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None):
+    """Bind ``pairs`` on ``character`` and pose every tick. Returns (result dict, telemetry)."""
+    tel = Telemetry()
+    view = retarget.DEFAULT_VIEW if view is None else view
+    up = retarget.DEFAULT_UP if up is None else up
+    t0 = time.perf_counter()
+    retarget.bind_clip_chains(character, clip, pairs, view, up)
+    tel.record("bind", time.perf_counter() - t0)
+    times = tick_times(clip, dt)
+    t1 = time.perf_counter()
+    anim = retarget.animation_at(character, times)
+    t2 = time.perf_counter()
+    from systems.fk import forward_kinematics
+    wp, wr = forward_kinematics(character.skeleton, character.modeling, anim)
+    t3 = time.perf_counter()
+    n = max(len(times), 1)
+    for _ in range(min(n, 4096)):  # per-tick figures, amortised over the batch
+        tel.record("retarget", (t2 - t1) / n)
+        tel.record("fk", (t3 - t2) / n)
+    tel.count("ticks", len(times))
+    tel.count("frames", clip.frame_count)
+    loop_seconds = t3 - t1
+    return {"times": times, "joint_names": np.array(character.skeleton.names),
+            "world_positions": wp, "world_rotations": wr, "loop_seconds": loop_seconds}, tel
+
+
+def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt=DEFAULT_DT):
+    """A World with one character driven by one source, and its Loop."""
+    world = World()
+    tel = Telemetry()
+    world.insert_resource("telemetry", tel)
+    sched = puppet.puppet_schedule(with_skin=with_skin)
+    sched.telemetry = tel
+    loop = Loop(world, sched, FixedClock(dt=dt))
+    ce = puppet.spawn_character(world, character)
+    se = world.spawn(objects={"source": source})
+    world.apply_commands()
+    source.open()
+    puppet.link_source(world, se, ce, source, pairs,
+                       view=retarget.DEFAULT_VIEW if view is None else view,
+                       up=retarget.DEFAULT_UP if up is None else up)
+    return world, loop, ce
+
+
+def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT):
+    """The same replay through the engine loop, one tick per frame."""
+    from devices.clip_source import ClipSource
+    source = ClipSource(clip)
+    world, loop, ce = build_world(character, source, pairs, with_skin=False, dt=dt)
+    times = tick_times(clip, dt)
+    joints = world.table("joints")
+    rows = joints.rows(ce)
+    wp = np.empty((len(times), rows.stop - rows.start, 3))
+    wr = np.empty((len(times), rows.stop - rows.start, 4))
+    # Tick 0 is the pose at t = 0: run the loop once with no time step.
+    loop.frame(0.0)
+    wp[0], wr[0] = joints.columns["world_pos"][rows], joints.columns["world_rot"][rows]
+    for i in range(1, len(times)):
+        loop.frame(dt)
+        wp[i], wr[i] = joints.columns["world_pos"][rows], joints.columns["world_rot"][rows]
+    source.close()
+    return {"times": times, "joint_names": np.array(character.skeleton.names),
+            "world_positions": wp, "world_rotations": wr}, loop.schedule.telemetry

@@ -1,0 +1,307 @@
+"""Motion-preserving editing (paper §6, DESIGN §4 "Editing"): the edit log and the helpers the
+operations in :mod:`systems.edit_ops` share.
+
+An operation never changes the Character it is given: ``op.apply(character)`` returns a new
+Character that shares every array the edit did not touch, and keeps the one it was given as
+its exact inverse, so ``op.undo()`` gives back the world bit for bit. :class:`EditLog` walks a
+list of operations with undo and redo; its JSON form (``{"ops": [...], "cursor": n}``) is what
+the project file stores and ``animesh edit`` reads.
+
+Names: a bone is named by the joint it ends at, a part by its root joint. Joint names are
+stable across edits; the joints an operation creates get the name given or a derived one,
+documented on each operation (made unique with ``_2``, ``_3`` … when taken).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from components import quat
+from components.binding import ChainBinding
+from components.character import Character
+from components.skeleton import Skeleton
+from engine.errors import UserError
+
+
+class EditError(UserError):
+    """An operation that cannot be applied; the character is unchanged."""
+
+
+# --------------------------------------------------------------------------- state helpers
+
+def clone(ch: Character, **changes) -> Character:
+    """A new Character sharing ``ch``'s arrays, with fresh lists (so appending never reaches
+    ``ch``) and the given fields replaced. The motion-library cache is dropped when tracks or
+    bindings change."""
+    meta = {k: v for k, v in ch.meta.items() if k != "_pack" or ("tracks" not in changes and "bindings" not in changes)}
+    fields = dict(name=ch.name, skeleton=ch.skeleton, skin=ch.skin, modeling=ch.modeling, bindings=ch.bindings,
+                  chains=list(ch.chains), tracks=list(ch.tracks), default_binds=list(ch.default_binds), meta=meta)
+    fields.update(changes)
+    return Character(**fields)
+
+
+def chain_copy(c: ChainBinding, **changes) -> ChainBinding:
+    f = dict(chain_id=c.chain_id, track=c.track, target_joints=list(c.target_joints), params=c.params,
+             basis=c.basis, frames=c.frames, time_offset=c.time_offset, layer=c.layer,
+             source_joints=c.source_joints)
+    f.update(changes)
+    return ChainBinding(**f)
+
+
+def next_chain_id(chains) -> int:
+    return max([c.chain_id for c in chains], default=-1) + 1
+
+
+def unique_name(names, want: str) -> str:
+    taken = set(names)
+    if want not in taken:
+        return want
+    k = 2
+    while f"{want}_{k}" in taken:
+        k += 1
+    return f"{want}_{k}"
+
+
+def joint(ch: Character, name, what="joint") -> int:
+    if not isinstance(name, str):
+        raise EditError(f"{what} must be a joint name, got {name!r}")
+    try:
+        return ch.skeleton.index(name)
+    except KeyError:
+        raise EditError(f"no {what} named {name!r}") from None
+
+
+def bone(ch: Character, name) -> tuple[int, int]:
+    """(parent, end) indices of the bone named by its end joint."""
+    b = joint(ch, name, "bone")
+    p = int(ch.skeleton.parent[b])
+    if p < 0:
+        raise EditError(f"{name!r} is a shape root: it ends no bone")
+    return p, b
+
+
+def rest_world(sk: Skeleton):
+    return sk.rest_world()
+
+
+def mat4(pos, rot) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = quat.to_matrix(rot)
+    m[:3, 3] = pos
+    return m
+
+
+def bind_world(ch: Character, i: int) -> np.ndarray:
+    """4×4 bind-space matrix of joint i: from the skin's inverse bind when there is a skin,
+    else the skeleton's rest pose."""
+    if ch.skin is not None and len(ch.skin.inverse_bind) == ch.skeleton.joint_count:
+        return np.linalg.inv(ch.skin.inverse_bind[i])
+    pos, rot = ch.skeleton.rest_world()
+    return mat4(pos[i], rot[i])
+
+
+def local4(offset, rot) -> np.ndarray:
+    return mat4(offset, rot)
+
+
+def rebuild(ch: Character, names, parent_names, offset, rest, modeling, *, chains=None, skin="keep",
+            joint_source=None, inverse_bind=None) -> Character:
+    """A Character with a new skeleton given in any order (``parent_names`` None for roots),
+    put into depth-first order; the bindings rows are rebuilt from ``chains``.
+
+    ``skin="keep"`` carries the old skin over, its joint indices remapped by ``joint_source``
+    (old joint index → new joint name, for every old joint that skin vertices may reference);
+    ``inverse_bind`` : dict new name → 4×4 bind inverse for joints not in the old skeleton.
+    Or pass a ready Skin whose joint indices are in *proposal* order (the order of ``names``)."""
+    from .retarget import rebuild_rows
+
+    names = list(names)
+    n = len(names)
+    pos_of = {nm: i for i, nm in enumerate(names)}
+    if len(pos_of) != n:
+        raise EditError("an edit produced duplicate joint names")
+    par = np.array([-1 if p is None else pos_of[p] for p in parent_names], np.int64)
+    kids: list[list[int]] = [[] for _ in range(n)]
+    roots = []
+    for i in range(n):
+        (roots if par[i] < 0 else kids[par[i]]).append(i)
+    order: list[int] = []
+    stack = roots[::-1]
+    while stack:
+        i = stack.pop()
+        order.append(i)
+        stack.extend(kids[i][::-1])
+    if len(order) != n:
+        raise EditError("the edit would make a cycle in the skeleton")
+    order_a = np.array(order, np.int64)
+    new_of = np.empty(n, np.int64)
+    new_of[order_a] = np.arange(n)
+    new_par = np.where(par[order_a] < 0, -1, new_of[np.maximum(par[order_a], 0)])
+    sk = Skeleton([names[i] for i in order], new_par, np.asarray(offset)[order_a], np.asarray(rest)[order_a])
+    new = clone(ch, skeleton=sk, modeling=np.ascontiguousarray(np.asarray(modeling)[order_a]))
+    if chains is not None:
+        new.chains = chains
+    old = ch.skin
+    if isinstance(skin, str) and skin == "keep" and old is not None:
+        ib_old = old.inverse_bind
+        ib = np.empty((n, 4, 4))
+        idx_old = {nm: i for i, nm in enumerate(ch.skeleton.names)}
+        for k, i in enumerate(order):
+            nm = names[i]
+            if inverse_bind and nm in inverse_bind:
+                ib[k] = inverse_bind[nm]
+            else:
+                ib[k] = ib_old[idx_old[nm]]
+        src = joint_source or {}
+        jmap = np.array([new_of[pos_of[src.get(i, nm)]] for i, nm in enumerate(ch.skeleton.names)], np.int64)
+        from components.skin import Skin
+        from .mesh_edit import _merge_duplicates
+        j = jmap[old.joints.astype(np.int64)]
+        changed = np.any(j != old.joints, axis=1)
+        j, w = _merge_duplicates(j, old.weights, changed & np.isin(old.joints, list(src.keys())).any(axis=1))
+        new.skin = Skin(old.rest_vertices, old.rest_normals, old.triangles, j.astype(np.uint16), w, ib,
+                        colors=old.colors, name=old.name)
+    elif not isinstance(skin, str):
+        if skin is not None:
+            skin.joints = new_of[skin.joints.astype(np.int64)].astype(np.uint16)
+            skin.inverse_bind = np.ascontiguousarray(skin.inverse_bind[order_a])
+        new.skin = skin
+    try:
+        rebuild_rows(new)
+    except ValueError as e:
+        raise EditError(f"the edit broke a chain binding: {e}") from None
+    return new
+
+
+def split_chain(c: ChainBinding, keep_bone) -> list[tuple[int, int]]:
+    """Maximal runs [a, b] (node indices, b > a) of consecutive bones k (node k → k+1) with
+    ``keep_bone(k)`` true."""
+    runs = []
+    start = None
+    for k in range(len(c.target_joints) - 1):
+        if keep_bone(k):
+            if start is None:
+                start = k
+        elif start is not None:
+            runs.append((start, k))
+            start = None
+    if start is not None:
+        runs.append((start, len(c.target_joints) - 1))
+    return runs
+
+
+def sub_chain(c: ChainBinding, a: int, b: int, **changes) -> ChainBinding:
+    """Nodes a..b of a chain (b > a) as a chain binding: same track, params, frames."""
+    return chain_copy(c, target_joints=list(c.target_joints[a:b + 1]), params=c.params[a:b + 1].copy(),
+                      frames=c.frames[a:b].copy(), **changes)
+
+
+def filter_chains(chains, keep_bone_fn, changes_in=None):
+    """Split every chain into runs of kept bones (``keep_bone_fn(chain, k)``); runs get fresh
+    chain ids except a chain left whole. ``changes_in(chain, run) -> dict`` edits the runs."""
+    out = []
+    nid = next_chain_id(chains)
+    for c in chains:
+        runs = split_chain(c, lambda k: keep_bone_fn(c, k))
+        for i, (a, b) in enumerate(runs):
+            extra = changes_in(c, (a, b)) if changes_in else {}
+            whole = a == 0 and b == len(c.target_joints) - 1
+            if whole and not extra:
+                out.append(c)
+                continue
+            cid = c.chain_id if i == 0 else nid
+            if i > 0:
+                nid += 1
+            out.append(sub_chain(c, a, b, chain_id=cid, **extra))
+    return out
+
+
+def skeleton_arrays(ch: Character):
+    sk = ch.skeleton
+    parents = [None if p < 0 else sk.names[p] for p in sk.parent]
+    return list(sk.names), parents, sk.offset.copy(), sk.rest_rotation.copy(), ch.modeling.copy()
+
+
+# --------------------------------------------------------------------------- the log
+
+class EditLog:
+    """A base Character, the operations applied to it (JSON-serialisable), and a cursor.
+
+    ``current`` is the Character after ``ops[:cursor]``. Undo steps the cursor back (exactly, by
+    the inverse kept when the op ran, or by replaying from ``base`` for ops loaded from a
+    file); redo re-applies; a new op drops the redo tail."""
+
+    def __init__(self, base: Character, ops=None, cursor=None, current: Character | None = None):
+        self.base = base
+        self.ops = list(ops or [])
+        self.cursor = len(self.ops) if cursor is None else int(cursor)
+        self.current = current if current is not None else self._replay(self.cursor)
+
+    def _replay(self, n):
+        ch = self.base
+        for i, op in enumerate(self.ops[:n]):
+            try:
+                ch = op.apply(ch)
+            except UserError as e:
+                raise EditError(f"edit log op {i} ({op.name}): {e}") from None
+        return ch
+
+    def apply(self, op) -> Character:
+        from .edit_ops import op_from_json
+        if isinstance(op, dict):
+            op = op_from_json(op)
+        self.current = op.apply(self.current)
+        del self.ops[self.cursor:]
+        self.ops.append(op)
+        self.cursor += 1
+        return self.current
+
+    def undo(self) -> Character:
+        if self.cursor == 0:
+            raise EditError("nothing to undo")
+        op = self.ops[self.cursor - 1]
+        before = op.before
+        self.cursor -= 1
+        self.current = before if before is not None else self._replay(self.cursor)
+        return self.current
+
+    def redo(self) -> Character:
+        if self.cursor >= len(self.ops):
+            raise EditError("nothing to redo")
+        self.current = self.ops[self.cursor].apply(self.current)
+        self.cursor += 1
+        return self.current
+
+    def run(self, items) -> Character:
+        """Apply a JSON list of ops (dicts with ``"op"``; ``undo``/``redo`` walk the log). On the
+        first bad op raise EditError("op N (name): reason") and leave the log as it was."""
+        from .edit_ops import op_from_json
+        saved = (list(self.ops), self.cursor, self.current)
+        if not isinstance(items, list):
+            raise EditError("the ops file must hold a JSON list of operations")
+        for i, item in enumerate(items):
+            name = item.get("op", "?") if isinstance(item, dict) else "?"
+            try:
+                if not isinstance(item, dict):
+                    raise EditError("an operation is a JSON object with \"op\"")
+                if name == "undo":
+                    self.undo()
+                elif name == "redo":
+                    self.redo()
+                else:
+                    self.apply(op_from_json(item))
+            except UserError as e:
+                self.ops, self.cursor, self.current = saved
+                raise EditError(f"op {i} ({name}): {e}") from None
+        return self.current
+
+    def to_json(self) -> dict:
+        return {"ops": [op.to_json() for op in self.ops], "cursor": self.cursor}
+
+    @classmethod
+    def from_json(cls, base: Character, data, current: Character | None = None) -> "EditLog":
+        from .edit_ops import op_from_json
+        ops = [op_from_json(o) for o in data.get("ops", [])]
+        cursor = int(data.get("cursor", len(ops)))
+        if not 0 <= cursor <= len(ops):
+            raise EditError(f"edit log cursor {cursor} outside 0..{len(ops)}")
+        return cls(base, ops, cursor, current)

@@ -1,0 +1,44 @@
+"""Forward kinematics: modeling and animation rotations → world transforms (DESIGN §3)."""
+from __future__ import annotations
+
+import numpy as np
+
+from components import quat
+from .kernels.fk import _fk, _skin_matrices
+
+
+def forward_kinematics(skeleton, modeling=None, animation=None, translation=None):
+    """World pose of one skeleton.
+
+    modeling : (J, 4) or None (identity); animation : (J, 4) or (T, J, 4) or None;
+    translation : (J, 3) or (T, J, 3) local translations, or None for the rest offsets.
+    Returns world_pos (…, J, 3) and world_rot (…, J, 4) float64, with a leading T axis when
+    animation or translation had one."""
+    j = skeleton.joint_count
+    batched = (animation is not None and np.ndim(animation) == 3) or (translation is not None and np.ndim(translation) == 3)
+    modeling = quat.identity(j) if modeling is None else np.ascontiguousarray(modeling, np.float64)
+    if animation is None:
+        animation = quat.identity(j)
+    animation = np.asarray(animation, np.float64)
+    if translation is None:
+        translation = skeleton.offset
+    translation = np.asarray(translation, np.float64)
+    t = max(animation.shape[0] if animation.ndim == 3 else 1, translation.shape[0] if translation.ndim == 3 else 1)
+    anim = np.ascontiguousarray(np.broadcast_to(animation.reshape(-1, j, 4), (t, j, 4)))
+    trans = np.ascontiguousarray(np.broadcast_to(translation.reshape(-1, j, 3), (t, j, 3)))
+    for name, a in (("modeling", modeling), ("animation", anim), ("translation", trans)):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"forward_kinematics: non-finite {name}")
+    wp = np.empty((t, j, 3))
+    wr = np.empty((t, j, 4))
+    _fk(skeleton.parent.astype(np.int32), trans, np.ascontiguousarray(skeleton.rest_rotation), modeling, anim, wp, wr)
+    return (wp, wr) if batched else (wp[0], wr[0])
+
+
+def skin_matrices(world_pos, world_rot, inverse_bind, out=None):
+    """(J, 3), (J, 4), (J, 4, 4) → (J, 3, 4) float32 skinning matrices (world · inverse bind)."""
+    if out is None:
+        out = np.empty((len(world_pos), 3, 4), np.float32)
+    _skin_matrices(np.ascontiguousarray(world_pos, np.float64), np.ascontiguousarray(world_rot, np.float64),
+                   np.ascontiguousarray(inverse_bind, np.float64), out)
+    return out

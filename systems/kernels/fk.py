@@ -1,0 +1,74 @@
+"""Kernels: forward kinematics over many poses at once, and skinning matrices.
+Twins: ``systems.reference.forward_kinematics`` and ``systems.reference.skin_matrices``."""
+from __future__ import annotations
+
+import numpy as np
+
+from engine.jit import njit, register_warmup
+from .qmath import qmul, qnormalize, qrot
+
+
+@njit
+def _fk(parent, translation, rest_rot, modeling, animation, world_pos, world_rot):
+    """parent (J,) int32 (parent < child, -1 root); translation (T, J, 3); rest_rot, modeling
+    (J, 4); animation (T, J, 4) → world_pos (T, J, 3), world_rot (T, J, 4)."""
+    for t in range(animation.shape[0]):
+        for j in range(parent.shape[0]):
+            lx, ly, lz, lw = qmul(rest_rot[j, 0], rest_rot[j, 1], rest_rot[j, 2], rest_rot[j, 3],
+                                  modeling[j, 0], modeling[j, 1], modeling[j, 2], modeling[j, 3])
+            a = animation[t, j]
+            lx, ly, lz, lw = qmul(lx, ly, lz, lw, a[0], a[1], a[2], a[3])
+            p = parent[j]
+            tr = translation[t, j]
+            if p < 0:
+                gx, gy, gz, gw = qnormalize(lx, ly, lz, lw)
+                world_pos[t, j, 0] = tr[0]
+                world_pos[t, j, 1] = tr[1]
+                world_pos[t, j, 2] = tr[2]
+            else:
+                pr = world_rot[t, p]
+                gx, gy, gz, gw = qnormalize(*qmul(pr[0], pr[1], pr[2], pr[3], lx, ly, lz, lw))
+                vx, vy, vz = qrot(pr[0], pr[1], pr[2], pr[3], tr[0], tr[1], tr[2])
+                world_pos[t, j, 0] = world_pos[t, p, 0] + vx
+                world_pos[t, j, 1] = world_pos[t, p, 1] + vy
+                world_pos[t, j, 2] = world_pos[t, p, 2] + vz
+            world_rot[t, j, 0] = gx
+            world_rot[t, j, 1] = gy
+            world_rot[t, j, 2] = gz
+            world_rot[t, j, 3] = gw
+
+
+@njit
+def _skin_matrices(world_pos, world_rot, inverse_bind, out):
+    """world_pos (J, 3), world_rot (J, 4), inverse_bind (J, 4, 4) → out (J, 3, 4) float32,
+    the top three rows of world · inverse_bind."""
+    for j in range(world_pos.shape[0]):
+        x, y, z, w = world_rot[j, 0], world_rot[j, 1], world_rot[j, 2], world_rot[j, 3]
+        r00 = 1 - 2 * (y * y + z * z)
+        r01 = 2 * (x * y - z * w)
+        r02 = 2 * (x * z + y * w)
+        r10 = 2 * (x * y + z * w)
+        r11 = 1 - 2 * (x * x + z * z)
+        r12 = 2 * (y * z - x * w)
+        r20 = 2 * (x * z - y * w)
+        r21 = 2 * (y * z + x * w)
+        r22 = 1 - 2 * (x * x + y * y)
+        ib = inverse_bind[j]
+        for c in range(4):
+            out[j, 0, c] = r00 * ib[0, c] + r01 * ib[1, c] + r02 * ib[2, c] + world_pos[j, 0] * ib[3, c]
+            out[j, 1, c] = r10 * ib[0, c] + r11 * ib[1, c] + r12 * ib[2, c] + world_pos[j, 1] * ib[3, c]
+            out[j, 2, c] = r20 * ib[0, c] + r21 * ib[1, c] + r22 * ib[2, c] + world_pos[j, 2] * ib[3, c]
+
+
+def _warm() -> None:
+    parent = np.array([-1, 0], np.int32)
+    q = np.zeros((2, 4))
+    q[:, 3] = 1.0
+    anim = q[None].copy()
+    wp = np.zeros((1, 2, 3))
+    wr = np.zeros((1, 2, 4))
+    _fk(parent, np.zeros((1, 2, 3)), q, q, anim, wp, wr)
+    _skin_matrices(wp[0], wr[0], np.tile(np.eye(4), (2, 1, 1)), np.zeros((2, 3, 4), np.float32))
+
+
+register_warmup("fk", _warm)

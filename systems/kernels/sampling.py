@@ -1,0 +1,103 @@
+"""Kernel: sample every binding's MotionTrack at the engine times and compose the per-joint
+animation rotations (DESIGN §4 "Retargeting"). Twin: ``systems.reference.sample_bindings``."""
+from __future__ import annotations
+
+import numpy as np
+
+from engine.jit import njit, register_warmup
+from .qmath import qmul, qslerp
+
+
+@njit
+def _find(xs, lo, hi, x):
+    """Largest i in [lo, hi-2] with xs[i] <= x (xs sorted), for interval lookup."""
+    if x <= xs[lo]:
+        return lo
+    if x >= xs[hi - 1]:
+        return hi - 2 if hi - lo >= 2 else lo
+    a = lo
+    b = hi - 1
+    while b - a > 1:
+        m = (a + b) // 2
+        if xs[m] <= x:
+            a = m
+        else:
+            b = m
+    return a
+
+
+@njit
+def _q_at(times, t0, t1, params, p0, p1, rots, r0, u, t):
+    """q(u, t) of one track: slerp along the chain at both bracketing frames, then in time."""
+    nf = t1 - t0
+    nk = p1 - p0
+    j = _find(params, p0, p1, u) - p0
+    s0 = params[p0 + j]
+    s1 = params[p0 + j + 1]
+    beta = 0.0 if s1 <= s0 else (u - s0) / (s1 - s0)
+    if beta < 0.0:
+        beta = 0.0
+    elif beta > 1.0:
+        beta = 1.0
+    if nf == 1 or t <= times[t0]:
+        f = 0
+        alpha = 0.0
+    elif t >= times[t1 - 1]:
+        f = nf - 2
+        alpha = 1.0
+    else:
+        f = _find(times, t0, t1, t) - t0
+        dt = times[t0 + f + 1] - times[t0 + f]
+        alpha = 0.0 if dt <= 0.0 else (t - times[t0 + f]) / dt
+    a = r0 + f * nk + j
+    ax, ay, az, aw = qslerp(rots[a, 0], rots[a, 1], rots[a, 2], rots[a, 3],
+                            rots[a + 1, 0], rots[a + 1, 1], rots[a + 1, 2], rots[a + 1, 3], beta)
+    if nf == 1:
+        return ax, ay, az, aw
+    b = a + nk
+    bx, by, bz, bw = qslerp(rots[b, 0], rots[b, 1], rots[b, 2], rots[b, 3],
+                            rots[b + 1, 0], rots[b + 1, 1], rots[b + 1, 2], rots[b + 1, 3], beta)
+    return qslerp(ax, ay, az, aw, bx, by, bz, bw, alpha)
+
+
+@njit
+def _sample_bindings(clock, joint, track, u0, u1, frame, time_offset,
+                     times, time_start, time_end, params, param_start, param_end, rots, rot_start, out):
+    """clock (T,); binding rows (B,) in composition order; tracks flattened, track k's frames
+    are ``times[time_start[k]:time_end[k]]`` (F_k ≥ 1), its nodes ``params[param_start[k]:
+    param_end[k]]``, its rotations rows ``rot_start[k] + f * K1 + j`` of ``rots`` (N, 4);
+    out (T, J, 4) starts as identity and gets each row's A = C^-1 R C right-multiplied."""
+    for ti in range(clock.shape[0]):
+        for b in range(joint.shape[0]):
+            k = track[b]
+            t = clock[ti] + time_offset[b]
+            t0, t1 = time_start[k], time_end[k]
+            p0, p1 = param_start[k], param_end[k]
+            r0 = rot_start[k]
+            x0, y0, z0, w0 = _q_at(times, t0, t1, params, p0, p1, rots, r0, u0[b], t)
+            x1, y1, z1, w1 = _q_at(times, t0, t1, params, p0, p1, rots, r0, u1[b], t)
+            rx, ry, rz, rw = qmul(-x0, -y0, -z0, w0, x1, y1, z1, w1)
+            cx, cy, cz, cw = frame[b, 0], frame[b, 1], frame[b, 2], frame[b, 3]
+            ax, ay, az, aw = qmul(-cx, -cy, -cz, cw, *qmul(rx, ry, rz, rw, cx, cy, cz, cw))
+            j = joint[b]
+            o = out[ti, j]
+            nx, ny, nz, nw = qmul(o[0], o[1], o[2], o[3], ax, ay, az, aw)
+            o[0], o[1], o[2], o[3] = nx, ny, nz, nw
+
+
+def _warm() -> None:
+    clock = np.zeros(1)
+    times = np.array([0.0, 1.0])
+    params = np.array([0.0, 1.0])
+    rots = np.zeros((4, 4))
+    rots[:, 3] = 1.0
+    out = np.zeros((1, 1, 4))
+    out[..., 3] = 1.0
+    frame = np.zeros((1, 4))
+    frame[:, 3] = 1.0
+    _sample_bindings(clock, np.zeros(1, np.int32), np.zeros(1, np.int32), np.zeros(1), np.ones(1), frame,
+                     np.zeros(1), times, np.array([0], np.int64), np.array([2], np.int64), params,
+                     np.array([0], np.int64), np.array([2], np.int64), rots, np.array([0], np.int64), out)
+
+
+register_warmup("sample_bindings", _warm)

@@ -1,0 +1,449 @@
+"""Match ranking (paper §4.2, DESIGN §4 "Match ranking") and the matching state of the live loop.
+
+Both trees are projected to screen space with one camera (orthographic), each is translated so
+its root is at the origin and scaled so its longest projected branch has length 1; a source with
+m branches is scored against every m-subset of every candidate's n ≥ m branches, each subset by
+its best of the m! assignments (sum of dot products of paired branch vectors). All entries of all
+levels are ranked together: score descending (scores within 1e-9 are ties), then level, then
+root joint index, then subset in lexicographic order of branch tip indices.
+
+Degenerate cases give notes, not exceptions:
+- a source with more branches than any candidate: its longest (projected) branches are kept, as
+  many as the richest candidate has, and a note says which were dropped;
+- a branch seen end-on (projected length ≤ 5 % of its length): a note; a sub-tree seen entirely
+  end-on scores 0 for every subset;
+- a single-chain target: see ``systems.abstraction`` (root in the middle, two ends as branches).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from itertools import combinations, permutations
+from math import comb
+
+import numpy as np
+
+from engine.errors import UserError
+from .abstraction import Branch, Candidate, Hierarchy, SourceShape, hierarchy_for, simplify_source
+from .kernels.matching import ENDON_RATIO, rank_entries
+
+TIE = 1e-9
+MAX_ENTRIES = 20_000_000
+
+
+# --------------------------------------------------------------------------------------------
+# views
+
+
+@dataclass(frozen=True)
+class View:
+    """An orthographic camera: ``direction`` the camera looks along, ``up`` its up vector."""
+
+    direction: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    up: tuple[float, float, float] = (0.0, 1.0, 0.0)
+
+    def matrix(self) -> np.ndarray:
+        """(2, 3) float64: rows are the screen's right and up axes in world space."""
+        d = np.asarray(self.direction, np.float64)
+        d = d / np.linalg.norm(d)
+        right = np.cross(d, np.asarray(self.up, np.float64))
+        nr = np.linalg.norm(right)
+        if nr < 1e-9:
+            raise UserError(f"view up {self.up} is parallel to the view direction {self.direction}")
+        right /= nr
+        return np.stack([right, np.cross(right, d)])
+
+
+VIEWS = {
+    "front": View((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
+    "back": View((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+    "side": View((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+    "top": View((0.0, -1.0, 0.0), (0.0, 0.0, -1.0)),
+}
+
+
+def _up_for(d: np.ndarray) -> tuple[float, float, float]:
+    d = d / np.linalg.norm(d)
+    return (0.0, 0.0, -1.0) if abs(d[1]) > 0.99 else (0.0, 1.0, 0.0)
+
+
+def as_view(view) -> View:
+    """A View from: None (front), a name (front/back/side/top), "X,Y,Z", a View, an object with
+    ``.view_direction`` and ``.up`` (the renderer's Camera), a (direction, up) pair or a (3,)
+    direction (up: +Y, or -Z when looking straight up or down)."""
+    if view is None:
+        return VIEWS["front"]
+    if isinstance(view, View):
+        return view
+    if isinstance(view, str):
+        key = view.strip().lower()
+        if key in VIEWS:
+            return VIEWS[key]
+        try:
+            d = np.array([float(x) for x in key.split(",")])
+        except ValueError:
+            d = np.zeros(0)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-12:
+            raise UserError(f"view {view!r}: use front, back, side, top, auto or X,Y,Z")
+        return View(tuple((d / np.linalg.norm(d)).tolist()), _up_for(d))
+    if hasattr(view, "view_direction") and hasattr(view, "up"):
+        return View(tuple(np.asarray(view.view_direction, float).tolist()), tuple(np.asarray(view.up, float).tolist()))
+    arr = np.asarray(view, dtype=object)
+    if arr.shape == (2,) or (arr.ndim == 2 and arr.shape[0] == 2):
+        d, u = (np.asarray(x, float).reshape(3) for x in view)
+        return View(tuple(d.tolist()), tuple(u.tolist()))
+    d = np.asarray(view, float).reshape(3)
+    return View(tuple(d.tolist()), _up_for(d))
+
+
+def _fibonacci_sphere(k: int) -> np.ndarray:
+    i = np.arange(k) + 0.5
+    z = 1.0 - 2.0 * i / k
+    r = np.sqrt(1.0 - z * z)
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def suggest_view(positions, parent, samples: int = 512) -> tuple[View, float]:
+    """The view direction maximising the sum of projected bone lengths of a tree.
+
+    positions (N, 3), parent (N,). Searches a Fibonacci sphere of ``samples`` directions, then
+    refines around the best in shrinking caps. Returns the View (facing the front: the direction
+    has a non-positive z) and the score = projected / total bone length in [0, 1]."""
+    positions = np.asarray(positions, np.float64)
+    parent = np.asarray(parent, np.int64)
+    c = np.nonzero(parent >= 0)[0]
+    bones = positions[c] - positions[parent[c]]
+    total = float(np.linalg.norm(bones, axis=1).sum())
+    if total <= 0:
+        return VIEWS["front"], 0.0
+    sq = (bones * bones).sum(1)
+
+    def score(dirs: np.ndarray) -> np.ndarray:
+        along = bones @ dirs.T
+        return np.sqrt(np.maximum(sq[:, None] - along * along, 0.0)).sum(0)
+
+    dirs = _fibonacci_sphere(samples)
+    s = score(dirs)
+    best = dirs[int(np.argmax(s))]
+    best_s = float(s.max())
+    ring = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    for radius in (0.15, 0.05, 0.015, 0.005, 0.0015):
+        a = np.cross(best, [1.0, 0, 0] if abs(best[0]) < 0.9 else [0, 1.0, 0])
+        a /= np.linalg.norm(a)
+        b = np.cross(best, a)
+        cand = best + radius * (np.cos(ring)[:, None] * a + np.sin(ring)[:, None] * b)
+        cand /= np.linalg.norm(cand, axis=1, keepdims=True)
+        cs = score(cand)
+        if cs.max() > best_s:
+            best, best_s = cand[int(np.argmax(cs))], float(cs.max())
+    # d and -d see the same lengths: look from the front (-z), then from the right.
+    if best[2] > 1e-12 or (abs(best[2]) <= 1e-12 and best[0] > 0):
+        best = -best
+    return View(tuple(best.tolist()), _up_for(best)), best_s / total
+
+
+# --------------------------------------------------------------------------------------------
+# ranking
+
+
+@dataclass(frozen=True)
+class Match:
+    """One ranked entry: a candidate sub-tree with one subset of its branches.
+
+    pairs : (source branch index, candidate branch index) in source branch order."""
+
+    rank: int
+    score: float
+    level: int
+    root: int
+    candidate: Candidate
+    subset: tuple[int, ...]
+    pairs: tuple[tuple[int, int], ...]
+    endon: tuple[bool, ...] = ()
+
+    def key(self) -> tuple:
+        return (self.level, self.root, self.subset)
+
+
+@dataclass
+class Ranking:
+    """``matches`` the top entries; ``count`` entries scored in all; ``scores`` (count,) of all
+    entries in ranked order; ``source`` the simplified source as used (after any fallback)."""
+
+    matches: list[Match]
+    count: int
+    notes: list[str]
+    seconds: float
+    source: SourceShape | None
+    view: View
+    scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+@lru_cache(maxsize=64)
+def _perm_table(m: int) -> np.ndarray:
+    return np.array(list(permutations(range(m))), np.int64).reshape(-1, m)
+
+
+def _tables(h: Hierarchy, m: int):
+    """Subset tables and entry offsets of hierarchy ``h`` for m source branches (cached on h)."""
+    hit = h.cache.get(("tables", m))
+    if hit is not None:
+        return hit
+    counts = np.diff(h.branch_offsets)
+    per = np.array([comb_count(int(n), m) for n in counts], np.int64)
+    total = int(per.sum())
+    if total > MAX_ENTRIES:
+        raise UserError(f"{total} candidate matches for a {m}-branch source exceed {MAX_ENTRIES}: "
+                        f"choose fewer source joints")
+    entry_off = np.concatenate([[0], np.cumsum(per)]).astype(np.int64)
+    max_n = int(counts.max()) if len(counts) else 0
+    comb_off = np.zeros(max_n + 2, np.int64)
+    rows = []
+    start = 0
+    for n in sorted(set(int(x) for x in counts if x >= m)):
+        comb_off[n] = start
+        t = np.array(list(combinations(range(n), m)), np.int64).reshape(-1, m)
+        rows.append(t)
+        start += len(t)
+    table = np.concatenate(rows) if rows else np.zeros((0, max(m, 1)), np.int64)
+    entry_cand = np.repeat(np.arange(len(counts)), per)
+    out = (table, comb_off, _perm_table(m), entry_off, entry_cand)
+    h.cache[("tables", m)] = out
+    return out
+
+
+def comb_count(n: int, m: int) -> int:
+    return comb(n, m) if n >= m else 0
+
+
+def source_vectors(source: SourceShape, proj: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(m, 2) normalised screen vectors of a source, with (m,) projected and 3D lengths."""
+    root = np.asarray(source.root_position)
+    d3 = np.array([b.end for b in source.branches], np.float64).reshape(-1, 3) - root
+    v = d3 @ proj.T
+    l2 = np.linalg.norm(v, axis=1)
+    l3 = np.linalg.norm(d3, axis=1)
+    longest = l2.max() if len(l2) else 0.0
+    return (v / longest if longest > 1e-12 * max(l3.max(initial=0.0), 1e-300) else np.zeros_like(v)), l2, l3
+
+
+def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None = 10,
+         names_source=None, names_target=None, use_reference: bool = False) -> Ranking:
+    """Rank every (candidate, m-subset) entry of every level of ``hierarchy`` for ``source``.
+
+    view : anything :func:`as_view` accepts; top : how many matches to materialise (None: all);
+    names_* : joint names, only for readable notes; use_reference : score with the numpy twin."""
+    t0 = time.perf_counter()
+    v = as_view(view)
+    proj = v.matrix()
+    notes = list(hierarchy.notes) + list(source.notes)
+    src, l2, l3 = source_vectors(source, proj)
+    sname = (lambda i: repr(names_source[i])) if names_source is not None else (lambda i: f"joint {i}")
+    tname = (lambda i: repr(names_target[i])) if names_target is not None else (lambda i: f"joint {i}")
+    for i, b in enumerate(source.branches):
+        if l2[i] <= ENDON_RATIO * l3[i]:
+            notes.append(f"source branch ending at {sname(b.tip)} is seen end-on: its direction hardly counts")
+    max_n = hierarchy.max_branches
+    if source.m == 0 or max_n == 0:
+        notes.append("nothing to match: " + ("the source has no branch" if source.m == 0 else "the target has no candidate"))
+        return Ranking([], 0, notes, time.perf_counter() - t0, source, v)
+    if not np.any(src):
+        notes.append("the source is seen entirely end-on: choose another view")
+        return Ranking([], 0, notes, time.perf_counter() - t0, source, v)
+    if source.m > max_n:
+        order = sorted(range(source.m), key=lambda i: (-l2[i], i))
+        keep = sorted(order[:max_n])
+        dropped = [sname(source.branches[i].tip) for i in order[max_n:]]
+        notes.append(f"source has {source.m} branches but no candidate has more than {max_n}: "
+                     f"matching its {max_n} longest, without the branches ending at {', '.join(dropped)}")
+        source = SourceShape(source.root, source.root_position, tuple(source.branches[i] for i in keep),
+                             source.joints, source.notes)
+        src, l2, l3 = source_vectors(source, proj)
+    m = source.m
+    table, comb_off, perms, entry_off, entry_cand = _tables(hierarchy, m)
+    if use_reference:
+        from ._ref_matching import rank_entries as ref
+        scores, best_perm, endon, degenerate = ref(hierarchy.root_pos, hierarchy.tip_pos,
+                                                   hierarchy.branch_offsets, proj, src)
+    else:
+        scores, best_perm, endon, degenerate = rank_entries(
+            hierarchy.root_pos, hierarchy.tip_pos, hierarchy.branch_offsets, proj, src,
+            table, comb_off, perms, entry_off)
+    # Entries are generated in (level, root, subset) order, so the entry index breaks ties.
+    quant = np.rint(scores / TIE).astype(np.int64)
+    order = np.lexsort((np.arange(len(scores)), -quant))
+    ndeg = int(degenerate.sum())
+    if ndeg:
+        notes.append(f"{ndeg} candidate sub-trees are seen entirely end-on and score 0")
+    k = len(order) if top is None else min(int(top), len(order))
+    matches = []
+    for r in range(k):
+        e = int(order[r])
+        c = int(entry_cand[e])
+        cand = hierarchy.candidates[c]
+        sub = tuple(int(x) for x in table[comb_off[cand.n] + e - entry_off[c]])
+        perm = perms[best_perm[e]]
+        pairs = tuple((i, sub[int(perm[i])]) for i in range(m))
+        b0 = int(hierarchy.branch_offsets[c])
+        eo = tuple(bool(endon[b0 + t]) for _, t in pairs)
+        matches.append(Match(r, float(scores[e]), cand.level, cand.root, cand, sub, pairs, eo))
+        for (_, t), flag in zip(pairs, eo):
+            if flag:
+                notes.append(f"match {r}: target branch ending at {tname(cand.branches[t].tip)} is seen end-on")
+    return Ranking(matches, len(scores), notes, time.perf_counter() - t0, source, v, scores[order])
+
+
+# --------------------------------------------------------------------------------------------
+# from a match to chains
+
+
+def _adjacency(parent: np.ndarray) -> list[list[int]]:
+    adj: list[list[int]] = [[] for _ in range(len(parent))]
+    for c, p in enumerate(parent.tolist()):
+        if p >= 0:
+            adj[c].append(p)
+            adj[p].append(c)
+    return adj
+
+
+def extend_to_leaf(parent, positions, chain: list[int]) -> list[int]:
+    """``chain`` (joint indices, root→tip) continued from its tip, away from the previous joint,
+    along the longest path (by bone length) to a leaf; iterative."""
+    parent = np.asarray(parent, np.int64)
+    positions = np.asarray(positions, np.float64)
+    adj = _adjacency(parent)
+    if len(chain) < 2:
+        return list(chain)
+    tip, came = chain[-1], chain[-2]
+    # Iterative DFS over the part beyond the tip: distance and predecessor per joint.
+    best_len, best_node = 0.0, tip
+    dist = {tip: 0.0}
+    pred = {tip: came}
+    stack = [tip]
+    while stack:
+        u = stack.pop()
+        nxt = [w for w in adj[u] if w != pred[u]]
+        if not nxt and (dist[u] > best_len or (dist[u] == best_len and u < best_node)):
+            best_len, best_node = dist[u], u
+        for w in nxt:
+            dist[w] = dist[u] + float(np.linalg.norm(positions[w] - positions[u]))
+            pred[w] = u
+            stack.append(w)
+    tail = []
+    u = best_node
+    while u != tip:
+        tail.append(u)
+        u = pred[u]
+    return list(chain) + tail[::-1]
+
+
+def chains_for(match: Match, source: SourceShape, target_parent, target_positions, strategy: str = "stop"):
+    """Chain index pairs of a match: list of (source joints root→tip, target joints root→tip).
+
+    strategy "stop": the target chain ends at the branch's tip node and the rest of that sub-tree
+    follows rigidly (Figure 5, middle); "extend": it goes on along the longest chain of the
+    sub-tree to a leaf (Figure 5, right)."""
+    if strategy not in ("stop", "extend"):
+        raise UserError(f"strategy {strategy!r}: use stop or extend")
+    out = []
+    for i, t in match.pairs:
+        s = list(source.branches[i].joints)
+        g = list(match.candidate.branches[t].joints)
+        if strategy == "extend":
+            g = extend_to_leaf(target_parent, target_positions, g)
+        out.append((s, g))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# the live loop
+
+
+class MatchState:
+    """Matching while it is on: the cached target hierarchy, the current top k, a cursor.
+
+    target_parent (N,), target_positions (N, 3); source_parent (J,); names for readable output;
+    source_joints restricts the source (names or indices); view as :func:`as_view` accepts."""
+
+    def __init__(self, target_parent, target_positions, source_parent, *, target_names=None,
+                 source_names=None, source_joints=None, view=None, top: int = 8) -> None:
+        self.source_parent = np.asarray(source_parent, np.int64)
+        self.source_names = list(source_names) if source_names is not None else None
+        self.source_joints = source_joints
+        self.view = as_view(view)
+        self.top = int(top)
+        self.cursor = 0
+        self.ranking: Ranking | None = None
+        self.set_target(target_parent, target_positions, target_names)
+
+    def set_target(self, parent, positions, names=None) -> None:
+        """Point at a (possibly edited) target; the hierarchy is rebuilt only if it changed."""
+        self.target_parent = np.asarray(parent, np.int64)
+        self.target_positions = np.asarray(positions, np.float64)
+        self.target_names = list(names) if names is not None else None
+        self.hierarchy = hierarchy_for(self.target_positions, self.target_parent)
+
+    @property
+    def matches(self) -> list[Match]:
+        return self.ranking.matches if self.ranking is not None else []
+
+    @property
+    def current(self) -> Match | None:
+        ms = self.matches
+        return ms[self.cursor] if ms else None
+
+    def rank_frame(self, source_positions, view=None) -> Ranking:
+        """Rank one source frame (J, 3); keeps the cursor on the same entry when it is still
+        among the top k, else clamps it."""
+        if view is not None:
+            self.view = as_view(view)
+        keep = self.current.key() if self.current is not None else None
+        source = simplify_source(source_positions, self.source_parent, self.source_names, self.source_joints)
+        self.ranking = rank(self.hierarchy, source, self.view, self.top, self.source_names, self.target_names)
+        keys = [mt.key() for mt in self.ranking.matches]
+        if keep in keys:
+            self.cursor = keys.index(keep)
+        else:
+            self.cursor = min(self.cursor, max(len(keys) - 1, 0))
+        return self.ranking
+
+    def next(self) -> Match | None:
+        if self.matches:
+            self.cursor = (self.cursor + 1) % len(self.matches)
+        return self.current
+
+    def prev(self) -> Match | None:
+        if self.matches:
+            self.cursor = (self.cursor - 1) % len(self.matches)
+        return self.current
+
+    def selection_chains(self, candidate: Match | None = None, strategy: str = "stop") -> list[tuple[list[str], list[str]]]:
+        """Chain pairs (source joint names, target joint names), root→tip, to bind for a match
+        (default: the one under the cursor)."""
+        match = candidate if candidate is not None else self.current
+        if match is None or self.ranking is None or self.ranking.source is None:
+            raise UserError("no match selected: rank a frame first")
+        pairs = chains_for(match, self.ranking.source, self.target_parent, self.target_positions, strategy)
+        sn = self.source_names or [str(i) for i in range(len(self.source_parent))]
+        tn = self.target_names or [str(i) for i in range(len(self.target_parent))]
+        return [([sn[i] for i in s], [tn[i] for i in g]) for s, g in pairs]
+
+
+def match_to_json(match: Match, source: SourceShape, source_names, target_names) -> dict:
+    """The CLI's JSON form of a match."""
+    return {
+        "rank": match.rank,
+        "score": round(match.score, 9),
+        "level": match.level,
+        "root": target_names[match.root],
+        "pairs": [{"source": [source_names[j] for j in source.branches[i].joints],
+                   "target": [target_names[j] for j in match.candidate.branches[t].joints]}
+                  for i, t in match.pairs],
+    }
+
+
+__all__ = ["View", "VIEWS", "as_view", "suggest_view", "Match", "Ranking", "rank", "MatchState",
+           "chains_for", "extend_to_leaf", "match_to_json", "source_vectors", "Branch", "Candidate",
+           "Hierarchy", "SourceShape", "hierarchy_for", "simplify_source"]

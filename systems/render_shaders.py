@@ -1,0 +1,309 @@
+"""What a frame looks like, written twice: GLSL for the OpenGL path and numpy for the software
+fallback, so the two backends agree (same lighting, colours, skeleton overlay).
+
+Lighting is done in world space with lights tied to the camera: a key light from the camera's
+side (a little above and to the left), a sky/ground hemisphere ambient and a Blinn highlight.
+Meshes are lit two-sided because scene and file meshes do not all wind consistently.
+
+Screen coordinates everywhere are pixels, x to the right, y down, pixel (i, j) centred at
+(i + 0.5, j + 0.5): image row j is screen y.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# Colours, float RGB in [0, 1].
+MESH_COLOR = (0.93, 0.50, 0.42)
+BG_TOP = (0.23, 0.27, 0.34)
+BG_BOTTOM = (0.07, 0.08, 0.11)
+BONE_COLOR = (1.00, 0.84, 0.18)
+JOINT_COLOR = (0.96, 0.96, 1.00)
+HIGHLIGHT_COLOR = (0.15, 0.90, 1.00)
+OUTLINE_COLOR = (0.05, 0.05, 0.07)
+SKY = (0.55, 0.60, 0.70)
+GROUND = (0.22, 0.18, 0.17)
+
+# Overlay sizes in pixels.
+BONE_HALF_WIDTH = 1.6
+JOINT_RADIUS = 3.5
+HIGHLIGHT_RADIUS = 5.5
+OUTLINE = 1.4
+
+# Key light in camera coordinates (right, up, towards the camera).
+KEY_LIGHT_CAMERA = np.array([-0.35, 0.45, 1.0]) / np.linalg.norm([-0.35, 0.45, 1.0])
+KEY_STRENGTH, AMBIENT_STRENGTH, SPECULAR_STRENGTH, SHININESS = 0.80, 0.42, 0.22, 40.0
+
+MESH_VS = """#version 330 core
+layout(location = 0) in vec3 a_position;
+layout(location = 1) in vec3 a_normal;
+layout(location = 2) in vec3 a_color;
+uniform mat4 u_view_proj;
+out vec3 v_normal;
+out vec3 v_color;
+void main() {
+    v_normal = a_normal;
+    v_color = a_color;
+    gl_Position = u_view_proj * vec4(a_position, 1.0);
+}
+"""
+
+MESH_FS = """#version 330 core
+in vec3 v_normal;
+in vec3 v_color;
+uniform vec3 u_light;     // unit, world, towards the light
+uniform vec3 u_to_eye;    // unit, world, towards the camera (directional approximation)
+uniform vec3 u_up;        // unit, world, camera up for the hemisphere ambient
+uniform vec3 u_sky;
+uniform vec3 u_ground;
+uniform vec4 u_strength;  // key, ambient, specular, shininess
+out vec4 frag;
+void main() {
+    vec3 n = normalize(v_normal);
+    if (dot(n, u_to_eye) < 0.0) n = -n;
+    float diffuse = max(dot(n, u_light), 0.0);
+    vec3 h = normalize(u_light + u_to_eye);
+    float spec = pow(max(dot(n, h), 0.0), u_strength.w);
+    vec3 ambient = mix(u_ground, u_sky, 0.5 + 0.5 * dot(n, u_up));
+    vec3 c = v_color * (u_strength.x * diffuse + u_strength.y * ambient) + u_strength.z * spec;
+    frag = vec4(clamp(c, 0.0, 1.0), 1.0);
+}
+"""
+
+BG_VS = """#version 330 core
+out float v_t;
+void main() {
+    // One triangle covering the viewport, no vertex buffer needed.
+    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
+    v_t = p.y;
+    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+}
+"""
+
+BG_FS = """#version 330 core
+in float v_t;
+uniform vec3 u_top;
+uniform vec3 u_bottom;
+out vec4 frag;
+void main() { frag = vec4(mix(u_bottom, u_top, clamp(v_t, 0.0, 1.0)), 1.0); }
+"""
+
+OVERLAY_VS = """#version 330 core
+layout(location = 0) in vec2 a_pixel;
+layout(location = 1) in vec2 a_local;
+layout(location = 2) in vec4 a_color;
+uniform vec2 u_size;
+out vec2 v_local;
+out vec4 v_color;
+void main() {
+    v_local = a_local;
+    v_color = a_color;
+    gl_Position = vec4(a_pixel.x / u_size.x * 2.0 - 1.0, 1.0 - a_pixel.y / u_size.y * 2.0, 0.0, 1.0);
+}
+"""
+
+OVERLAY_FS = """#version 330 core
+in vec2 v_local;
+in vec4 v_color;
+out vec4 frag;
+void main() {
+    // Discs carry a local coordinate in [-1, 1]^2; bone quads carry (0, 0).
+    if (dot(v_local, v_local) > 1.0) discard;
+    frag = v_color;
+}
+"""
+
+
+def light_vectors(view_dir: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World-space unit vectors (light (3,), to_eye (3,)) for a camera looking along
+    ``view_dir`` with orthonormal ``up``."""
+    fwd = np.asarray(view_dir, float)
+    up = np.asarray(up, float)
+    right = np.cross(fwd, up)
+    k = KEY_LIGHT_CAMERA
+    light = k[0] * right + k[1] * up - k[2] * fwd
+    return light / np.linalg.norm(light), -fwd
+
+
+def shade(normals: np.ndarray, base: np.ndarray, view_dir, up) -> np.ndarray:
+    """The fragment shader's formula in numpy: normals (N, 3), base colours (N, 3) or (3,)
+    -> (N, 3) float32 in [0, 1]."""
+    n = np.asarray(normals, np.float32)
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    light, to_eye = light_vectors(view_dir, up)
+    light, to_eye, upv = (np.asarray(a, np.float32) for a in (light, to_eye, up))
+    n = np.where((n @ to_eye)[:, None] < 0.0, -n, n)
+    diffuse = np.maximum(n @ light, 0.0)[:, None]
+    h = light + to_eye
+    h /= np.linalg.norm(h)
+    spec = (np.maximum(n @ h, 0.0) ** np.float32(SHININESS))[:, None]
+    t = (0.5 + 0.5 * (n @ upv))[:, None]
+    ambient = np.asarray(GROUND, np.float32) * (1 - t) + np.asarray(SKY, np.float32) * t
+    c = np.asarray(base, np.float32) * (KEY_STRENGTH * diffuse + AMBIENT_STRENGTH * ambient) \
+        + SPECULAR_STRENGTH * spec
+    return np.clip(c, 0.0, 1.0).astype(np.float32)
+
+
+def background(width: int, height: int) -> np.ndarray:
+    """The vertical gradient as (H, W, 3) float32, the way the GL path draws it."""
+    t = 1.0 - (np.arange(height, dtype=np.float32) + 0.5) / height
+    col = np.asarray(BG_BOTTOM, np.float32) * (1 - t[:, None]) + np.asarray(BG_TOP, np.float32) * t[:, None]
+    return np.broadcast_to(col[:, None, :], (height, width, 3)).copy()
+
+
+def overlay_primitives(screen: np.ndarray, visible: np.ndarray, parents: np.ndarray,
+                       highlight=None) -> list[tuple]:
+    """The skeleton overlay as 2-D primitives in drawing order.
+
+    screen : (J, 2) pixel positions; visible : (J,) bool (in front of the camera);
+    parents : (J,) int, -1 for roots; highlight : iterable of joint indices or None.
+    Returns a list of ``(kind, a (2,), b (2,), size, rgb)``: kind "bar" is a flat-ended bar of
+    half-width ``size`` from a to b, kind "disc" a disc of radius ``size`` centred on a.
+    Dark outlines come first so the fills sit on top of every outline."""
+    hl = set(int(i) for i in (highlight if highlight is not None else ()))
+    bones = [(int(p), j) for j, p in enumerate(parents) if p >= 0 and visible[j] and visible[p]]
+    joints = [j for j in range(len(parents)) if visible[j]]
+    radius = {j: (HIGHLIGHT_RADIUS if j in hl else JOINT_RADIUS) for j in joints}
+    prims = [("bar", screen[p], screen[j], BONE_HALF_WIDTH + OUTLINE, OUTLINE_COLOR) for p, j in bones]
+    prims += [("disc", screen[j], screen[j], radius[j] + OUTLINE, OUTLINE_COLOR) for j in joints]
+    prims += [("bar", screen[p], screen[j], BONE_HALF_WIDTH,
+               HIGHLIGHT_COLOR if (p in hl and j in hl) else BONE_COLOR) for p, j in bones]
+    prims += [("disc", screen[j], screen[j], radius[j], HIGHLIGHT_COLOR if j in hl else JOINT_COLOR)
+              for j in joints]
+    return prims
+
+
+def overlay_vertices(prims: list) -> np.ndarray:
+    """Triangles for the GL overlay: (N, 8) float32 rows (x, y, local u, v, r, g, b, a)."""
+    rows = [(_disc_quad if kind == "disc" else _segment_quad)(a, b, hw, rgb)
+            for kind, a, b, hw, rgb in prims]
+    if not rows:
+        return np.zeros((0, 8), np.float32)
+    return np.concatenate(rows).astype(np.float32)
+
+
+def _segment_quad(a, b, hw, rgb):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = b - a
+    length = np.hypot(*d)
+    d = d / length if length > 1e-9 else np.array([1.0, 0.0])
+    n = np.array([-d[1], d[0]]) * hw
+    p = [a - n, a + n, b + n, b - n]
+    return np.array([[*p[i], 0.0, 0.0, *rgb, 1.0] for i in (0, 1, 2, 0, 2, 3)])
+
+
+def _disc_quad(c, _, r, rgb):
+    c = np.asarray(c, float)
+    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+    return np.array([[c[0] + u * r, c[1] + v * r, u, v, *rgb, 1.0]
+                     for u, v in (corners[i] for i in (0, 1, 2, 0, 2, 3))])
+
+
+def draw_overlay(img: np.ndarray, prims: list) -> None:
+    """Software twin of the GL overlay, in place on img (H, W, 3) float32."""
+    for kind, a, b, hw, rgb in prims:
+        _raster_segment(img, a, a if kind == "disc" else b, hw, rgb)
+
+
+def _raster_segment(img, a, b, hw, rgb):
+    h, w = img.shape[:2]
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    x0, x1 = int(max(np.floor(min(a[0], b[0]) - hw), 0)), int(min(np.ceil(max(a[0], b[0]) + hw), w))
+    y0, y1 = int(max(np.floor(min(a[1], b[1]) - hw), 0)), int(min(np.ceil(max(a[1], b[1]) + hw), h))
+    if x0 >= x1 or y0 >= y1:
+        return
+    px = np.arange(x0, x1) + 0.5
+    py = np.arange(y0, y1) + 0.5
+    gx, gy = np.meshgrid(px, py)
+    d = b - a
+    dd = float(d @ d)
+    if dd < 1e-12:
+        dist2 = (gx - a[0]) ** 2 + (gy - a[1]) ** 2
+    else:
+        # The GL bar has flat ends: only pixels whose foot point lies on the segment count.
+        t = ((gx - a[0]) * d[0] + (gy - a[1]) * d[1]) / dd
+        inside = (t >= 0.0) & (t <= 1.0)
+        dist2 = np.where(inside, ((gx - a[0]) * d[1] - (gy - a[1]) * d[0]) ** 2 / dd, np.inf)
+    img[y0:y1, x0:x1][dist2 <= hw * hw] = rgb
+
+
+def rasterize(img: np.ndarray, screen: np.ndarray, depth: np.ndarray, colors: np.ndarray,
+              triangles: np.ndarray, chunk_pixels: int = 1 << 21) -> None:
+    """Pure-numpy z-buffered triangle rasterizer, in place on img (H, W, 3) float32.
+
+    screen : (V, 2) pixel positions; depth : (V,) NDC z (smaller is nearer); colors : (V, 3)
+    per-vertex lit colours, interpolated across each triangle (Gouraud); triangles : (T, 3).
+    Triangles are grouped by bounding-box size so each group is one vectorised pass over a
+    k x k pixel window per triangle."""
+    h, w = img.shape[:2]
+    if len(triangles) == 0:
+        return
+    tri = triangles
+    sx, sy = screen[:, 0].astype(np.float32), screen[:, 1].astype(np.float32)
+    tx, ty = sx[tri], sy[tri]
+    x0 = np.clip(np.ceil(tx.min(1) - 0.5), 0, w).astype(np.int32)
+    x1 = np.clip(np.floor(tx.max(1) - 0.5), -1, w - 1).astype(np.int32)
+    y0 = np.clip(np.ceil(ty.min(1) - 0.5), 0, h).astype(np.int32)
+    y1 = np.clip(np.floor(ty.max(1) - 0.5), -1, h - 1).astype(np.int32)
+    area = (tx[:, 1] - tx[:, 0]) * (ty[:, 2] - ty[:, 0]) - (tx[:, 2] - tx[:, 0]) * (ty[:, 1] - ty[:, 0])
+    keep = (x1 >= x0) & (y1 >= y0) & (np.abs(area) > 1e-12)
+    idx = np.nonzero(keep)[0]
+    if len(idx) == 0:
+        return
+    size = np.maximum(x1[idx] - x0[idx], y1[idx] - y0[idx]) + 1
+    tier = np.ceil(np.log2(np.maximum(size, 1))).astype(np.int32)
+    pix_all, z_all, c_all = [], [], []
+    for t in np.unique(tier):
+        k = 1 << int(t)
+        ids = idx[tier == t]
+        oy, ox = np.divmod(np.arange(k * k, dtype=np.int32), k)
+        step = max(1, chunk_pixels // (k * k))
+        for s in range(0, len(ids), step):
+            c = ids[s:s + step]
+            px = x0[c, None] + ox[None, :]
+            py = y0[c, None] + oy[None, :]
+            fx = px.astype(np.float32) + 0.5
+            fy = py.astype(np.float32) + 0.5
+            ax, ay = tx[c], ty[c]
+            inv = (1.0 / area[c])[:, None]
+            # Barycentric weights from edge functions, normalised by the signed area so both
+            # windings count as inside.
+            b0 = ((ax[:, 1, None] - fx) * (ay[:, 2, None] - fy) - (ax[:, 2, None] - fx) * (ay[:, 1, None] - fy)) * inv
+            b1 = ((ax[:, 2, None] - fx) * (ay[:, 0, None] - fy) - (ax[:, 0, None] - fx) * (ay[:, 2, None] - fy)) * inv
+            b2 = 1.0 - b0 - b1
+            m = (px <= x1[c, None]) & (py <= y1[c, None]) & (b0 >= 0) & (b1 >= 0) & (b2 >= 0)
+            r, q = np.nonzero(m)
+            if len(r) == 0:
+                continue
+            vt = tri[c[r]]
+            w0, w1, w2 = b0[r, q], b1[r, q], b2[r, q]
+            z_all.append(w0 * depth[vt[:, 0]] + w1 * depth[vt[:, 1]] + w2 * depth[vt[:, 2]])
+            c_all.append(w0[:, None] * colors[vt[:, 0]] + w1[:, None] * colors[vt[:, 1]]
+                         + w2[:, None] * colors[vt[:, 2]])
+            pix_all.append(py[r, q].astype(np.int64) * w + px[r, q])
+    if not pix_all:
+        return
+    pix = np.concatenate(pix_all)
+    z = np.concatenate(z_all)
+    col = np.concatenate(c_all)
+    inside = (z >= -1.0) & (z <= 1.0)
+    pix, z, col = pix[inside], z[inside], col[inside]
+    order = np.lexsort((z, pix))
+    pix, col = pix[order], col[order]
+    first = np.ones(len(pix), bool)
+    first[1:] = pix[1:] != pix[:-1]
+    img.reshape(-1, 3)[pix[first]] = col[first]
+
+
+def software_frame(width, height, v, n, t, c, camera, prims) -> np.ndarray:
+    """The whole frame in numpy: background, z-buffered mesh, overlay -> (H, W, 3) uint8."""
+    img = background(width, height)
+    if len(t):
+        screen, depth = camera.project(v, width, height, return_depth=True)
+        base = c if c is not None else np.asarray(MESH_COLOR, np.float32)
+        lit = shade(n, base, camera.view_direction, camera.up)
+        # Triangles touching a point behind the eye are dropped rather than clipped.
+        bad = ~np.isfinite(depth)
+        tt = t[~np.any(bad[t], axis=1)] if bad.any() else t
+        rasterize(img, np.nan_to_num(screen), np.nan_to_num(depth, nan=2.0), lit, tt)
+    draw_overlay(img, prims)
+    return (np.clip(img, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
