@@ -17,7 +17,12 @@ from components.skin import Skin
 def synthetic_character(joints: int = 60, vertices: int = 50_000, seed: int = 0) -> Character:
     """A branching 60-joint skeleton and a random skin with four influences per vertex."""
     rng = np.random.default_rng(seed)
-    parent = np.array([-1] + [int(rng.integers(max(0, i - 4), i)) for i in range(1, joints)])
+    parent, path = [-1], [0]
+    for i in range(1, joints):
+        # Parent on the path to the previous joint keeps the order depth-first.
+        path = path[: len(path) - int(rng.integers(0, min(3, len(path))))]
+        parent.append(path[-1])
+        path.append(i)
     offset = rng.normal(size=(joints, 3)) * 0.1
     rest = quat.normalize(rng.normal(size=(joints, 4)) * 0.2 + [0, 0, 0, 1])
     sk = Skeleton([f"j{i}" for i in range(joints)], parent, offset, rest)
@@ -29,7 +34,7 @@ def synthetic_character(joints: int = 60, vertices: int = 50_000, seed: int = 0)
     ib = np.linalg.inv(ib)
     v = rng.normal(size=(vertices, 3))
     tri = rng.integers(0, vertices, size=(vertices * 2, 3))
-    jj = np.stack([rng.choice(joints, 4, replace=False) for _ in range(64)])[rng.integers(0, 64, vertices)]
+    jj = np.stack([rng.choice(joints, 4, replace=joints < 4) for _ in range(64)])[rng.integers(0, 64, vertices)]
     w = rng.random((vertices, 4))
     w /= w.sum(1, keepdims=True)
     n = v / np.linalg.norm(v, axis=1, keepdims=True)

@@ -22,6 +22,8 @@ def add_arguments(p) -> None:
     p.add_argument("--stream", default="walk", help="the motion (default: the built-in CMU walk)")
     p.add_argument("--device", default=None, metavar="ROUTE", help="drive the squid from a live device route instead")
     p.add_argument("--vertices", type=int, default=24000, help="squid mesh resolution (default 24000)")
+    p.add_argument("--rest", choices=("zero", "first"), default="zero",
+                   help="the source's rest pose: its zero-rotation pose (default; a BVH's OFFSETs) or its first frame")
 
 
 def _process_age() -> float:
@@ -72,7 +74,7 @@ def run(args) -> int:
     source = _source(args, clip)
     if args.device:
         pairs = character.meta.get("device_binds", {}).get(args.device, pairs)
-    world, loop, ce = build_world(character, source, pairs)
+    world, loop, ce = build_world(character, source, pairs, rest="first" if args.rest == "first" else "auto")
     cam = character.meta.get("camera", {})
     camera = Camera(eye=cam.get("eye", (0, 0.2, 4.5)), target=cam.get("target", (0, 0.2, 0)),
                     up=cam.get("up", (0, 1, 0)), aspect=width / height)

@@ -36,38 +36,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _sample_character(character, times: np.ndarray) -> SampledPoses:
     """Poses of a character driven by its motion library at ``times`` (T,) seconds.
 
-    RETARGET HOOK: uses ``systems.retarget.animation_at(character, t)`` (the composed animation
-    rotations, DESIGN contract) and the skeleton's offsets as translations; the owner of the
-    retarget system may replace the body (e.g. to add root motion from ``pose_at``)."""
-    try:
-        from systems.retarget import animation_at
-    except ImportError:
-        raise UserError("export with --stream needs the retarget system (systems.retarget), not available in this build") from None
+    RETARGET HOOK: ``systems.retarget.animation_at(character, times)`` (the composed animation
+    rotations, docs/CONTRACTS.md) composed with rest and modeling; translations are the
+    skeleton's offsets (the retarget system drives rotations only)."""
+    from systems.retarget import animation_at
     sk = character.skeleton
     base = quat.multiply(sk.rest_rotation, character.modeling)
-    rot = np.stack([quat.multiply(base, animation_at(character, float(t))) for t in times])
+    anim = np.asarray(animation_at(character, np.asarray(times, dtype=np.float64))).reshape(len(times), sk.joint_count, 4)
     trans = np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape).copy()
-    return SampledPoses(times, rot, trans)
+    return SampledPoses(times, quat.multiply(base[None], anim), trans)
 
 
-def _bind_stream(character, stream_spec: str, binds: list[str]):
-    """Load the stream and bind it onto the character. RETARGET HOOK (scenes.loaders and
-    systems.retarget own this); returns the stream's duration in seconds."""
-    try:
-        from scenes.loaders import load_stream
-        from systems.retarget import bind_chain, track_from_clip
-    except ImportError:
-        raise UserError("export with --stream needs scenes.loaders and systems.retarget, not available in this build") from None
+def _bind_stream(character, stream_spec: str, binds: list[str]) -> float:
+    """Load the stream and bind it onto the character as ``animesh replay`` does (``--bind
+    SRC=TGT`` or the scene's default bindings). RETARGET HOOK. Returns the stream's duration."""
+    from systems.retarget import bind_clip_chains
+
+    from .loaders import load_stream, parse_bind
+    from .replay import resolve_pairs
     clip = load_stream(stream_spec)
-    pairs = [tuple(part.split(",") for part in b.split("=", 1)) for b in binds]
-    if any(len(p) != 2 for p in pairs):
-        raise UserError("--bind takes SRC=DST, each a comma-separated chain of joint names")
-    pairs = pairs or list(character.default_binds)
-    if not pairs:
-        raise UserError("--stream needs at least one --bind SRC=DST (the target has no default bindings)")
-    for src, dst in pairs:
-        character.tracks.append(track_from_clip(clip, list(src), view=(0, 0, -1), up=(0, 1, 0)))
-        bind_chain(character, list(dst), len(character.tracks) - 1)
+    pairs = resolve_pairs(character, clip, [parse_bind(b) for b in binds])
+    bind_clip_chains(character, clip, pairs)
     return clip.duration
 
 

@@ -57,8 +57,9 @@ def poses_from_clip(character: Character, clip: Clip) -> SampledPoses:
     return SampledPoses(clip.times, quat.multiply(base[None], clip.local_rotations), clip.local_translations)
 
 
-def resample(poses: SampledPoses, fps: float) -> SampledPoses:
-    """Poses at ``t0 + k / fps`` up to the last time (which is kept), slerp / lerp between keys."""
+def resample(poses: SampledPoses, fps: float, keep_end: bool = True) -> SampledPoses:
+    """Poses at ``t0 + k / fps`` up to the last time (kept as a final key when ``keep_end`` and
+    off the grid), slerp / lerp between keys."""
     if fps <= 0:
         raise UserError(f"--fps must be positive, got {fps}")
     t = poses.times
@@ -66,7 +67,7 @@ def resample(poses: SampledPoses, fps: float) -> SampledPoses:
         return poses
     n = int(np.floor((t[-1] - t[0]) * fps + 1e-6)) + 1
     out = t[0] + np.arange(n) / fps
-    if t[-1] - out[-1] > 1e-6:
+    if keep_end and t[-1] - out[-1] > 1e-6:
         out = np.append(out, t[-1])
     if len(out) == len(t) and np.allclose(out, t, atol=1e-9):
         return poses
@@ -282,7 +283,7 @@ def export_bvh(path: str | Path, character: Character, clip_or_poses, fps: float
     if poses is None:
         sk = character.skeleton
         poses = SampledPoses(np.zeros(1), quat.multiply(sk.rest_rotation, character.modeling)[None], sk.offset[None])
-    poses = resample(poses, fps)
+    poses = resample(poses, fps, keep_end=False)  # BVH frames are evenly spaced
     roots = tuple(character.skeleton.names[r] for r in character.skeleton.roots())
     write_bvh(path, character.skeleton, poses.times - poses.times[0], continuous(poses.local_rotations),
               poses.local_translations, channel_order=channel_order, position_joints=roots)

@@ -70,7 +70,7 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
             "world_positions": wp, "world_rotations": wr, "loop_seconds": loop_seconds}, tel
 
 
-def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt=DEFAULT_DT):
+def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt=DEFAULT_DT, rest="auto"):
     """A World with one character driven by one source, and its Loop."""
     world = World()
     tel = Telemetry()
@@ -84,7 +84,7 @@ def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt
     source.open()
     puppet.link_source(world, se, ce, source, pairs,
                        view=retarget.DEFAULT_VIEW if view is None else view,
-                       up=retarget.DEFAULT_UP if up is None else up)
+                       up=retarget.DEFAULT_UP if up is None else up, rest=rest)
     return world, loop, ce
 
 

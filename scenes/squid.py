@@ -1,7 +1,7 @@
 """The built-in ``squid`` scene (the paper's Figure 9): a mantle, eight arms and two long
 tentacles, one watertight procedural mesh with smooth skin weights.
 
-Layout (metres, +Y up, about 1.6 m tall): the root joint ``mantle`` sits in the head at the
+Layout (metres, +Y up, about 1.5 m tall): the root joint ``mantle`` sits in the head at the
 origin; ``mantle_1``, ``mantle_2``, ``mantle_tip`` run up the mantle. Ten appendages leave a
 ring under the head, 36° apart around +Y: ``tentacle1`` at +X, ``tentacle0`` at −X and the arms
 ``arm0``…``arm7`` in between. Each appendage is a planar curve that leaves outward and droops
@@ -31,6 +31,7 @@ TENTACLE_JOINTS = 12    # 11 bones per tentacle
 RING_RADIUS = 0.062     # where the appendages leave the head, around +Y
 RING_Y = -0.105
 HEAD_CENTRE_Y = -0.04
+SCALE = 0.88            # the shapes below are drawn 1.7 m tall; the scene is 1.5 m
 BASE_JOINT_S = 0.045    # arc length from the head's surface to each appendage's first joint
 
 # Share of the vertex budget per part (before the union removes what ends up inside).
@@ -55,7 +56,7 @@ def _appendages() -> list[dict]:
     for i, phi in enumerate(arm_phis):
         front = np.sin(np.radians(phi))          # +1 towards the camera, -1 away
         out.append(dict(name=f"arm{i}", joints=ARM_JOINTS, phi=phi, length=0.56 + 0.04 * (i % 2),
-                        alpha0=48.0 - 18.0 * front, bend=-28.0, r0=0.021, r1=0.004, club=0.0))
+                        alpha0=48.0 - 18.0 * front, bend=-28.0, r0=0.025, r1=0.0045, club=0.0))
     out.append(dict(name="tentacle0", joints=TENTACLE_JOINTS, phi=180.0, length=1.0,
                     alpha0=58.0, bend=-34.0, r0=0.0135, r1=0.0055, club=0.011))
     out.append(dict(name="tentacle1", joints=TENTACLE_JOINTS, phi=0.0, length=1.0,
@@ -173,7 +174,7 @@ def _skeleton(specs: list[dict]) -> tuple[Skeleton, list[np.ndarray]]:
             parent.append(0 if k == 0 else len(names) - 1)
             names.append(f"{spec['name']}_{k}")
             world.append(pts[k])
-    world = np.array(world)
+    world = np.array(world) * SCALE
     par = np.array(parent)
     offset = world - np.where(par[:, None] >= 0, world[np.maximum(par, 0)], 0.0)
     return Skeleton(names, par, offset), world
@@ -222,7 +223,9 @@ def build_squid(vertices: int = 24000) -> Character:
         parts.append(_appendage_mesh(spec, budget * _SHARE[kind]))
         groups.append(len(groups))
     fin_rings = max(int(np.sqrt(budget * _SHARE["fin"] / 2.0)), 6)
-    fv, ft, _ = meshgen.ellipsoid((0.0, 0.66, 0.0), (0.25, 0.15, 0.022), fin_rings, 2 * fin_rings)
+    fv, ft, _ = meshgen.ellipsoid((0.0, 0.66, 0.0), (0.2, 0.16, 0.022), fin_rings, 2 * fin_rings)
+    # Narrow the top and widen the bottom: an arrow-head fin rather than a disc.
+    fv[:, 0] *= 1.0 - 0.45 * (fv[:, 1] - 0.66) / 0.16
     fy = np.clip((fv[:, 1] - 0.51) / 0.3, 0, 1)[:, None]
     parts.append((fv, ft, (1 - fy) * np.array([0.90, 0.47, 0.38]) + fy * np.array([0.80, 0.32, 0.27])))
     groups.append(0)
@@ -234,19 +237,21 @@ def build_squid(vertices: int = 24000) -> Character:
         groups.append(0)
 
     verts, tris = meshgen.union([(v, t) for v, t, _ in parts])
+    verts *= SCALE
     # Colours and groups follow the nearest vertex of the parts: the union only adds vertices
     # on the seams, where either neighbour's value is right.
     src_v = np.concatenate([p[0] for p in parts])
     src_c = np.concatenate([p[2] for p in parts])
     src_g = np.concatenate([np.full(len(p[0]), g) for p, g in zip(parts, groups)])
-    _, near = cKDTree(src_v).query(verts)
+    _, near = cKDTree(src_v).query(verts / SCALE)
     colors = src_c[near]
     vgroup = src_g[near]
 
     skeleton, world = _skeleton(specs)
     mask = _segment_groups(skeleton, specs)
     joints, weights = skin_weights.automatic_weights(verts, tris, skeleton, vgroup, mask,
-                                                     extra_segments=_HEAD_AXIS)
+                                                     extra_segments=(_HEAD_AXIS[0] * SCALE, _HEAD_AXIS[1] * SCALE,
+                                                                     _HEAD_AXIS[2]))
     pos, rot = skeleton.rest_world()
     bind = np.tile(np.eye(4), (skeleton.joint_count, 1, 1))
     bind[:, :3, :3] = quat.to_matrix(rot)
@@ -255,6 +260,6 @@ def build_squid(vertices: int = 24000) -> Character:
                 joints=joints, weights=weights, inverse_bind=np.linalg.inv(bind), colors=colors, name="squid")
     binds = [(["LeftArm", "LeftForeArm", "LeftHand"], [f"tentacle0_{k}" for k in range(TENTACLE_JOINTS)]),
              (["RightArm", "RightForeArm", "RightHand"], [f"tentacle1_{k}" for k in range(TENTACLE_JOINTS)])]
-    meta = {"camera": {"eye": [0.0, 0.3, 3.4], "target": [0.0, -0.08, 0.0], "up": [0.0, 1.0, 0.0]},
+    meta = {"camera": {"eye": [0.0, 0.25, 3.0], "target": [0.0, -0.07, 0.0], "up": [0.0, 1.0, 0.0]},
             "mirror": "LeftArm drives tentacle0 on screen left (-X) of the front camera"}
     return Character(name="squid", skeleton=skeleton, skin=skin, default_binds=binds, meta=meta)

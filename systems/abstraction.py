@@ -61,13 +61,16 @@ class Branch:
 @dataclass(frozen=True)
 class Candidate:
     """A candidate sub-tree: ``level`` (1 = first iteration), ``root`` (original joint index),
-    ``root_position`` (3,), ``branches`` sorted by tip index, ``kind`` "subtree" or "chain"."""
+    ``root_position`` (3,), ``branches`` sorted by tip index, ``kind`` "subtree" or "chain",
+    ``root_length`` the length the root itself already stands for (a chain's root may be a
+    collapsed sub-tree; 0 for a sub-tree candidate)."""
 
     level: int
     root: int
     root_position: tuple[float, float, float]
     branches: tuple[Branch, ...]
     kind: str = "subtree"
+    root_length: float = 0.0
 
     @property
     def n(self) -> int:
@@ -273,7 +276,7 @@ def _run(positions: np.ndarray, edges: np.ndarray, max_levels: int | None):
         if i < len(path) - 1:
             brs.append(half(path, i, 1, lvl))
         brs.sort(key=lambda b: b.tip)
-        candidates.append(Candidate(lvl, r, tuple(pos[r]), tuple(brs), "chain"))  # type: ignore[arg-type]
+        candidates.append(Candidate(lvl, r, tuple(pos[r]), tuple(brs), "chain", carried[r]))  # type: ignore[arg-type]
         if lvl == 1:
             notes.append(f"shape of joint {r} is a single chain: one candidate, rooted at its joint "
                          f"nearest the centre, with the two ends as branches")

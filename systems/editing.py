@@ -13,6 +13,8 @@ documented on each operation (made unique with ``_2``, ``_3`` … when taken).
 """
 from __future__ import annotations
 
+import heapq
+
 import numpy as np
 
 from components import quat
@@ -120,16 +122,22 @@ def rebuild(ch: Character, names, parent_names, offset, rest, modeling, *, chain
     if len(pos_of) != n:
         raise EditError("an edit produced duplicate joint names")
     par = np.array([-1 if p is None else pos_of[p] for p in parent_names], np.int64)
+    # Stable topological order: a joint follows its parent, otherwise keeps its place in the
+    # proposal, so an edit that keeps parents before children keeps the joint order.
     kids: list[list[int]] = [[] for _ in range(n)]
-    roots = []
+    heap = []
     for i in range(n):
-        (roots if par[i] < 0 else kids[par[i]]).append(i)
+        if par[i] < 0:
+            heap.append(i)
+        else:
+            kids[par[i]].append(i)
+    heapq.heapify(heap)
     order: list[int] = []
-    stack = roots[::-1]
-    while stack:
-        i = stack.pop()
+    while heap:
+        i = heapq.heappop(heap)
         order.append(i)
-        stack.extend(kids[i][::-1])
+        for c in kids[i]:
+            heapq.heappush(heap, c)
     if len(order) != n:
         raise EditError("the edit would make a cycle in the skeleton")
     order_a = np.array(order, np.int64)

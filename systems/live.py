@@ -10,6 +10,7 @@ import numpy as np
 from components import quat
 from components.motion import MotionTrack
 from .fk import forward_kinematics
+from .kernels.sampling import _chain_rotations
 from .retarget import chain_basis, chain_params, cumulative_rotations
 
 
@@ -32,6 +33,10 @@ class LiveChain:
         self.rest_rot = None if rest_rot is None else np.asarray(rest_rot)[self.idx[:-1]]
         self.basis, self.warning = chain_basis(self.rest_pos, self.view, self.up, self.flip_y)
         self.params = chain_params(self.rest_pos)
+        self._basis_q = quat.from_matrix(self.basis)
+        self._rest_conj = None if self.rest_rot is None else np.ascontiguousarray(quat.conjugate(self.rest_rot))
+        self._bone_joints = np.ascontiguousarray(self.idx[:-1], np.int64)
+        self._out = np.empty((len(self.idx), 4))
 
     def rotations(self, world_pos, world_rot=None) -> np.ndarray:
         if self.kind == "positions" or world_rot is None:
@@ -40,9 +45,9 @@ class LiveChain:
             ok = np.isfinite(d_now).all(axis=1) & (np.linalg.norm(d_now, axis=1) > 1e-12)
             d_now = np.where(ok[:, None], d_now, d_rest)
             delta = quat.between(d_rest, d_now)
-        else:
-            delta = quat.multiply(world_rot[self.idx[:-1]], quat.conjugate(self.rest_rot))
-        return cumulative_rotations(delta[None], self.basis)[0]
+            return cumulative_rotations(delta[None], self.basis)[0]
+        _chain_rotations(world_rot, self._bone_joints, self._rest_conj, self._basis_q, self._out)
+        return self._out  # valid until the next call: the library copies it in
 
 
 class LiveLibrary:

@@ -446,4 +446,45 @@ def match_to_json(match: Match, source: SourceShape, source_names, target_names)
 
 __all__ = ["View", "VIEWS", "as_view", "suggest_view", "Match", "Ranking", "rank", "MatchState",
            "chains_for", "extend_to_leaf", "match_to_json", "source_vectors", "Branch", "Candidate",
-           "Hierarchy", "SourceShape", "hierarchy_for", "simplify_source"]
+           "Hierarchy", "SourceShape", "hierarchy_for", "simplify_source", "frame_positions",
+           "character_positions", "match_pairs_for_replay"]
+
+
+def frame_positions(clip, frame: int) -> np.ndarray:
+    """World joint positions (J, 3) of one clip frame (the clip's own positions where it has them)."""
+    if not 0 <= frame < clip.frame_count:
+        raise UserError(f"frame {frame} is outside the clip's 0…{clip.frame_count - 1}")
+    if clip.world_positions is not None:
+        return np.asarray(clip.world_positions[frame], np.float64)
+    from .fk import forward_kinematics
+    pos, _ = forward_kinematics(clip.skeleton, None, clip.local_rotations[frame], clip.local_translations[frame])
+    return np.asarray(pos, np.float64)
+
+
+def character_positions(character) -> np.ndarray:
+    """World joint positions (J, 3) of a character in its modeling pose (no animation)."""
+    from .fk import forward_kinematics
+    pos, _ = forward_kinematics(character.skeleton, character.modeling)
+    return np.asarray(pos, np.float64)
+
+
+def match_pairs_for_replay(clip, character, k: int, strategy: str = "stop", frame: int = 0,
+                           view=None, source_joints=None) -> list[tuple[list[str], list[str]]]:
+    """The chain pairs of the k-th match of a clip frame on a character (``animesh replay
+    --match K``). Every chain must run parent→child in its skeleton to be bound; a match whose
+    chain runs up the hierarchy is refused with the reason."""
+    src_sk, tgt_sk = clip.skeleton, character.skeleton
+    state = MatchState(tgt_sk.parent, character_positions(character), src_sk.parent,
+                       target_names=tgt_sk.names, source_names=src_sk.names,
+                       source_joints=source_joints, view=view, top=max(int(k) + 1, 1))
+    state.rank_frame(frame_positions(clip, frame))
+    if not 0 <= k < len(state.matches):
+        raise UserError(f"--match {k}: there are only {len(state.matches)} candidates")
+    pairs = state.selection_chains(state.matches[k], strategy)
+    for (s, t) in pairs:
+        for sk, names, what in ((src_sk, s, "source"), (tgt_sk, t, "target")):
+            idx = [sk.index(n) for n in names]
+            if any(sk.parent[b] != a for a, b in zip(idx[:-1], idx[1:])):
+                raise UserError(f"match {k}: {what} chain {','.join(names)} runs against the skeleton's "
+                                f"parent→child direction and cannot be bound; choose another --match")
+    return pairs

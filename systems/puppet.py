@@ -72,16 +72,18 @@ class Link:
 
 
 def link_source(world, source_entity: int, character_entity: int, source, pairs, view=DEFAULT_VIEW,
-                up=DEFAULT_UP, flip_y=False) -> Link:
-    """Bind ``pairs`` of (source chain names, target chain names). The source's rest pose is its
-    zero-rotation pose for rotation sources, its first frame for position sources."""
+                up=DEFAULT_UP, flip_y=False, rest: str = "auto") -> Link:
+    """Bind ``pairs`` of (source chain names, target chain names). ``rest="auto"``: the source's
+    rest pose is its zero-rotation pose for rotation sources (a BVH's OFFSETs), its first frame
+    for position sources (the pose the performer holds when recording starts); ``"first"``:
+    the first frame for every source."""
     world.apply_commands()
     character = world.get("character", character_entity)
     topo = source.topology
     sk = topo.skeleton
     chains = [LiveChain(sk, src, topo.kind, topo.forward if view is None else view,
                         topo.up if up is None else up, flip_y=flip_y) for src, _ in pairs]
-    if topo.kind == "rotations":
+    if topo.kind == "rotations" and rest == "auto":
         rest = forward_kinematics(sk)
         for c in chains:
             c.set_rest(*rest)

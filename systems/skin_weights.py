@@ -116,9 +116,11 @@ def smooth_weights(weights: np.ndarray, triangles: np.ndarray, iterations: int =
     w = np.asarray(weights, dtype=np.float64)
     if iterations <= 0:
         return w.copy()
-    adj = vertex_adjacency(triangles, len(w))
+    from scipy import sparse
+
+    step = ((1.0 - rate) * sparse.identity(len(w), format="csr") + rate * vertex_adjacency(triangles, len(w))).tocsr()
     for _ in range(int(iterations)):
-        w = (1.0 - rate) * w + rate * (adj @ w)
+        w = step @ w
     return w
 
 
@@ -142,7 +144,7 @@ def top_influences(weights: np.ndarray, k: int = 4) -> tuple[np.ndarray, np.ndar
 
 def automatic_weights(vertices: np.ndarray, triangles: np.ndarray, skeleton: Skeleton,
                       groups: np.ndarray | None = None, group_segments: np.ndarray | None = None,
-                      power: float = 4.0, iterations: int = 8, rate: float = 0.5,
+                      power: float = 4.0, iterations: int = 16, rate: float = 0.5,
                       tip_extension: float = 0.5, extra_segments=None,
                       soft: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Smooth four-influence weights for a mesh at the skeleton's rest pose.

@@ -67,6 +67,8 @@ def _sample_bindings(clock, joint, track, u0, u1, frame, time_offset,
     are ``times[time_start[k]:time_end[k]]`` (F_k ≥ 1), its nodes ``params[param_start[k]:
     param_end[k]]``, its rotations rows ``rot_start[k] + f * K1 + j`` of ``rots`` (N, 4);
     out (T, J, 4) starts as identity and gets each row's A = C^-1 R C right-multiplied."""
+    x1 = y1 = z1 = 0.0
+    w1 = 1.0
     for ti in range(clock.shape[0]):
         for b in range(joint.shape[0]):
             k = track[b]
@@ -74,7 +76,11 @@ def _sample_bindings(clock, joint, track, u0, u1, frame, time_offset,
             t0, t1 = time_start[k], time_end[k]
             p0, p1 = param_start[k], param_end[k]
             r0 = rot_start[k]
-            x0, y0, z0, w0 = _q_at(times, t0, t1, params, p0, p1, rots, r0, u0[b], t)
+            # Consecutive bones of a chain share a node: reuse its sample (same value, half the work).
+            if b > 0 and track[b - 1] == k and time_offset[b - 1] == time_offset[b] and u1[b - 1] == u0[b]:
+                x0, y0, z0, w0 = x1, y1, z1, w1
+            else:
+                x0, y0, z0, w0 = _q_at(times, t0, t1, params, p0, p1, rots, r0, u0[b], t)
             x1, y1, z1, w1 = _q_at(times, t0, t1, params, p0, p1, rots, r0, u1[b], t)
             rx, ry, rz, rw = qmul(-x0, -y0, -z0, w0, x1, y1, z1, w1)
             cx, cy, cz, cw = frame[b, 0], frame[b, 1], frame[b, 2], frame[b, 3]
@@ -101,3 +107,34 @@ def _warm() -> None:
 
 
 register_warmup("sample_bindings", _warm)
+
+
+@njit
+def _chain_rotations(world_rot, joints, rest_conj, basis_q, out):
+    """Cumulative rotations of one source chain from a world pose: world_rot (J, 4); joints (K,)
+    the chain's bone start joints; rest_conj (K, 4) their inverse rest world rotations; basis_q
+    (4,) the chain basis as a rotation → out (K+1, 4): Q_0 = I, Q_{j+1} = b^-1 (G_j G0_j^-1) b."""
+    bx, by, bz, bw = basis_q[0], basis_q[1], basis_q[2], basis_q[3]
+    out[0, 0] = 0.0
+    out[0, 1] = 0.0
+    out[0, 2] = 0.0
+    out[0, 3] = 1.0
+    for k in range(joints.shape[0]):
+        g = world_rot[joints[k]]
+        r = rest_conj[k]
+        dx, dy, dz, dw = qmul(g[0], g[1], g[2], g[3], r[0], r[1], r[2], r[3])
+        qx, qy, qz, qw = qmul(-bx, -by, -bz, bw, *qmul(dx, dy, dz, dw, bx, by, bz, bw))
+        n = (qx * qx + qy * qy + qz * qz + qw * qw) ** 0.5
+        out[k + 1, 0] = qx / n
+        out[k + 1, 1] = qy / n
+        out[k + 1, 2] = qz / n
+        out[k + 1, 3] = qw / n
+
+
+def _warm_chain() -> None:
+    q = np.zeros((2, 4))
+    q[:, 3] = 1.0
+    _chain_rotations(q, np.zeros(1, np.int64), q[:1].copy(), q[0].copy(), np.zeros((2, 4)))
+
+
+register_warmup("chain_rotations", _warm_chain)

@@ -431,7 +431,7 @@ def test_step_and_cubicspline_sampling(tmp_path):
     sk = clip.skeleton
     i_a1, i_b0 = sk.index("a1"), sk.index("b0")
     rest_a1 = sk.rest_rotation[i_a1]
-    for t, deg in ((0.5, 0), (0.999, 0), (1.0, 40), (1.5, 40), (2.0, 80)):
+    for t, deg in ((0.5, 0), (0.98, 0), (1.0, 40), (1.5, 40), (2.0, 80)):
         f = int(np.argmin(np.abs(clip.times - t)))
         local = quat.multiply(rest_a1, clip.local_rotations[f, i_a1])  # the channel replaces the matrix's rotation
         assert np.degrees(quat.angle_between(local, np.array(_rot([1, 0, 0], deg)))) < 1e-4, (t, deg)

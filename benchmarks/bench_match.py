@@ -1,0 +1,66 @@
+"""Match ranking and hierarchy rebuild timings (DESIGN §6: ranking < 1 ms at 500 nodes with a
+2-branch source, all levels; rebuild after an edit < 5 ms at 500 nodes)."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def random_tree(n: int, seed: int = 0, chain_bias: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
+    """A random tree with both long chains and branchy parts: parent (n,), positions (n, 3)."""
+    rng = np.random.default_rng(seed)
+    parent = np.full(n, -1, np.int64)
+    pos = np.zeros((n, 3))
+    for i in range(1, n):
+        parent[i] = i - 1 if rng.random() < chain_bias else int(rng.integers(0, i))
+        pos[i] = pos[parent[i]] + rng.normal(size=3)
+    return parent, pos
+
+
+def _stats(samples: list[float]) -> dict:
+    a = np.array(samples) * 1000.0
+    return {"median": round(float(np.median(a)), 4), "p99": round(float(np.percentile(a, 99)), 4),
+            "runs": len(a)}
+
+
+def run(quick: bool = False) -> dict:
+    from systems.abstraction import abstract_tree, simplify_source
+    from systems.matching import rank
+
+    reps = 50 if quick else 400
+    src_parent = np.array([-1, 0, 1, 0, 3])
+    src_pos = np.array([[0, 0, 0], [-0.5, -0.2, 0], [-1.0, -0.5, 0], [0.5, -0.2, 0], [1.0, -0.5, 0]], float)
+    source = simplify_source(src_pos, src_parent)
+    out: dict = {"match_ms": {}}
+    for n in (50, 500, 5000):
+        parent, pos = random_tree(n, seed=n)
+        h = abstract_tree(pos, parent)
+        rank(h, source, "front", 10)  # compile / load the kernel, build the tables
+        times = []
+        for _ in range(reps if n < 5000 else max(reps // 4, 20)):
+            t0 = time.perf_counter()
+            rank(h, source, "front", 10)
+            times.append(time.perf_counter() - t0)
+        out["match_ms"][str(n)] = _stats(times) | {"candidates": len(h.candidates),
+                                                   "entries": h.match_count(2), "levels": len(h.levels)}
+    parent, pos = random_tree(500, seed=500)
+    times = []
+    for _ in range(max(reps // 4, 20)):
+        t0 = time.perf_counter()
+        abstract_tree(pos, parent)
+        times.append(time.perf_counter() - t0)
+    out["rebuild_ms_500"] = _stats(times)
+    parent, pos = random_tree(5000, seed=5000)
+    times = []
+    for _ in range(3 if quick else 10):
+        t0 = time.perf_counter()
+        abstract_tree(pos, parent)
+        times.append(time.perf_counter() - t0)
+    out["rebuild_ms_5000"] = _stats(times)
+    return out
+
+
+if __name__ == "__main__":
+    import json
+    print(json.dumps(run(quick=False), indent=1))

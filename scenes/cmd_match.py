@@ -1,0 +1,88 @@
+"""``animesh match``: which parts of a target a source pose resembles (paper §4)."""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from engine.errors import UserError
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--source", required=True, metavar="FILE[@FRAME]",
+                   help="motion file (.bvh, .mcap recording, 'walk', …) and the frame to match (default 0)")
+    p.add_argument("--target", required=True, help="scene name (squid), .bvh, .glb/.gltf or .animesh")
+    p.add_argument("--source-joints", default=None, metavar="A,B,...",
+                   help="only these source joints take part (comma-separated names)")
+    p.add_argument("--view", default="front", metavar="front|side|top|auto|X,Y,Z",
+                   help="camera direction for the screen-space comparison (default front)")
+    p.add_argument("--top", type=int, default=10, metavar="K", help="how many candidates to list (default 10)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _split_source(spec: str) -> tuple[str, int]:
+    path, sep, frame = spec.rpartition("@")
+    if sep and frame.strip().lstrip("-").isdigit():
+        return path, int(frame)
+    if sep and path:
+        raise UserError(f"--source {spec!r}: FRAME after '@' must be a whole number")
+    return spec, 0
+
+
+def run(args) -> int:
+    from scenes.loaders import load_stream, load_target
+    from systems.abstraction import hierarchy_for, simplify_source
+    from systems.matching import (character_positions, frame_positions, match_to_json, rank,
+                                  suggest_view)
+
+    if args.top < 0:
+        raise UserError(f"--top {args.top}: must be 0 or more")
+    path, frame = _split_source(args.source)
+    clip = load_stream(path)
+    character = load_target(args.target)
+    t0 = time.perf_counter()
+    if frame < 0 or frame >= clip.frame_count:
+        raise UserError(f"--source {args.source}: frame {frame} is outside 0…{clip.frame_count - 1}")
+    src_sk, tgt_sk = clip.skeleton, character.skeleton
+    joints = None
+    if args.source_joints:
+        joints = [j.strip() for j in args.source_joints.split(",") if j.strip()]
+        missing = [j for j in joints if j not in src_sk.names]
+        if missing:
+            raise UserError(f"--source-joints: the source has no joint {', '.join(map(repr, missing))}")
+    src_pos = frame_positions(clip, frame)
+    tgt_pos = character_positions(character)
+    notes: list[str] = []
+    view = args.view
+    if str(view).strip().lower() == "auto":
+        view, fraction = suggest_view(tgt_pos, tgt_sk.parent)
+        notes.append(f"view auto: direction {tuple(round(x, 4) for x in view.direction)} shows "
+                     f"{fraction:.1%} of the target's bone length")
+    hierarchy = hierarchy_for(tgt_pos, tgt_sk.parent)
+    source = simplify_source(src_pos, src_sk.parent, src_sk.names, joints)
+    ranking = rank(hierarchy, source, view, args.top, src_sk.names, tgt_sk.names)
+    seconds = time.perf_counter() - t0
+    used = ranking.source or source
+    out = {
+        "candidates": [match_to_json(m, used, src_sk.names, tgt_sk.names) for m in ranking.matches],
+        "count": ranking.count,
+        "seconds": round(seconds, 6),
+        "notes": notes + ranking.notes,
+        "view": {"direction": [round(float(x), 6) for x in ranking.view.direction],
+                 "up": [round(float(x), 6) for x in ranking.view.up]},
+        "levels": len(hierarchy.levels),
+        "target_root": tgt_sk.names[hierarchy.root] if hierarchy.root >= 0 else None,
+    }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"{out['count']} candidate matches over {out['levels']} levels of {character.name!r} "
+          f"(root {out['target_root']}), {seconds * 1000:.2f} ms")
+    for c in out["candidates"]:
+        print(f"#{c['rank']:<3} score {c['score']:+.4f}  level {c['level']}  root {c['root']}")
+        for p in c["pairs"]:
+            print(f"      {'>'.join(p['source'])}  ->  {'>'.join(p['target'])}")
+    for n in out["notes"]:
+        print(f"note: {n}")
+    return 0

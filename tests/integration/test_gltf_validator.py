@@ -1,0 +1,89 @@
+"""Every GLB we export passes the Khronos glTF validator (npm ``gltf-validator``) with 0 errors.
+
+Needs ``node`` and the validator in ``tools/node_modules`` (``cd tools && npm install
+gltf-validator``) or on NODE_PATH; skipped with that reason otherwise.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import struct
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from benchmarks.bench_io import synthetic_character, synthetic_poses
+from scenes.gltf_export import export_glb
+from scenes.gltf_import import load_gltf
+from scenes.static_mesh import load_static_mesh
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = ROOT / "tests" / "data" / "gltf"
+SCRIPT = Path(__file__).with_name("validate_gltf.mjs")
+
+
+def _have_validator() -> bool:
+    if shutil.which("node") is None:
+        return False
+    if (ROOT / "tools" / "node_modules" / "gltf-validator").is_dir():
+        return True
+    return any((Path(p) / "gltf-validator").is_dir() for p in os.environ.get("NODE_PATH", "").split(os.pathsep) if p)
+
+
+pytestmark = pytest.mark.skipif(not _have_validator(), reason="node or npm gltf-validator not installed (cd tools && npm install gltf-validator)")
+
+
+def validate(path: Path) -> dict:
+    r = subprocess.run(["node", str(SCRIPT), str(path)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def errors(report: dict) -> list[str]:
+    return [f"{m['code']}: {m['message']} at {m.get('pointer')}" for m in report["issues"]["messages"] if m["severity"] == 0]
+
+
+def test_the_validator_accepts_the_original_fox_and_rejects_a_broken_file(tmp_path):
+    assert validate(DATA / "Fox.glb")["issues"]["numErrors"] == 0
+    out = tmp_path / "broken.glb"
+    fox = load_gltf(DATA / "Fox.glb")
+    export_glb(out, fox.character, fox.clips["Walk"])
+    data = bytearray(out.read_bytes())
+    n_json = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20:20 + n_json])
+    doc["accessors"][0]["count"] += 1000  # POSITION now reads past its view
+    js = json.dumps(doc).encode()
+    js += b" " * ((-len(js)) % 4)
+    rest = data[20 + n_json:]
+    fixed = struct.pack("<4sII", b"glTF", 2, 20 + len(js) + len(rest)) + struct.pack("<II", len(js), 0x4E4F534A) + js + rest
+    out.write_bytes(fixed)
+    assert validate(out)["issues"]["numErrors"] > 0
+
+
+@pytest.mark.parametrize("source, anim", [("Fox.glb", "Walk"), ("Fox.glb", "Run"), ("SimpleSkin.gltf", None),
+                                          ("assimp_quad_skin.glb", None),
+                                          ("blender_io_03_skinned_cylinder/03_skinned_cylinder.gltf", None),
+                                          ("asset_generator_skin/Animation_Skin/Animation_Skin_08.gltf", None)])
+def test_reexported_sample_files_have_no_errors(tmp_path, source, anim):
+    a = load_gltf(DATA / source)
+    clip = a.clips[anim] if anim else next(iter(a.clips.values()), None)
+    out = tmp_path / "out.glb"
+    export_glb(out, a.character, clip, fps=30)
+    report = validate(out)
+    assert errors(report) == []
+    assert report["info"]["animationCount"] == (1 if clip is not None else 0)
+
+
+def test_synthetic_60_joint_character_and_static_mesh_have_no_errors(tmp_path):
+    ch = synthetic_character(joints=60, vertices=2000)
+    out = tmp_path / "synthetic.glb"
+    export_glb(out, ch, synthetic_poses(ch, seconds=3.0), fps=30)
+    assert errors(validate(out)) == []
+    import trimesh
+    obj = tmp_path / "ball.obj"
+    trimesh.creation.icosphere(subdivisions=2).export(obj)
+    out2 = tmp_path / "ball.glb"
+    export_glb(out2, load_static_mesh(obj), None)
+    assert errors(validate(out2)) == []
