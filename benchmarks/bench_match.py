@@ -51,6 +51,19 @@ def run(quick: bool = False) -> dict:
         abstract_tree(pos, parent)
         times.append(time.perf_counter() - t0)
     out["rebuild_ms_500"] = _stats(times)
+    # One live tick: simplify a 31-joint source frame and rank it against a cached 500-node target.
+    from systems.matching import MatchState
+    sp, spos = random_tree(31, seed=31, chain_bias=0.8)
+    state = MatchState(parent, pos, sp, top=8)
+    state.rank_frame(spos)
+    rng = np.random.default_rng(1)
+    times = []
+    for _ in range(reps):
+        frame = spos + rng.normal(scale=0.05, size=spos.shape)
+        t0 = time.perf_counter()
+        state.rank_frame(frame)
+        times.append(time.perf_counter() - t0)
+    out["live_tick_ms_500"] = _stats(times)
     parent, pos = random_tree(5000, seed=5000)
     times = []
     for _ in range(3 if quick else 10):

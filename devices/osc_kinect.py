@@ -265,7 +265,7 @@ class OscKinectBridge(LiveSource):
         with self._plock:
             for pid, asm in list(self._asm.items()):
                 if now - asm.first > FRAME_TIMEOUT:
-                    self._flush(pid, asm.last)
+                    self._flush(pid, asm.last, learn=True)
 
     @property
     def primary(self):

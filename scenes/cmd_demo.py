@@ -22,6 +22,8 @@ def add_arguments(p) -> None:
     p.add_argument("--stream", default="walk", help="the motion (default: the built-in CMU walk)")
     p.add_argument("--device", default=None, metavar="ROUTE", help="drive the squid from a live device route instead")
     p.add_argument("--vertices", type=int, default=24000, help="squid mesh resolution (default 24000)")
+    p.add_argument("--skeleton", choices=("bound", "all", "none"), default="bound",
+                   help="skeleton drawn over the mesh: the driven chains (default), every bone, or none")
     p.add_argument("--rest", choices=("zero", "first"), default="zero",
                    help="the source's rest pose: its zero-rotation pose (default; a BVH's OFFSETs) or its first frame")
 
@@ -46,6 +48,24 @@ def _size(text: str) -> tuple[int, int]:
     if w < 64 or h < 48:
         raise UserError(f"--size {text}: at least 64x48")
     return w, h
+
+
+def overlay_subset(skeleton, pairs, mode: str):
+    """Joint indices to draw and their parents remapped into the subset (-1 where outside)."""
+    if mode == "none":
+        return np.zeros(0, np.int64), np.zeros(0, np.int16)
+    if mode == "all":
+        return np.arange(skeleton.joint_count), skeleton.parent.copy()
+    keep = set()
+    for _, tgt in pairs:
+        idx = [skeleton.index(n) for n in tgt]
+        keep.update(idx)
+        if skeleton.parent[idx[0]] >= 0:
+            keep.add(int(skeleton.parent[idx[0]]))
+    sel = np.array(sorted(keep), np.int64)
+    where = {int(j): i for i, j in enumerate(sel)}
+    parents = np.array([where.get(int(skeleton.parent[j]), -1) for j in sel], np.int16)
+    return sel, parents
 
 
 def _source(args, clip):
@@ -83,14 +103,15 @@ def run(args) -> int:
     renderer = Renderer(width, height, headless=True if headless else None)
     joints = world.table("joints")
     rows = joints.rows(ce)
-    parents = character.skeleton.parent
+    overlay, parents = overlay_subset(character.skeleton, pairs, args.skeleton)
     skin = character.skin
     tel = loop.schedule.telemetry
 
     def draw():
         t0 = time.perf_counter()
-        img = renderer.render(skin.vertices, skin.normals, skin.triangles, joints.columns["world_pos"][rows],
-                              parents, camera, colors=skin.colors, readback=headless)
+        img = renderer.render(skin.vertices, skin.normals, skin.triangles, joints.columns["world_pos"][rows][overlay],
+                              parents, camera, colors=skin.colors, readback=headless,
+                              overlay_scale=0.45)
         tel.record("render", time.perf_counter() - t0)
         return img
 

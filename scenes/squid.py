@@ -57,10 +57,12 @@ def _appendages() -> list[dict]:
         front = np.sin(np.radians(phi))          # +1 towards the camera, -1 away
         out.append(dict(name=f"arm{i}", joints=ARM_JOINTS, phi=phi, length=0.56 + 0.04 * (i % 2),
                         alpha0=48.0 - 18.0 * front, bend=-28.0, r0=0.025, r1=0.0045, club=0.0))
-    out.append(dict(name="tentacle0", joints=TENTACLE_JOINTS, phi=180.0, length=1.0,
-                    alpha0=58.0, bend=-34.0, r0=0.0135, r1=0.0055, club=0.011))
-    out.append(dict(name="tentacle1", joints=TENTACLE_JOINTS, phi=0.0, length=1.0,
-                    alpha0=58.0, bend=-34.0, r0=0.0135, r1=0.0055, club=0.011))
+    # The tentacles rest raised out to the sides, like a performer's arms in the T-pose that a
+    # BVH's zero rotations describe: a walking performer's hanging, swinging arms then bring
+    # them down to hang and swing beside the arms.
+    for name, phi in (("tentacle0", 180.0), ("tentacle1", 0.0)):
+        out.append(dict(name=name, joints=TENTACLE_JOINTS, phi=phi, length=1.0,
+                        alpha0=96.0, bend=-22.0, r0=0.026, r1=0.010, club=0.016))
     return out
 
 
@@ -247,7 +249,7 @@ def build_squid(vertices: int = 24000) -> Character:
     colors = src_c[near]
     vgroup = src_g[near]
 
-    skeleton, world = _skeleton(specs)
+    skeleton, _ = _skeleton(specs)
     mask = _segment_groups(skeleton, specs)
     joints, weights = skin_weights.automatic_weights(verts, tris, skeleton, vgroup, mask,
                                                      extra_segments=(_HEAD_AXIS[0] * SCALE, _HEAD_AXIS[1] * SCALE,

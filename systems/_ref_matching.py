@@ -8,6 +8,8 @@ from itertools import combinations, permutations
 
 import numpy as np
 
+__all__ = ["rank_entries"]
+
 
 def rank_entries(root_pos, tip_pos, br_off, proj, src, endon_ratio: float = 0.05):
     """root_pos (C, 3), tip_pos (B, 3), br_off (C+1,), proj (2, 3), src (m, 2) normalised.

@@ -154,9 +154,12 @@ class RemoveNode(Op):
     grafting node carrying the tip parameter of one track and the root parameter of another)
     its rows move onto the parent as a second binding composed after the parent's own, with
     the frame conjugated by the node's rest·modeling rotation, and the children's rest and
-    modeling rotations absorb that rotation: both motions stay defined and every joint below
-    keeps its world rotation at every frame (positions too when the removed bone had zero
-    length); the first chain's tip moves to the node's first child."""
+    modeling rotations (and offsets) absorb that rotation: both motions stay defined and every
+    joint below keeps its world rotation at every frame, and its position too when the removed
+    bone had zero length (a merge's grafting node); the first chain's tip moves to the node's
+    first child. What is not kept: the removed node's own orientation (its parent now turns by
+    the node's motion conjugated by its rest·modeling rotation), and, for a bone of non-zero
+    length, the bend at the node."""
     name, keys = "remove_node", ("node",)
 
     def _apply(self, ch):
@@ -172,7 +175,7 @@ class RemoveNode(Op):
         for c in kids:
             parents[c] = pn
             rc = rest[c].copy()
-            off[c] = off[n] + quat.rotate(rest[n], off[c])
+            off[c] = off[n] + quat.rotate(x, off[c])
             rest[c] = quat.normalize(quat.multiply(rest[n], rc))
             mod[c] = quat.normalize(quat.multiply(quat.multiply(quat.conjugate(rc), quat.multiply(mod[n], rc)), mod[c]))
         p_layers = [c.layer for c in ch.chains if pn in c.target_joints[:-1]]
@@ -243,7 +246,7 @@ class Cut(Op):
         root = unique_name(names + [tip], f"{bn}_root")
         off_b = off[b].copy()
         cut_t = wp0[p] + quat.rotate(wr0[p], at * off_b)
-        _, g0 = ch.skeleton.rest_world()
+        _, g0 = forward_kinematics(ch.skeleton)
         names[b:b] = [tip, root]
         parents[b:b] = [pn, None]
         parents[b + 2] = root
@@ -306,7 +309,7 @@ class Merge(Op):
         if part[p]:
             raise EditError(f"{self.onto!r} is inside part {self.part!r}: merging would make a cycle")
         anim0, wp0, wr0 = _pose(ch, t)
-        _, g0 = sk.rest_world()
+        _, g0 = forward_kinematics(sk)
         names, parents, off, rest, mod = skeleton_arrays(ch)
         parents[r] = names[p]
         off[r] = 0.0
@@ -378,7 +381,7 @@ class CopyPart(Op):
         clash = [n for n in new_names if n in names]
         if clash:
             raise EditError(f"copy would reuse joint name {clash[0]!r}: pick another prefix")
-        _, g0 = sk.rest_world()
+        _, g0 = forward_kinematics(sk)
         pm, rm = forward_kinematics(sk, ch.modeling)
         j = len(names)
         for k, i in enumerate(sub):

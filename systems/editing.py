@@ -97,7 +97,8 @@ def bind_world(ch: Character, i: int) -> np.ndarray:
     else the skeleton's rest pose."""
     if ch.skin is not None and len(ch.skin.inverse_bind) == ch.skeleton.joint_count:
         return np.linalg.inv(ch.skin.inverse_bind[i])
-    pos, rot = ch.skeleton.rest_world()
+    from .fk import forward_kinematics
+    pos, rot = forward_kinematics(ch.skeleton)
     return mat4(pos[i], rot[i])
 
 
@@ -199,8 +200,10 @@ def split_chain(c: ChainBinding, keep_bone) -> list[tuple[int, int]]:
 
 def sub_chain(c: ChainBinding, a: int, b: int, **changes) -> ChainBinding:
     """Nodes a..b of a chain (b > a) as a chain binding: same track, params, frames."""
-    return chain_copy(c, target_joints=list(c.target_joints[a:b + 1]), params=c.params[a:b + 1].copy(),
-                      frames=c.frames[a:b].copy(), **changes)
+    f = dict(target_joints=list(c.target_joints[a:b + 1]), params=c.params[a:b + 1].copy(),
+             frames=c.frames[a:b].copy())
+    f.update(changes)
+    return chain_copy(c, **f)
 
 
 def filter_chains(chains, keep_bone_fn, changes_in=None):

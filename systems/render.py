@@ -245,19 +245,20 @@ class Renderer:
 
     def render(self, vertices, normals, triangles, joint_positions=None, parents=None,
                camera: Camera | None = None, colors=None, highlight_joints=None,
-               readback: bool = True) -> np.ndarray | None:
+               readback: bool = True, overlay_scale: float = 1.0) -> np.ndarray | None:
         """One frame as (H, W, 3) uint8 (row 0 at the top).
 
         vertices, normals : (V, 3) float32; triangles : (T, 3) int32; joint_positions : (J, 3)
         world; parents : (J,) int16, -1 for roots; camera : Camera (None: framed on the mesh);
         colors : (V, 3) or (3,) float in [0, 1] (None: the default mesh colour);
-        highlight_joints : joint indices drawn larger in the highlight colour.
+        highlight_joints : joint indices drawn larger in the highlight colour;
+        overlay_scale : multiplies the skeleton's line widths and joint sizes.
         ``readback=False`` (GL only) skips glReadPixels and returns None, for :meth:`present`."""
         v, n, t, c, jp, par = self._validate(vertices, normals, triangles, colors, joint_positions, parents)
         if camera is None:
             camera = Camera.framing(v if len(v) else (jp if len(jp) else np.zeros((1, 3))))
         sj, vis = self._project_joints(jp, camera)
-        prims = rs.overlay_primitives(sj, vis, par, highlight_joints)
+        prims = rs.overlay_primitives(sj, vis, par, highlight_joints, overlay_scale)
         if self._gl is not None:
             try:
                 return self._gl.draw(v, n, t, c, camera, prims, readback)

@@ -151,21 +151,23 @@ def background(width: int, height: int) -> np.ndarray:
 
 
 def overlay_primitives(screen: np.ndarray, visible: np.ndarray, parents: np.ndarray,
-                       highlight=None) -> list[tuple]:
+                       highlight=None, scale: float = 1.0) -> list[tuple]:
     """The skeleton overlay as 2-D primitives in drawing order.
 
     screen : (J, 2) pixel positions; visible : (J,) bool (in front of the camera);
-    parents : (J,) int, -1 for roots; highlight : iterable of joint indices or None.
+    parents : (J,) int, -1 for roots; highlight : iterable of joint indices or None;
+    scale : multiplies bone widths and joint radii (thin skeletons over thin limbs).
     Returns a list of ``(kind, a (2,), b (2,), size, rgb)``: kind "bar" is a flat-ended bar of
     half-width ``size`` from a to b, kind "disc" a disc of radius ``size`` centred on a.
     Dark outlines come first so the fills sit on top of every outline."""
     hl = set(int(i) for i in (highlight if highlight is not None else ()))
     bones = [(int(p), j) for j, p in enumerate(parents) if p >= 0 and visible[j] and visible[p]]
     joints = [j for j in range(len(parents)) if visible[j]]
-    radius = {j: (HIGHLIGHT_RADIUS if j in hl else JOINT_RADIUS) for j in joints}
-    prims = [("bar", screen[p], screen[j], BONE_HALF_WIDTH + OUTLINE, OUTLINE_COLOR) for p, j in bones]
-    prims += [("disc", screen[j], screen[j], radius[j] + OUTLINE, OUTLINE_COLOR) for j in joints]
-    prims += [("bar", screen[p], screen[j], BONE_HALF_WIDTH,
+    radius = {j: scale * (HIGHLIGHT_RADIUS if j in hl else JOINT_RADIUS) for j in joints}
+    half, outline = scale * BONE_HALF_WIDTH, scale * OUTLINE
+    prims = [("bar", screen[p], screen[j], half + outline, OUTLINE_COLOR) for p, j in bones]
+    prims += [("disc", screen[j], screen[j], radius[j] + outline, OUTLINE_COLOR) for j in joints]
+    prims += [("bar", screen[p], screen[j], half,
                HIGHLIGHT_COLOR if (p in hl and j in hl) else BONE_COLOR) for p, j in bones]
     prims += [("disc", screen[j], screen[j], radius[j], HIGHLIGHT_COLOR if j in hl else JOINT_COLOR)
               for j in joints]

@@ -12,7 +12,7 @@ from devices import serial_rig as sr
 from devices.rig_simulator import RigSimulator
 from devices.source import LIVE, LOST
 
-from .conftest import collect, wait_until
+from _devtools import collect, wait_until
 
 
 def test_crc_is_ccitt_false_check_value():
@@ -122,8 +122,10 @@ def test_rig_counts_garbage_bad_crc_gap_and_misfit_and_goes_on(rig):
     frames = collect(src, 40)
     assert len(frames) >= 40
     c = src.counters
-    assert c["garbage"] >= base["garbage"] + 2
-    assert c["crc"] == base["crc"] + 1
+    assert c["garbage"] >= base["garbage"] + 1
+    assert c["crc"] >= base["crc"] + 1
+    # The torn packet swallows the packet after it: garbage or a bad CRC, depending on the bytes.
+    assert c["garbage"] + c["crc"] >= base["garbage"] + base["crc"] + 3
     assert c["misfit"] >= base["misfit"] + 1
     assert c["gap"] >= base["gap"] + 1
     src.poll(time.monotonic())

@@ -87,3 +87,37 @@ def test_synthetic_60_joint_character_and_static_mesh_have_no_errors(tmp_path):
     out2 = tmp_path / "ball.glb"
     export_glb(out2, load_static_mesh(obj), None)
     assert errors(validate(out2)) == []
+
+
+@pytest.mark.slow
+def test_demo_animation_exports_validates_and_reimports_with_the_same_poses(tmp_path):
+    import argparse
+
+    import numpy as np
+
+    from components import quat
+    from scenes import cmd_export
+    from scenes.loaders import load_stream, load_target
+    from scenes.replay import resolve_pairs
+    from systems.retarget import bind_clip_chains, pose_at
+    parser = argparse.ArgumentParser()
+    cmd_export.add_arguments(parser)
+    out = tmp_path / "squid.glb"
+    assert cmd_export.run(parser.parse_args(["squid", "--stream", "walk", "--out", str(out), "--fps", "30"])) == 0
+    assert errors(validate(out)) == []
+    squid = load_target("squid")
+    bind_clip_chains(squid, load_stream("walk"), resolve_pairs(squid, load_stream("walk"), []))
+    a = load_gltf(out)
+    clip = next(iter(a.clips.values()))
+    sk = a.character.skeleton
+    assert sk.names == squid.skeleton.names
+    want_p, want_r = pose_at(squid, clip.times)
+    for f in range(0, len(clip.times), 7):
+        pos, rot = np.zeros((sk.joint_count, 3)), np.zeros((sk.joint_count, 4))
+        for i in range(sk.joint_count):
+            loc = quat.multiply(sk.rest_rotation[i], clip.local_rotations[f, i])
+            p = sk.parent[i]
+            pos[i], rot[i] = ((clip.local_translations[f, i], loc) if p < 0 else
+                              (pos[p] + quat.rotate(rot[p], clip.local_translations[f, i]), quat.multiply(rot[p], loc)))
+        np.testing.assert_allclose(pos, want_p[f], atol=1e-5 * max(sk.size(), 1.0))
+        assert np.max(quat.angle_between(rot, want_r[f])) < 1e-5

@@ -9,12 +9,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from benchmarks.bench_io import synthetic_character, synthetic_poses
 from components import quat
 from engine.errors import UserError
 from scenes import cmd_export
-from scenes.gltf_export import SampledPoses, export_bvh, export_glb, poses_from_clip
+from scenes.gltf_export import SampledPoses, continuous, export_bvh, export_glb, poses_from_clip
 from scenes.gltf_import import GltfFile, load_gltf
 from scenes.static_mesh import load_static_mesh
 
@@ -106,6 +109,17 @@ def test_quaternions_stay_on_one_hemisphere(tmp_path):
         assert np.all(np.sum(q[1:] * q[:-1], axis=1) >= 0)
         i = ch_["target"]["node"]
         np.testing.assert_allclose(np.abs(np.sum(q * poses.local_rotations[:, i], axis=1)), 1.0, atol=1e-6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(1, 12), st.integers(1, 4), st.just(4)),
+              elements=st.floats(-1, 1, allow_nan=False)))
+def test_continuous_keeps_rotations_and_never_takes_the_long_way(q):
+    q = q + np.array([0, 0, 0, 1e-3])  # no zero quaternions
+    out = continuous(q)
+    unit = quat.normalize(q)
+    np.testing.assert_allclose(np.abs(np.sum(out * unit, axis=-1)), 1.0, atol=1e-9)  # same rotation, ± sign
+    assert np.all(np.sum(out[1:] * out[:-1], axis=-1) >= -1e-12)
 
 
 def test_glb_layout(tmp_path):

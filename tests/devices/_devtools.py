@@ -1,6 +1,6 @@
+"""Polling helpers shared by the device tests."""
 import time
 
-import pytest
 
 
 def collect(sources, n, timeout=5.0, step=0.005):
@@ -28,11 +28,3 @@ def wait_until(pred, timeout=5.0, step=0.01, poll=None):
     return pred()
 
 
-@pytest.fixture
-def helpers():
-    class H:
-        pass
-    h = H()
-    h.collect = collect
-    h.wait_until = wait_until
-    return h

@@ -1,0 +1,241 @@
+"""The ``.animesh`` project file: a zip of ``manifest.json`` and ``.npy`` arrays.
+
+manifest.json holds the format version, the character (skeleton names and parents, chain
+bindings, tracks' names, skin name), the edit log (``{"ops": [...], "cursor": n}``) and, for
+every array, the zip member that stores it. Arrays (offsets, rest and modeling rotations,
+binding rows, chain params/basis/frames, track times/params/basis/rotations, skin vertices,
+normals, triangles, joints, weights, inverse binds, colors) are ``.npy`` files, read with
+``allow_pickle=False``. When the log holds operations the state before the first one is stored
+too (members under ``base/``) so undo works across sessions.
+
+Saving is atomic (a temporary file in the same folder, fsync, ``os.replace``) and
+deterministic: members sorted, fixed timestamps, so save → load → save gives the same bytes.
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+import tempfile
+import zipfile
+
+import numpy as np
+
+from components.binding import BINDING_DTYPE, ChainBinding
+from components.character import Character
+from components.motion import MotionTrack
+from components.skeleton import Skeleton
+from components.skin import Skin
+from engine.errors import FormatError
+
+FORMAT = "animesh-project"
+FORMAT_VERSION = 1
+MAX_MEMBER_BYTES = 2 << 30
+_MEMBER_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*(/[A-Za-z0-9_][A-Za-z0-9_.\-]*)*$")
+_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def _json_safe(meta: dict) -> dict:
+    out = {}
+    for k, v in sorted(meta.items()):
+        if str(k).startswith("_"):
+            continue
+        try:
+            json.dumps(v)
+        except (TypeError, ValueError):
+            continue
+        out[str(k)] = v
+    return out
+
+
+def _pack_character(ch: Character, prefix: str, arrays: dict) -> dict:
+    def arr(name, a):
+        key = f"{prefix}{name}.npy"
+        arrays[key] = np.ascontiguousarray(a)
+        return key
+
+    sk = ch.skeleton
+    m = {
+        "name": ch.name,
+        "skeleton": {"names": list(sk.names), "parent": [int(p) for p in sk.parent],
+                     "offset": arr("skeleton/offset", sk.offset), "rest_rotation": arr("skeleton/rest_rotation", sk.rest_rotation)},
+        "modeling": arr("modeling", ch.modeling),
+        "bindings": arr("bindings", ch.bindings),
+        "chains": [],
+        "tracks": [],
+        "default_binds": [[list(a), list(b)] for a, b in ch.default_binds],
+        "meta": _json_safe(ch.meta),
+        "skin": None,
+    }
+    for i, c in enumerate(ch.chains):
+        m["chains"].append({"chain_id": int(c.chain_id), "track": int(c.track), "target_joints": list(c.target_joints),
+                            "time_offset": float(c.time_offset), "layer": int(c.layer),
+                            "source_joints": None if c.source_joints is None else list(c.source_joints),
+                            "params": arr(f"chains/{i}/params", c.params), "basis": arr(f"chains/{i}/basis", c.basis),
+                            "frames": arr(f"chains/{i}/frames", c.frames)})
+    for i, t in enumerate(ch.tracks):
+        m["tracks"].append({"name": t.name, "source_joints": list(t.source_joints),
+                            "times": arr(f"tracks/{i}/times", t.times), "params": arr(f"tracks/{i}/params", t.params),
+                            "basis": arr(f"tracks/{i}/basis", t.basis), "rotations": arr(f"tracks/{i}/rotations", t.rotations)})
+    if ch.skin is not None:
+        s = ch.skin
+        m["skin"] = {"name": s.name, **{k: arr(f"skin/{k}", getattr(s, k)) for k in
+                                         ("rest_vertices", "rest_normals", "triangles", "joints", "weights", "inverse_bind")}}
+        if s.colors is not None:
+            m["skin"]["colors"] = arr("skin/colors", s.colors)
+    return m
+
+
+def save_project(path, character: Character, log=None) -> None:
+    """Write ``character`` (the current state) and the edit log ``log`` (a
+    :class:`systems.editing.EditLog` or None) to ``path`` atomically."""
+    arrays: dict[str, np.ndarray] = {}
+    manifest = {"format": FORMAT, "format_version": FORMAT_VERSION,
+                "character": _pack_character(character, "", arrays),
+                "edit_log": log.to_json() if log is not None else {"ops": [], "cursor": 0}, "base": None}
+    if log is not None and log.ops:
+        manifest["base"] = _pack_character(log.base, "base/", arrays)
+    members = {"manifest.json": json.dumps(manifest, sort_keys=True, indent=1).encode()}
+    for k, a in arrays.items():
+        buf = io.BytesIO()
+        np.save(buf, a, allow_pickle=False)
+        members[k] = buf.getvalue()
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".animesh-", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+                for name in sorted(members):
+                    info = zipfile.ZipInfo(name, date_time=_DATE)
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info.external_attr = 0o644 << 16
+                    z.writestr(info, members[name], compresslevel=6)
+            f.flush()
+            os.fsync(f.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, os.stat(path).st_mode & 0o777 if os.path.exists(path) else 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    try:
+        dfd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass
+
+
+class _Reader:
+    def __init__(self, path, z: zipfile.ZipFile):
+        self.path, self.z = path, z
+        self.names = set()
+        for info in z.infolist():
+            n = info.filename
+            if not _MEMBER_RE.match(n) or ".." in n.split("/"):
+                raise FormatError(f"{path}: unsafe member name {n!r} in the project zip")
+            if info.file_size > MAX_MEMBER_BYTES:
+                raise FormatError(f"{path}: member {n!r} is too large ({info.file_size} bytes)")
+            self.names.add(n)
+
+    def array(self, key, where, dtype=None, shape=None):
+        if not isinstance(key, str) or key not in self.names or not key.endswith(".npy"):
+            raise FormatError(f"{self.path}: {where}: missing array member {key!r}")
+        try:
+            a = np.load(io.BytesIO(self.z.read(key)), allow_pickle=False)
+        except (ValueError, OSError, EOFError) as e:
+            raise FormatError(f"{self.path}: {key}: not a readable .npy array ({e})") from None
+        if dtype is not None and a.dtype != np.dtype(dtype):
+            raise FormatError(f"{self.path}: {key}: dtype {a.dtype}, expected {np.dtype(dtype)}")
+        if shape is not None and (a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape))):
+            raise FormatError(f"{self.path}: {key}: shape {a.shape}, expected {shape}")
+        return a
+
+
+def _unpack_character(r: _Reader, m: dict, where: str) -> Character:
+    try:
+        s = m["skeleton"]
+        j = len(s["names"])
+        sk = Skeleton(s["names"], s["parent"], r.array(s["offset"], where, np.float64, (j, 3)),
+                      r.array(s["rest_rotation"], where, np.float64, (j, 4)))
+        tracks = [MotionTrack(r.array(t["times"], where, np.float64, (None,)), r.array(t["params"], where, np.float64, (None,)),
+                              r.array(t["basis"], where, np.float64, (3, 3)), r.array(t["rotations"], where, np.float64, (None, None, 4)),
+                              source_joints=list(t["source_joints"]), name=str(t["name"])) for t in m["tracks"]]
+        chains = []
+        for c in m["chains"]:
+            k1 = len(c["target_joints"])
+            chains.append(ChainBinding(chain_id=int(c["chain_id"]), track=int(c["track"]), target_joints=list(c["target_joints"]),
+                                       params=r.array(c["params"], where, np.float64, (k1,)),
+                                       basis=r.array(c["basis"], where, np.float64, (3, 3)),
+                                       frames=r.array(c["frames"], where, np.float64, (k1 - 1, 4)),
+                                       time_offset=float(c["time_offset"]), layer=int(c["layer"]),
+                                       source_joints=c.get("source_joints")))
+            if not 0 <= chains[-1].track < len(tracks):
+                raise ValueError(f"chain {c['chain_id']} names track {c['track']}, the library has {len(tracks)}")
+            sk.chain(chains[-1].target_joints)
+        bindings = r.array(m["bindings"], where, BINDING_DTYPE, (None,))
+        if len(bindings) and (bindings["joint"].max() >= j or bindings["joint"].min() < 0
+                              or bindings["track"].max() >= len(tracks) or bindings["track"].min() < 0):
+            raise ValueError("binding rows point outside the skeleton or the motion library")
+        skin = None
+        if m.get("skin"):
+            k = m["skin"]
+            skin = Skin(*(r.array(k[n], where) for n in ("rest_vertices", "rest_normals", "triangles", "joints", "weights")),
+                        inverse_bind=r.array(k["inverse_bind"], where, np.float64, (j, 4, 4)),
+                        colors=r.array(k["colors"], where) if k.get("colors") else None, name=str(k.get("name", "")))
+            if skin.vertex_count and int(skin.joints.max()) >= j:
+                raise ValueError("skin joint index outside the skeleton")
+        return Character(name=str(m["name"]), skeleton=sk, skin=skin,
+                         modeling=r.array(m["modeling"], where, np.float64, (j, 4)), bindings=bindings, chains=chains,
+                         tracks=tracks, default_binds=[(list(a), list(b)) for a, b in m.get("default_binds", [])],
+                         meta=dict(m.get("meta") or {}))
+    except FormatError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise FormatError(f"{r.path}: {where}: {type(e).__name__}: {e}") from None
+
+
+def open_project(path):
+    """Read a project: returns (character, EditLog). Raises FormatError on a damaged file or a
+    newer format version."""
+    from systems.editing import EditLog, UserError
+
+    path = os.fspath(path)
+    try:
+        z = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile) as e:
+        raise FormatError(f"{path}: not an animesh project (a zip file): {e}") from None
+    with z:
+        r = _Reader(path, z)
+        if "manifest.json" not in r.names:
+            raise FormatError(f"{path}: no manifest.json: not an animesh project")
+        try:
+            m = json.loads(z.read("manifest.json"))
+        except (ValueError, UnicodeDecodeError) as e:
+            raise FormatError(f"{path}: manifest.json is not valid JSON: {e}") from None
+        if not isinstance(m, dict) or m.get("format") != FORMAT:
+            raise FormatError(f"{path}: manifest.json is not an animesh project manifest")
+        v = m.get("format_version")
+        if not isinstance(v, int) or v < 1:
+            raise FormatError(f"{path}: bad format_version {v!r}")
+        if v > FORMAT_VERSION:
+            raise FormatError(f"{path}: project format version {v} is newer than this animesh reads "
+                              f"(up to {FORMAT_VERSION}): update animesh to open it")
+        current = _unpack_character(r, m.get("character") or {}, "character")
+        base = _unpack_character(r, m["base"], "base") if m.get("base") else current
+    try:
+        log = EditLog.from_json(base, m.get("edit_log") or {}, current=current)
+    except UserError as e:
+        raise FormatError(f"{path}: edit_log: {e}") from None
+    return current, log
+
+
+def load_project(path) -> Character:
+    """The project's current Character (what ``load_target`` gives for ``.animesh``)."""
+    return open_project(path)[0]

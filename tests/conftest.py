@@ -1,0 +1,66 @@
+"""Shared fixtures: the test data folder, the CMU walk, a small squid, and ``run_cli``."""
+from __future__ import annotations
+
+import copy
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TESTS_DIR = Path(__file__).resolve().parent
+REPO_ROOT = TESTS_DIR.parent
+DATA_DIR = TESTS_DIR / "data"
+WALK_BVH = DATA_DIR / "pybvh_cmu_12_01_walk.bvh"
+
+
+@pytest.fixture(scope="session")
+def data_dir() -> Path:
+    """``tests/data`` (absolute)."""
+    return DATA_DIR
+
+
+@pytest.fixture(scope="session")
+def walk_path() -> Path:
+    """The CMU 12_01 walk (31 joints + End Sites, 524 frames at 120 Hz)."""
+    return WALK_BVH
+
+
+@pytest.fixture(scope="session")
+def _walk_clip_cached():
+    from devices.bvh import read_bvh
+    return read_bvh(WALK_BVH)
+
+
+@pytest.fixture()
+def walk_clip(_walk_clip_cached):
+    """A fresh copy of the CMU walk Clip (tests may mutate it)."""
+    return copy.deepcopy(_walk_clip_cached)
+
+
+@pytest.fixture(scope="session")
+def _squid_cached():
+    from scenes.squid import build_squid
+    return build_squid(2000)
+
+
+@pytest.fixture()
+def small_squid(_squid_cached):
+    """A fresh copy of ``build_squid(2000)`` (binding mutates a Character)."""
+    return copy.deepcopy(_squid_cached)
+
+
+def _cli(*args, timeout: float = 120, cwd=None):
+    env = dict(os.environ)
+    env.pop("ANIMESH_DEBUG", None)  # the user's view: one line, never a traceback
+    proc = subprocess.run([sys.executable, "-m", "scenes.cli", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout, cwd=str(cwd or REPO_ROOT), env=env)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+@pytest.fixture(scope="session")
+def run_cli():
+    """``run_cli(*args, timeout=120, cwd=None) -> (rc, stdout, stderr)`` of
+    ``python -m scenes.cli ARGS`` run with this interpreter in the repository root."""
+    return _cli

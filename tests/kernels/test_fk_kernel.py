@@ -1,0 +1,104 @@
+"""FK and skinning-matrix kernels against their float64 twins in systems.reference."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from components import quat
+from components.skeleton import Skeleton
+from systems import reference as ref
+from systems.fk import forward_kinematics, skin_matrices
+from systems.kernels.fk import _fk, _skin_matrices
+
+
+def _random_skeleton(rng, j):
+    parent = np.array([-1] + [int(rng.integers(0, i)) for i in range(1, j)])
+    if j > 3:
+        parent[int(rng.integers(1, j))] = -1  # a forest: more than one root
+    offset = rng.normal(size=(j, 3))
+    rest = Rotation.random(j, random_state=rng).as_quat()
+    return Skeleton([f"j{i}" for i in range(j)], parent, offset, rest)
+
+
+def _kernel_fk(sk, trans, modeling, anim):
+    t, j = anim.shape[:2]
+    wp, wr = np.empty((t, j, 3)), np.empty((t, j, 4))
+    _fk(sk.parent.astype(np.int32), np.ascontiguousarray(trans), np.ascontiguousarray(sk.rest_rotation),
+        np.ascontiguousarray(modeling), np.ascontiguousarray(anim), wp, wr)
+    return wp, wr
+
+
+def _same_rotations(a, b, tol):
+    d = np.minimum(np.abs(a - b).max(axis=-1), np.abs(a + b).max(axis=-1))
+    assert d.max() <= tol, d.max()
+
+
+@pytest.mark.parametrize("j,t", [(1, 1), (2, 3), (7, 1), (40, 5), (200, 2)])
+def test_fk_kernel_matches_reference_on_random_skeletons(j, t):
+    rng = np.random.default_rng(j * 100 + t)
+    sk = _random_skeleton(rng, j)
+    modeling = Rotation.random(j, random_state=rng).as_quat()
+    anim = Rotation.random(t * j, random_state=rng).as_quat().reshape(t, j, 4)
+    trans = rng.normal(size=(t, j, 3))
+    wp, wr = _kernel_fk(sk, trans, modeling, anim)
+    rp, rr = ref.forward_kinematics(sk.parent, trans, sk.rest_rotation, modeling, anim)
+    np.testing.assert_allclose(wp, rp, atol=1e-12 * j)
+    _same_rotations(wr, rr, 1e-12 * j)
+    # The public wrapper gives the same and drops the T axis for one pose.
+    p1, r1 = forward_kinematics(sk, modeling, anim[0], trans[0])
+    assert p1.shape == (j, 3) and r1.shape == (j, 4)
+    np.testing.assert_allclose(p1, rp[0], atol=1e-12 * j)
+
+
+def test_fk_kernel_matches_reference_on_the_cmu_walk(walk_clip):
+    sk = walk_clip.skeleton
+    wp, wr = forward_kinematics(sk, None, walk_clip.local_rotations, walk_clip.local_translations)
+    assert wp.shape == (walk_clip.frame_count, sk.joint_count, 3)
+    rp, rr = ref.forward_kinematics(sk.parent, walk_clip.local_translations, sk.rest_rotation,
+                                    quat.identity(sk.joint_count), walk_clip.local_rotations)
+    np.testing.assert_allclose(wp, rp, atol=1e-9 * sk.size())
+    _same_rotations(wr, rr, 1e-12)
+
+
+def test_fk_rest_pose_is_the_skeletons_rest_world(small_squid):
+    sk = small_squid.skeleton
+    wp, wr = forward_kinematics(sk)
+    rp, rr = sk.rest_world()
+    np.testing.assert_allclose(wp, rp, atol=1e-12)
+    _same_rotations(wr, rr, 1e-12)
+
+
+def test_fk_rejects_non_finite_input():
+    sk = _random_skeleton(np.random.default_rng(0), 4)
+    anim = quat.identity(4)
+    anim[2, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        forward_kinematics(sk, None, anim)
+
+
+@pytest.mark.parametrize("j", [1, 3, 64])
+def test_skin_matrix_kernel_matches_reference_on_random_poses(j):
+    rng = np.random.default_rng(j)
+    wp = rng.normal(size=(j, 3))
+    wr = Rotation.random(j, random_state=rng).as_quat()
+    ib = np.tile(np.eye(4), (j, 1, 1))
+    ib[:, :3, :3] = Rotation.random(j, random_state=rng).as_matrix()
+    ib[:, :3, 3] = rng.normal(size=(j, 3))
+    out = np.empty((j, 3, 4), np.float32)
+    _skin_matrices(wp, wr, ib, out)
+    want = ref.skin_matrices(wp, wr, ib)
+    np.testing.assert_allclose(out, want, atol=2e-6 * (1 + np.abs(want).max()))
+    np.testing.assert_array_equal(skin_matrices(wp, wr, ib), out)
+
+
+def test_skin_matrices_on_the_squid_at_rest_and_posed(small_squid):
+    sk = small_squid.skeleton
+    inv = small_squid.skin.inverse_bind
+    wp, wr = forward_kinematics(sk, small_squid.modeling)
+    # At the bind pose every skinning matrix is the identity.
+    np.testing.assert_allclose(skin_matrices(wp, wr, inv), np.tile(np.eye(4)[:3], (sk.joint_count, 1, 1)), atol=1e-6)
+    rng = np.random.default_rng(3)
+    anim = quat.from_axis_angle(rng.normal(size=(sk.joint_count, 3)), rng.uniform(-0.5, 0.5, sk.joint_count))
+    wp, wr = forward_kinematics(sk, small_squid.modeling, anim)
+    np.testing.assert_allclose(skin_matrices(wp, wr, inv), ref.skin_matrices(wp, wr, inv), atol=1e-5)

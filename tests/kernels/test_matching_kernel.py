@@ -1,0 +1,90 @@
+"""The numba ranking kernel against its float64 numpy twin, on random and real hierarchies."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engine import jit
+from systems._ref_matching import rank_entries as reference
+from systems.abstraction import abstract_tree
+from systems.kernels.matching import rank_entries
+from systems.matching import _tables, as_view
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+def random_tree(n, seed, chain_bias=0.5):
+    rng = np.random.default_rng(seed)
+    parent = np.full(n, -1, np.int64)
+    pos = np.zeros((n, 3))
+    for i in range(1, n):
+        parent[i] = i - 1 if rng.random() < chain_bias else int(rng.integers(0, i))
+        pos[i] = pos[parent[i]] + rng.normal(size=3)
+    return parent, pos
+
+
+def unit_source(m, rng):
+    v = rng.normal(size=(m, 2))
+    return v / np.linalg.norm(v, axis=1).max()
+
+
+def compare(h, proj, src):
+    m = len(src)
+    table, comb_off, perms, entry_off, _ = _tables(h, m)
+    got = rank_entries(h.root_pos, h.tip_pos, h.branch_offsets, proj, src, table, comb_off, perms, entry_off)
+    want = reference(h.root_pos, h.tip_pos, h.branch_offsets, proj, src)
+    s, p, e, d = got
+    rs, rp, re_, rd = want
+    assert s.shape == rs.shape == (h.match_count(m),)
+    np.testing.assert_allclose(s, rs, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(e, re_)
+    np.testing.assert_array_equal(d, rd)
+    np.testing.assert_array_equal(p, rp)  # first best assignment, same order
+    return got
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("m", [1, 2, 3, 4])
+def test_kernel_matches_reference_on_random_trees(seed, m):
+    rng = np.random.default_rng(100 * seed + m)
+    parent, pos = random_tree(int(rng.integers(10, 400)), seed, float(rng.uniform(0.1, 0.9)))
+    h = abstract_tree(pos, parent)
+    d = rng.normal(size=3)
+    proj = as_view(tuple(d)).matrix()
+    compare(h, proj, unit_source(m, rng))
+
+
+def test_kernel_matches_reference_with_end_on_and_flat_candidates():
+    # A star whose arms all point along the view (degenerate) and one in the screen plane.
+    pos = np.array([[0, 0, 0], [0, 0, 1], [0, 0, -2], [0, 0, 3.0]])
+    h = abstract_tree(pos, np.array([-1, 0, 0, 0]))
+    s, p, e, d = compare(h, as_view("front").matrix(), np.array([[1.0, 0], [0, 0.5]]))
+    assert d.tolist() == [True] and e.all() and np.all(s == 0)
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 0, -2], [0, 1.0, 0]])
+    h = abstract_tree(pos, np.array([-1, 0, 0, 0]))
+    s, p, e, d = compare(h, as_view("front").matrix(), np.array([[1.0, 0], [0, 0.5]]))
+    assert e.tolist() == [False, True, False] and not d.any()
+
+
+@pytest.mark.parametrize("name", ["pybvh_cmu_12_01_walk.bvh", "bvhpython_test_freebvh.bvh", "pybvh_bvh_test3.bvh"])
+@pytest.mark.parametrize("view", ["front", "side", "top", "0.2,-0.4,-0.9"])
+def test_kernel_matches_reference_on_real_skeletons(name, view):
+    from devices.bvh import read_bvh
+    from systems.abstraction import simplify_source
+    from systems.matching import frame_positions, source_vectors
+    clip = read_bvh(DATA / name)
+    sk = clip.skeleton
+    pos = frame_positions(clip, clip.frame_count - 1)
+    h = abstract_tree(pos, sk.parent)
+    proj = as_view(view).matrix()
+    src = simplify_source(frame_positions(clip, 0), sk.parent, sk.names)
+    m = min(src.m, h.max_branches)
+    vec = source_vectors(src, proj)[0][:m]
+    compare(h, proj, vec)
+
+
+def test_warmup_is_registered():
+    warm = dict(jit._WARMERS)
+    warm["matching.rank_entries"]()  # compiles or loads the kernel on small inputs

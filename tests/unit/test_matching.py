@@ -1,0 +1,403 @@
+"""Match ranking (paper §4.2, DESIGN §4): invariances, self-matches, counts, degenerate cases,
+the live-loop state and the ``animesh match`` command."""
+from __future__ import annotations
+
+import json
+from math import comb
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings, strategies as st
+
+from engine.errors import UserError
+from systems.abstraction import abstract_tree, simplify_source
+from systems.matching import (MatchState, View, as_view, chains_for, frame_positions, rank,
+                              suggest_view)
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+def random_tree(n, seed, chain_bias=0.5):
+    rng = np.random.default_rng(seed)
+    parent = np.full(n, -1, np.int64)
+    pos = np.zeros((n, 3))
+    for i in range(1, n):
+        parent[i] = i - 1 if rng.random() < chain_bias else int(rng.integers(0, i))
+        pos[i] = pos[parent[i]] + rng.normal(size=3)
+    return parent, pos
+
+
+def v_source():
+    """Two straight arms of equal length in the screen plane: a 2-branch source."""
+    parent = np.array([-1, 0, 1, 0, 3])
+    pos = np.array([[0, 0, 0], [-0.5, -0.3, 0], [-1.0, -0.6, 0], [0.6, -0.1, 0], [1.2, -0.2, 0]], float)
+    return parent, pos
+
+
+def keys(r):
+    return [(m.level, m.root, m.subset, m.pairs) for m in r.matches]
+
+
+def bvh(name):
+    from devices.bvh import read_bvh
+    return read_bvh(DATA / name)
+
+
+# --- invariances -----------------------------------------------------------------------------
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(5, 200), st.integers(0, 10_000),
+       st.tuples(*[st.floats(-1e3, 1e3)] * 3), st.floats(1e-3, 1e3),
+       st.sampled_from(["front", "side", "top", "0.3,-0.5,-0.8"]))
+def test_ranking_invariant_to_translating_and_scaling_the_target(n, seed, shift, scale, view):
+    parent, pos = random_tree(n, seed)
+    sp, spos = v_source()
+    src = simplify_source(spos, sp)
+    a = rank(abstract_tree(pos, parent), src, view, top=None)
+    b = rank(abstract_tree(pos * scale + np.array(shift), parent), src, view, top=None)
+    assert a.count == b.count
+    np.testing.assert_allclose(a.scores, b.scores, atol=1e-7)
+    assert keys(a) == keys(b)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(5, 200), st.integers(0, 10_000), st.integers(2, 4),
+       st.floats(1e-2, 1e2), st.integers(0, 10_000))
+def test_target_containing_the_source_shape_ranks_it_first(n, seed, m, scale, where):
+    # A star source with m equal one-bone arms in random screen directions (for m = 2 a chain,
+    # rooted at its middle); a scaled copy of it hangs off a random joint of a random tree.
+    # Equal arm lengths make the self-match the best possible score (m): DESIGN's dot-product
+    # metric guarantees no more than that (see the Mixamo test below).
+    rng = np.random.default_rng(seed + 1)
+    ang = np.sort(rng.uniform(0, 2 * np.pi, m))
+    arms = np.stack([np.cos(ang), np.sin(ang), np.zeros(m)], 1)
+    assume(np.min(np.linalg.norm(arms[:, None] - arms[None], axis=2) + 9 * np.eye(m)) > 0.05)
+    spos = np.concatenate([[np.zeros(3)], arms])
+    sparent = np.array([-1] + [0] * m)
+    src = simplify_source(spos, sparent)
+    assert src.m == m and src.root == 0
+    parent, pos = random_tree(n, seed)
+    at = where % n
+    # If the rest of the tree is one bare chain ending at the graft, step 1 folds all of it into
+    # one more leaf of the copy's root, and the copy is no longer a sub-tree of its own.
+    deg = np.bincount(np.concatenate([parent[1:], np.arange(1, n)]), minlength=n)
+    assume(deg.max() >= 3 or deg[at] == 2)
+    base = len(pos)
+    copy = pos[at] + np.array([0.0, 0.0, 3.0]) + spos * scale
+    tparent = np.concatenate([parent, [at], np.where(sparent[1:] >= 0, sparent[1:] + base, -1)])
+    tpos = np.concatenate([pos, copy])
+    r = rank(abstract_tree(tpos, tparent), src, "front", top=3)
+    top = r.matches[0]
+    assert top.root == base
+    assert top.score == pytest.approx(m, abs=1e-9)
+    # Source arm i pairs with the copy of arm i.
+    for i, t in top.pairs:
+        assert top.candidate.branches[t].tip - base == src.branches[i].tip
+
+
+REAL = ["pybvh_cmu_12_01_walk.bvh", "dme_xia_neutral_01_000.bvh", "bvhpython_test_mocapbank.bvh",
+        "pybvh_bvh_test3.bvh", "pybvh_standard_skeleton.bvh", "bvhio_example.bvh"]
+
+
+# DESIGN's metric rewards long target branches: with the mocapbank skeleton seen from the front
+# the legs-and-spine sub-tree (longer branches) outscores the identical copy of the source's
+# arms-and-head (arms twice the head's length). The copy's own score is still exact.
+_METRIC = pytest.mark.xfail(strict=True, reason="dot-product metric prefers longer target branches")
+CASES = [pytest.param(n, v, marks=_METRIC) if (n, v) == ("bvhpython_test_mocapbank.bvh", "front") else (n, v)
+         for n in REAL for v in ("front", "side", "top")]
+
+
+def test_copy_scores_exactly_its_self_score():
+    clip = bvh("bvhpython_test_mocapbank.bvh")
+    sk = clip.skeleton
+    pos = frame_positions(clip, clip.frame_count // 2)
+    src = simplify_source(pos, sk.parent, sk.names)
+    r = rank(abstract_tree(pos * 7 - 3, sk.parent), src, "front", top=None)
+    own = [m for m in r.matches if m.root == src.root]
+    v = _normalised(src, View())
+    assert own and own[0].score == pytest.approx(float((v * v).sum()), abs=1e-12)
+
+
+@pytest.mark.parametrize("name, view", CASES)
+def test_real_skeleton_finds_its_own_pose_first_anywhere_at_any_scale(name, view):
+    clip = bvh(name)
+    sk = clip.skeleton
+    frame = clip.frame_count // 2
+    pos = frame_positions(clip, frame)
+    src = simplify_source(pos, sk.parent, sk.names)
+    # The same pose, shrunk and moved, grafted onto the end of a random tree.
+    parent, tree = random_tree(120, 5)
+    base = len(tree)
+    tparent = np.concatenate([parent, np.where(sk.parent >= 0, sk.parent + base, 7)])
+    tpos = np.concatenate([tree, (pos - pos[0]) * 0.01 + tree[7] + 0.2])
+    r = rank(abstract_tree(tpos, tparent), src, view, top=2)
+    top = r.matches[0]
+    assert top.root == src.root + base
+    assert [top.candidate.branches[t].tip - base for _, t in top.pairs] == [b.tip for b in src.branches]
+
+
+def test_mixamo_hands_show_the_dot_product_metric_prefers_longer_branches():
+    # DESIGN's metric (sum of dot products after scaling the longest branch to 1) is not
+    # maximal at the identical shape when the source's branches differ in length: the mirror
+    # hand, whose longer fingers line up with the shorter ones, outscores the hand itself.
+    clip = bvh("bvhpython_test_freebvh.bvh")
+    sk = clip.skeleton
+    pos = frame_positions(clip, 0)
+    src = simplify_source(pos, sk.parent, sk.names)
+    r = rank(abstract_tree(pos, sk.parent), src, "front", top=2)
+    assert sk.names[src.root] == "mixamorig:LeftHand"
+    assert [sk.names[m.root] for m in r.matches] == ["mixamorig:RightHand", "mixamorig:LeftHand"]
+    self_score = sum(float(np.dot(a, a)) for a in
+                     _normalised(src, View()))
+    assert r.matches[1].score == pytest.approx(self_score)
+
+
+def _normalised(src, view):
+    from systems.matching import source_vectors
+    return source_vectors(src, view.matrix())[0]
+
+
+# --- counts, order, degenerate cases ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_number_of_scored_matches_is_sum_of_binomials(m):
+    parent, pos = random_tree(400, 11, 0.3)
+    h = abstract_tree(pos, parent)
+    rng = np.random.default_rng(m)
+    spos = np.concatenate([[np.zeros(3)], rng.normal(size=(m, 3))])
+    src = simplify_source(spos, np.array([-1] + [0] * m)) if m > 1 else \
+        simplify_source(np.array([[0, 0, 0], [1, 0.5, 0.2]]), np.array([-1, 0]))
+    assert src.m == m
+    r = rank(h, src, "front", top=None)
+    expected = sum(comb(k.n, m) for k in h.candidates if k.n >= m)
+    assert r.count == expected == len(r.matches) == len(r.scores)
+    assert expected > len(h.candidates) // 2
+    assert np.all(np.diff(r.scores) <= 1e-9)
+
+
+def test_ties_break_by_level_root_then_subset():
+    # A star of 4 identical arms at 90°: many entries tie; the order must be lexicographic.
+    arms = np.array([[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
+    pos = np.concatenate([[np.zeros(3)], arms])
+    h = abstract_tree(pos, np.array([-1, 0, 0, 0, 0]))
+    src = simplify_source(np.array([[0, 0, 0], [0, 0, 1.0], [0, 0, -1.0]]), np.array([-1, 0, 0]))
+    r = rank(h, src, "front", top=None)  # source seen end-on: every subset scores 0
+    assert r.count == 0 and any("end-on" in n for n in r.notes)
+    src = simplify_source(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]]), np.array([-1, 0, 0]))
+    r = rank(h, src, "front", top=None)
+    assert r.matches[0].subset == (0, 1) and r.matches[0].score == pytest.approx(2.0)
+    tied = [m.subset for m in r.matches if abs(m.score - r.matches[1].score) < 1e-9]
+    assert tied == sorted(tied) and len(tied) >= 2
+
+
+def test_source_with_more_branches_than_any_candidate_falls_back_to_its_longest():
+    pos = np.array([[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]], float)
+    h = abstract_tree(pos, np.array([-1, 0, 0, 0, 0]))  # one candidate, 4 branches
+    spos = np.concatenate([[np.zeros(3)], np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0.3, 0.3, 0]])])
+    src = simplify_source(spos, np.array([-1, 0, 0, 0, 0, 0]))
+    assert src.m == 5
+    r = rank(h, src, "front", top=None)
+    assert r.count == 1 and r.source.m == 4
+    assert any("no candidate has more than 4" in n for n in r.notes)
+    assert r.matches[0].score == pytest.approx(4.0)
+
+
+def test_branch_seen_end_on_gives_a_note():
+    parent, pos = random_tree(60, 2)
+    h = abstract_tree(pos, parent)
+    spos = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 1.0]])
+    r = rank(h, simplify_source(spos, np.array([-1, 0, 0])), "front", top=3)
+    assert any("source branch ending at joint 2 is seen end-on" in n for n in r.notes)
+    assert r.matches
+
+
+def test_single_chain_target_matches_a_two_arm_source():
+    pos = np.array([[x, 0, 0] for x in range(-3, 4)], float)
+    h = abstract_tree(pos, np.arange(-1, 6))
+    sp, spos = v_source()
+    r = rank(h, simplify_source(spos, sp), "front", top=None)
+    assert r.count == 1 and r.matches[0].root == 3
+    assert any("single chain" in n for n in r.notes)
+    assert r.matches[0].score > 1.5
+
+
+# --- views -----------------------------------------------------------------------------------
+
+
+class _Camera:
+    view_direction = np.array([0.0, 0.0, -1.0])
+    up = np.array([0.0, 1.0, 0.0])
+
+
+@pytest.mark.parametrize("spec", ["front", "side", "top", "1,2,-3", _Camera(), ((0, -1, 0), (0, 0, -1)), View()])
+def test_views_give_orthonormal_screen_axes_perpendicular_to_the_direction(spec):
+    v = as_view(spec)
+    p = v.matrix()
+    np.testing.assert_allclose(p @ p.T, np.eye(2), atol=1e-12)
+    np.testing.assert_allclose(p @ np.asarray(v.direction) / np.linalg.norm(v.direction), 0, atol=1e-12)
+    assert p[1] @ np.asarray(v.up) > 0
+
+
+def test_front_view_is_x_right_y_up():
+    np.testing.assert_allclose(as_view("front").matrix(), [[1, 0, 0], [0, 1, 0]], atol=1e-12)
+    with pytest.raises(UserError):
+        as_view("diagonal")
+
+
+@pytest.mark.parametrize("normal", [(0, 0, 1), (1, 0, 0), (0.6, 0.8, 0)])
+def test_auto_view_looks_straight_at_a_flat_tree(normal):
+    parent, pos = random_tree(80, 4)
+    n = np.array(normal, float)
+    flat = pos - np.outer(pos @ n, n)  # squash the tree into the plane ⟂ normal
+    view, score = suggest_view(flat, parent)
+    assert abs(np.dot(view.direction, n)) > 0.999
+    assert score == pytest.approx(1.0, abs=1e-4)
+    assert view.direction[2] <= 1e-12  # from the front
+
+
+def test_auto_view_beats_every_named_view_on_a_real_skeleton():
+    clip = bvh("pybvh_cmu_12_01_walk.bvh")
+    pos = frame_positions(clip, 0)
+    view, score = suggest_view(pos, clip.skeleton.parent)
+    c = np.nonzero(clip.skeleton.parent >= 0)[0]
+    bones = pos[c] - pos[clip.skeleton.parent[c]]
+    total = np.linalg.norm(bones, axis=1).sum()
+    for name in ("front", "side", "top"):
+        p = as_view(name).matrix()
+        assert np.linalg.norm(bones @ p.T, axis=1).sum() / total <= score + 1e-9
+
+
+# --- the live loop ---------------------------------------------------------------------------
+
+
+def _two_level_target():
+    # centre c; fork p (leaves a, b long chain b1-b2-b3); fork q (leaves e, f); arm g-h.
+    pts = [("c", None, (0, 0, 0)), ("p", "c", (2, 0, 0)), ("a", "p", (2, 1, 0)), ("b1", "p", (3, -1, 0)),
+           ("b2", "b1", (4, -2, 0)), ("b3", "b2", (5, -3, 0)), ("q", "c", (-2, 0, 0)), ("e", "q", (-3, 1, 0)),
+           ("f", "q", (-3, -1, 0)), ("g", "c", (0, 2, 0)), ("h", "g", (0, 3, 0))]
+    names = [n for n, _, _ in pts]
+    parent = np.array([-1 if p is None else names.index(p) for _, p, _ in pts])
+    return names, parent, np.array([x for _, _, x in pts], float)
+
+
+def test_match_state_cycles_and_makes_chains_with_both_strategies():
+    names, parent, pos = _two_level_target()
+    sp, spos = v_source()
+    snames = ["root", "l1", "l2", "r1", "r2"]
+    st_ = MatchState(parent, pos, sp, target_names=names, source_names=snames, top=4)
+    r = st_.rank_frame(spos)
+    assert len(r.matches) == 4 and st_.cursor == 0
+    first = st_.current
+    assert st_.next() is r.matches[1] and st_.prev() is first and st_.prev() is r.matches[-1]
+    st_.cursor = 2
+    keep = st_.current.key()
+    st_.rank_frame(spos + np.array([5.0, 1.0, 0.0]))  # same pose elsewhere: same ranking
+    assert st_.current.key() == keep
+    # Pick the level-2 entry rooted at c that pairs with the branch to p.
+    c2 = [m for m in st_.ranking.matches] + rank(st_.hierarchy, st_.ranking.source, "front", None).matches
+    match = next(m for m in c2 if names[m.root] == "c" and "p" in [names[m.candidate.branches[t].tip] for _, t in m.pairs])
+    stop = st_.selection_chains(match, "stop")
+    ext = st_.selection_chains(match, "extend")
+    to_p = [t for _, t in stop if t[-1] == "p"][0]
+    assert to_p == ["c", "p"]
+    assert ["c", "p", "b1", "b2", "b3"] in [t for _, t in ext]  # the longest way on to a leaf
+    assert all(s[0] == "root" for s, _ in stop)
+    with pytest.raises(UserError):
+        st_.selection_chains(match, "sideways")
+
+
+def test_selection_chains_on_the_real_squidless_cmu_pose():
+    clip = bvh("pybvh_cmu_12_01_walk.bvh")
+    sk = clip.skeleton
+    pos = frame_positions(clip, 0)
+    st_ = MatchState(sk.parent, pos, sk.parent, target_names=sk.names, source_names=sk.names, top=3)
+    st_.rank_frame(pos)
+    pairs = st_.selection_chains()
+    assert sorted(p[0][-1] for p in pairs) == ["LeftToeBase_end", "RightToeBase_end"]
+    assert all(s == t for s, t in pairs)  # itself: each leg onto itself
+    src = st_.ranking.source
+    assert chains_for(st_.current, src, sk.parent, pos, "extend") == chains_for(st_.current, src, sk.parent, pos, "stop")
+
+
+# --- the command -----------------------------------------------------------------------------
+
+
+def _cli(capsys, *argv):
+    from scenes.cli import main
+    rc = main(["match", *argv])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_cli_match_json_on_a_real_walk_frame(capsys):
+    walk = str(DATA / "pybvh_cmu_12_01_walk.bvh")
+    rc, out, err = _cli(capsys, "--source", walk + "@40", "--target", str(DATA / "dme_rest.bvh"),
+                        "--top", "3", "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert set(d) >= {"candidates", "count", "seconds", "notes"}
+    assert len(d["candidates"]) == 3 and d["count"] >= 3
+    top = d["candidates"][0]
+    assert top["rank"] == 0 and top["root"] == "Hips" and top["level"] == 1
+    assert [p["source"][-1] for p in top["pairs"]] == ["LeftToeBase_end", "RightToeBase_end"]
+    assert top["pairs"][0]["target"][0] == "Hips"
+    assert [c["score"] for c in d["candidates"]] == sorted((c["score"] for c in d["candidates"]), reverse=True)
+
+
+def test_cli_match_auto_view_and_source_joints(capsys):
+    walk = str(DATA / "pybvh_cmu_12_01_walk.bvh")
+    arms = "LeftHand,LeftForeArm,LeftArm,LeftShoulder,Spine1,RightShoulder,RightArm,RightForeArm,RightHand"
+    rc, out, err = _cli(capsys, "--source", walk, "--target", walk, "--view", "auto",
+                        "--source-joints", arms, "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert any(n.startswith("view auto") for n in d["notes"])
+    assert all(len(c["pairs"]) == 2 for c in d["candidates"])
+    assert d["candidates"][0]["pairs"][0]["source"][0] == "Spine1"
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["--source", "nope.bvh", "--target", "nope.bvh"], "no such file"),
+    (["--source", "WALK@x", "--target", "WALK"], "whole number"),
+    (["--source", "WALK@100000", "--target", "WALK"], "outside"),
+    (["--source", "WALK", "--target", "WALK", "--source-joints", "Hips,Tail"], "Tail"),
+    (["--source", "WALK", "--target", "WALK", "--view", "sideways"], "view"),
+])
+def test_cli_match_bad_input_is_one_line(capsys, argv, what):
+    walk = str(DATA / "pybvh_cmu_12_01_walk.bvh")
+    rc, out, err = _cli(capsys, *[a.replace("WALK", walk) for a in argv])
+    assert rc == 2 and what in err and len(err.strip().splitlines()) == 1
+
+
+def test_replay_match_pairs_on_the_squid_are_bindable_chains():
+    from scenes.loaders import load_stream, load_target
+    from systems.matching import match_pairs_for_replay
+    clip = load_stream(str(DATA / "pybvh_cmu_12_01_walk.bvh"))
+    squid = load_target("squid")
+    for strategy in ("stop", "extend"):
+        pairs = match_pairs_for_replay(clip, squid, 0, strategy)
+        assert len(pairs) == 2
+        for s, t in pairs:
+            clip.skeleton.chain(s)
+            squid.skeleton.chain(t)  # raises unless parent→child
+
+
+def test_replay_match_refuses_a_chain_that_runs_up_the_skeleton():
+    from components.character import Character
+    from systems.matching import match_pairs_for_replay
+    clip = bvh("pybvh_cmu_12_01_walk.bvh")
+    sk = clip.skeleton
+    target = Character("cmu", sk)
+    from systems.matching import character_positions
+    st_ = MatchState(sk.parent, character_positions(target), sk.parent, target_names=sk.names,
+                     source_names=sk.names, top=20)
+    st_.rank_frame(frame_positions(clip, 0))
+    k = next(i for i, m in enumerate(st_.matches)
+             if any(sk.names[m.candidate.branches[t].tip] == "Hips" for _, t in m.pairs))
+    with pytest.raises(UserError, match="runs against"):
+        match_pairs_for_replay(clip, target, k)
+    with pytest.raises(UserError, match="only"):
+        match_pairs_for_replay(clip, target, 10_000)

@@ -1,0 +1,103 @@
+"""Mesh side of cut and merge: watertight pieces, local re-skinning."""
+import numpy as np
+import pytest
+import trimesh
+
+from components.skin import Skin
+from systems import mesh_edit
+
+
+def _skin(mesh, joint_of_vertex, joints=3):
+    v = np.asarray(mesh.vertices, np.float32)
+    j = np.zeros((len(v), 4), np.uint16)
+    w = np.zeros((len(v), 4), np.float32)
+    j[:, 0] = joint_of_vertex
+    w[:, 0] = 1.0
+    return Skin(v, np.asarray(mesh.vertex_normals, np.float32), np.asarray(mesh.faces, np.int32), j, w,
+                np.tile(np.eye(4), (joints, 1, 1)))
+
+
+def _closed(v, t):
+    m = trimesh.Trimesh(v, t, process=False)
+    return m.is_watertight and m.is_winding_consistent, m
+
+
+def test_plane_cut_capsule_gives_two_closed_pieces_with_the_volume():
+    m = trimesh.creation.capsule(height=2.0, radius=0.5, count=[48, 48])
+    v = np.asarray(m.vertices)
+    pos, neg = mesh_edit.plane_cut(v, m.vertex_normals, m.faces, [0, 0, 0.2], [0.1, 0.2, 1.0], v[:, 2] > 0.9)
+    ok_p, mp = _closed(pos.vertices, pos.triangles)
+    ok_n, mn = _closed(neg.vertices, neg.triangles)
+    assert ok_p and ok_n
+    assert mp.volume > 0 and mn.volume > 0
+    assert mp.volume + mn.volume == pytest.approx(m.volume, rel=1e-9)
+    # the cap lies on the plane
+    n = np.array([0.1, 0.2, 1.0]) / np.linalg.norm([0.1, 0.2, 1.0])
+    assert np.all((pos.vertices[~pos.new] - [0, 0, 0.2]) @ n > 0)
+    assert np.allclose((pos.vertices[pos.new] - [0, 0, 0.2]) @ n, 0, atol=1e-12)
+
+
+def test_cut_is_local_other_limbs_crossing_the_plane_are_untouched():
+    a = trimesh.creation.cylinder(radius=0.3, height=2.0, sections=24)
+    b = a.copy()
+    b.apply_translation([2.0, 0, 0])
+    both = trimesh.util.concatenate([a, b])
+    v = np.asarray(both.vertices)
+    seed = (v[:, 0] < 1.0) & (v[:, 2] > 0.5)
+    pos, neg = mesh_edit.plane_cut(v, both.vertex_normals, both.faces, [0, 0, 0], [0, 0, 1], seed)
+    assert _closed(pos.vertices, pos.triangles)[0] and _closed(neg.vertices, neg.triangles)[0]
+    assert pos.vertices[:, 0].max() < 1.0          # only the seeded cylinder was cut
+    other = v[len(a.vertices):]
+    assert np.all(mesh_edit._exact_match(neg.vertices.astype(np.float32), other.astype(np.float32)) >= 0)
+    assert len(neg.triangles) - len(b.faces) < len(a.faces) + 200
+
+
+def test_cut_skin_remaps_each_piece_and_keeps_far_weights():
+    m = trimesh.creation.capsule(height=2.0, radius=0.4, count=[32, 32])
+    v = np.asarray(m.vertices)
+    sk = _skin(m, np.where(v[:, 2] > 0, 1, 0))
+    sk.weights[:, 0] = 0.7
+    sk.weights[:, 1] = 0.3
+    sk.joints[:, 1] = 2
+    part = np.array([False, True, False])
+    out, piece = mesh_edit.cut_skin(sk, [0, 0, 0.0], [0, 0, 1], part, pos_map=np.array([5, 1, 5]),
+                                    neg_map=np.array([0, 0, 2]), inverse_bind=np.tile(np.eye(4), (6, 1, 1)))
+    assert _closed(out.rest_vertices, out.triangles)[0]
+    top = piece == 1
+    assert set(np.unique(out.joints[top][out.weights[top] > 0])) <= {1, 5}
+    assert set(np.unique(out.joints[~top][out.weights[~top] > 0])) <= {0, 2}
+    np.testing.assert_allclose(out.weights.sum(1), 1.0, rtol=1e-6)
+
+
+def test_union_keeps_far_weights_bit_for_bit_and_is_watertight():
+    a = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    b = trimesh.creation.capsule(height=1.5, radius=0.25, count=[24, 24])
+    b.apply_translation([0, 0, 1.4])
+    sa = _skin(a, 0)
+    sb = _skin(b, 1)
+    sa.weights[:, 0] = 0.6
+    sa.weights[:, 1] = 0.4
+    sa.joints[:, 1] = 2
+    out, seam = mesh_edit.union_skins(sa, sb, np.tile(np.eye(4), (3, 1, 1)), seam_radius=0.2)
+    ok, mm = _closed(out.rest_vertices, out.triangles)
+    assert ok and mm.body_count == 1
+    assert 0 < seam.sum() < 0.2 * len(seam)
+    far = ~seam
+    # far vertices: same coordinates as an input vertex and the same weights, bit for bit
+    src = np.concatenate([sa.rest_vertices, sb.rest_vertices])
+    idx = mesh_edit._exact_match(src, out.rest_vertices[far])
+    assert np.all(idx >= 0)
+    np.testing.assert_array_equal(out.weights[far], np.concatenate([sa.weights, sb.weights])[idx])
+    np.testing.assert_array_equal(out.joints[far], np.concatenate([sa.joints, sb.joints])[idx])
+    # seam vertices mix both sides
+    assert np.any((out.joints[seam] == 1) & (out.weights[seam] > 0)) and np.any((out.joints[seam] == 0) & (out.weights[seam] > 0))
+    np.testing.assert_allclose(out.weights.sum(1), 1.0, rtol=1e-6)
+
+
+def test_union_refuses_open_meshes():
+    a = trimesh.creation.box()
+    open_a = trimesh.Trimesh(a.vertices, a.faces[:-1], process=False)
+    sa = _skin(open_a, 0)
+    sb = _skin(trimesh.creation.box(), 1)
+    with pytest.raises(ValueError, match="closed"):
+        mesh_edit.union_skins(sa, sb, np.tile(np.eye(4), (2, 1, 1)))

@@ -1,0 +1,176 @@
+"""engine.schedule (stages, after= ordering) and engine.clock (fixed step, clamps, drivers)."""
+from __future__ import annotations
+
+import itertools
+import math
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from engine.clock import DEFAULT_DT, FixedClock, HeadlessDriver, Loop
+from engine.schedule import STAGES, Schedule
+from engine.telemetry import Telemetry
+from engine.world import World
+
+
+def _recorder(log, name):
+    def f(world):
+        log.append(name)
+    f.__name__ = name
+    return f
+
+
+# ------------------------------------------------------------------ schedule
+
+# a ← b, a ← c, c ← d, b ← d (d after b and c): valid orders have a first and d last.
+AFTER = {"a": (), "b": ("a",), "c": ("a",), "d": ("b", "c"), "e": ()}
+
+
+@pytest.mark.parametrize("perm", list(itertools.permutations(AFTER))[::7])
+def test_after_ordering_does_not_depend_on_registration_order(perm):
+    log = []
+    s = Schedule()
+    for name in perm:
+        s.add(_recorder(log, name), "fixed", after=AFTER[name])
+    s.run_stage(World(), "fixed")
+    assert sorted(log) == sorted(AFTER)
+    for name, deps in AFTER.items():
+        for d in deps:
+            assert log.index(d) < log.index(name), (log, name, d)
+    # One order whatever the registration order: compare with alphabetical registration.
+    ref = Schedule()
+    for name in sorted(AFTER):
+        ref.add(_recorder([], name), "fixed", after=AFTER[name])
+    assert [sp.name for sp in s.order("fixed")] == [sp.name for sp in ref.order("fixed")]
+
+
+def test_cycle_is_an_error_naming_the_systems():
+    s = Schedule()
+    s.add(_recorder([], "x"), "fixed", after=("y",))
+    s.add(_recorder([], "y"), "fixed", after=("z",))
+    s.add(_recorder([], "z"), "fixed", after=("x",))
+    s.add(_recorder([], "free"), "fixed")
+    with pytest.raises(ValueError, match="cycle") as e:
+        s.order("fixed")
+    assert "x" in str(e.value) and "y" in str(e.value) and "z" in str(e.value)
+    assert "free" not in str(e.value)
+
+
+def test_unknown_system_unknown_stage_and_duplicates_are_errors():
+    s = Schedule()
+    s.add(_recorder([], "a"), "fixed", after=("nope",))
+    with pytest.raises(ValueError, match="nope"):
+        s.order("fixed")
+    with pytest.raises(ValueError, match="stage"):
+        Schedule().add(_recorder([], "a"), "physics")
+    s2 = Schedule()
+    s2.add(_recorder([], "a"), "fixed")
+    with pytest.raises(ValueError, match="twice"):
+        s2.add(_recorder([], "a"), "skin")
+
+
+def test_after_a_system_of_a_later_stage_is_an_error_of_an_earlier_one_is_not():
+    s = Schedule()
+    s.add(_recorder([], "late"), "render")
+    s.add(_recorder([], "early"), "ingest", after=("late",))
+    with pytest.raises(ValueError, match="later stage"):
+        s.order("ingest")
+    ok = Schedule()
+    ok.add(_recorder([], "first"), "ingest")
+    ok.add(_recorder([], "second"), "skin", after=("first",))
+    assert [sp.name for sp in ok.order("skin")] == ["second"]
+
+
+def test_run_stage_records_telemetry_and_applies_commands():
+    w = World()
+    s = Schedule()
+
+    def spawner(world):
+        world.spawn(objects={"thing": 1})
+    s.add(spawner, "fixed")
+    s.run_stage(w, "fixed")
+    assert len(w.alive) == 1  # applied between stages
+    assert s.telemetry.series("spawner").shape == (1,)
+
+
+def test_loop_runs_the_stages_in_order_with_n_fixed_steps():
+    log = []
+    s = Schedule()
+    for stage in reversed(STAGES):  # registration order must not matter
+        s.add(_recorder(log, stage), stage)
+    clock = FixedClock(dt=0.01)
+    loop = Loop(World(), s, clock)
+    steps = loop.frame(0.035)
+    assert steps == 3
+    assert log == ["startup", "ingest", "fixed", "fixed", "fixed", "interpolate", "skin", "render"]
+    log.clear()
+    assert loop.frame(0.0) == 0
+    assert log == ["ingest", "interpolate", "skin", "render"]  # startup ran once
+    assert STAGES == ("startup", "ingest", "fixed", "interpolate", "skin", "render")
+
+
+# ------------------------------------------------------------------ clock
+
+def test_frame_delta_is_clamped_to_a_quarter_second_and_eight_steps():
+    c = FixedClock()
+    assert c.dt == DEFAULT_DT == 1 / 120
+    assert c.advance(10.0) == 8           # 10 s is clamped to 0.25 s = 30 steps, capped at 8
+    assert 0.0 <= c.alpha < 1.0
+    assert math.isclose(c.dropped_time, 10.0 - 8 * c.dt, rel_tol=1e-12)
+    c2 = FixedClock(dt=0.1)
+    assert c2.advance(0.25) == 2          # clamp alone: 0.25 s at 0.1 s steps
+    assert math.isclose(c2.alpha, 0.5, rel_tol=1e-9)
+    assert c2.advance(-1.0) == 0          # time never runs backwards
+    assert c2.dropped_time == 0.0
+
+
+def test_alpha_is_the_fraction_of_a_step_left():
+    c = FixedClock(dt=0.01)
+    assert c.advance(0.025) == 2
+    assert math.isclose(c.alpha, 0.5, rel_tol=1e-9)
+    assert c.advance(0.005) == 1
+    assert math.isclose(c.alpha, 0.0, abs_tol=1e-9)
+
+
+def test_step_counts_ticks_and_time():
+    c = FixedClock()
+    for _ in range(240):
+        c.step()
+    assert c.tick == 240 and c.time == 240 * c.dt
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-0.1, 2.0, allow_nan=False), min_size=1, max_size=40),
+       st.sampled_from([1 / 120, 1 / 60, 0.01, 1 / 30, 0.0173]))
+def test_accumulator_conserves_time(deltas, dt):
+    """Every second given is either stepped, still in the accumulator, or counted as dropped."""
+    c = FixedClock(dt=dt)
+    total_steps = 0
+    for d in deltas:
+        n = c.advance(d)
+        assert 0 <= n <= 8
+        assert 0.0 <= c.alpha < 1.0
+        assert 0.0 <= c.accumulator < dt * (1 + 1e-9)
+        total_steps += n
+    given_time = sum(max(d, 0.0) for d in deltas)
+    assert math.isclose(total_steps * dt + c.accumulator + c.dropped_time, given_time, rel_tol=1e-9, abs_tol=1e-9)
+    # Frames shorter than one step never lose time.
+    if all(d < dt for d in deltas):
+        assert c.dropped_time == 0.0
+
+
+def test_headless_driver_is_deterministic_simulated_time():
+    def run():
+        log = []
+        s = Schedule(telemetry=Telemetry())
+
+        def fixed(world):
+            log.append(world.resource("clock").time)
+        s.add(fixed, "fixed")
+        loop = Loop(World(), s, FixedClock())
+        frames = HeadlessDriver(loop).run(seconds=1.0)
+        return frames, log
+    frames, log = run()
+    assert frames == 120
+    assert len(log) == 120 and math.isclose(log[-1], 1.0, rel_tol=1e-12)
+    assert run() == (frames, log)
