@@ -1,9 +1,10 @@
 """Ingest budgets (key ``ingest``): OSC datagram arrival → Frame out of ``poll`` p99, a serial rig
 at 1 kHz with 32 channels (drops), a Leap stream at 120 fps (drops).
 
-The OSC figure is measured from the moment the last datagram of a frame is sent on loopback to
-the moment ``poll`` returns that frame, polling as a busy engine tick would (every 0.2 ms), so it
-includes the kernel's UDP path, the listener thread and the queue."""
+The OSC figure is measured from the arrival of a frame's last datagram at the listener
+(``time.monotonic()`` at ``recv``; OSCeleton has no device clock, so that is the frame's
+``t_device``) to the moment ``poll`` returns the frame, polling every 0.2 ms as a busy engine
+would; ``osc_send_to_capture_p99_ms`` adds the kernel's loopback path (from ``sendto``)."""
 from __future__ import annotations
 
 import asyncio
@@ -17,7 +18,7 @@ import time
 import numpy as np
 
 
-def _osc_latency(frames: int) -> float:
+def _osc_latency(frames: int) -> tuple[float, float]:
     from devices import oscwire
     from devices.osc_kinect import OscKinectBridge
     b = OscKinectBridge("osceleton", port=0)
@@ -25,7 +26,7 @@ def _osc_latency(frames: int) -> float:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     names = ["head", "neck", "torso", "r_shoulder", "r_elbow", "r_hand", "l_shoulder", "l_elbow", "l_hand",
              "r_hip", "r_knee", "r_foot", "l_hip", "l_knee", "l_foot"]
-    lat = []
+    lat, lat_send = [], []
     try:
         for k in range(frames + 2):
             for i, n in enumerate(names):
@@ -38,12 +39,15 @@ def _osc_latency(frames: int) -> float:
                 if not got:
                     time.sleep(0.0002)
             if got and k >= 2:  # the first frames teach the bridge the frame size
-                lat.append(time.perf_counter() - sent)
+                lat_send.append(time.perf_counter() - sent)
+                lat.append(time.monotonic() - got[-1].t_device)
             time.sleep(0.002)
     finally:
         b.close()
         sock.close()
-    return float(np.percentile(np.array(lat) * 1e3, 99)) if lat else float("nan")
+    if not lat:
+        return float("nan"), float("nan")
+    return float(np.percentile(np.array(lat) * 1e3, 99)), float(np.percentile(np.array(lat_send) * 1e3, 99))
 
 
 def _serial_drops(seconds: float) -> dict:
@@ -121,8 +125,10 @@ def _leap_drops(frames: int) -> dict:
 def run(quick: bool) -> dict:
     serial = _serial_drops(1.0 if quick else 5.0)
     leap = _leap_drops(120 if quick else 600)
+    arrival, send = _osc_latency(200 if quick else 1000)
     return {"ingest": {
-        "osc_arrival_to_capture_p99_ms": _osc_latency(100 if quick else 1000),
+        "osc_arrival_to_capture_p99_ms": arrival,
+        "osc_send_to_capture_p99_ms": send,
         "serial_1khz_32ch_drops": serial["drops"],
         "leap_120fps_drops": leap["drops"],
         "serial_1khz_32ch": serial,

@@ -4,8 +4,6 @@ from __future__ import annotations
 import json
 import time
 
-import numpy as np
-
 from engine.errors import UserError
 
 
@@ -68,6 +66,7 @@ def run(args) -> int:
         "candidates": [match_to_json(m, used, src_sk.names, tgt_sk.names) for m in ranking.matches],
         "count": ranking.count,
         "seconds": round(seconds, 6),
+        "rank_seconds": round(ranking.seconds, 6),
         "notes": notes + ranking.notes,
         "view": {"direction": [round(float(x), 6) for x in ranking.view.direction],
                  "up": [round(float(x), 6) for x in ranking.view.up]},
@@ -77,7 +76,8 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"{out['count']} candidate matches over {out['levels']} levels of {character.name!r} "
+    lv = out["levels"]
+    print(f"{out['count']} candidate matches over {lv} level{'s' if lv != 1 else ''} of {character.name!r} "
           f"(root {out['target_root']}), {seconds * 1000:.2f} ms")
     for c in out["candidates"]:
         print(f"#{c['rank']:<3} score {c['score']:+.4f}  level {c['level']}  root {c['root']}")

@@ -13,7 +13,8 @@ from .replay import poses_digest, replay_batch, replay_loop, resolve_pairs
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--stream", required=True, help="motion file: .bvh, .mcap recording, FILE.glb#Anim, or 'walk'")
+    p.add_argument("--stream", help="motion file: .bvh, .mcap recording, FILE.glb#Anim, or 'walk' "
+                                    "(optional for a project target that carries its own motion)")
     p.add_argument("--target", required=True, help="scene name (squid), .bvh, .glb/.gltf or .animesh")
     p.add_argument("--bind", action="append", default=[], metavar="SRC=TGT",
                    help="source chain = target chain, comma-separated joint names root→tip (repeatable)")
@@ -38,9 +39,16 @@ def run(args) -> int:
     if args.dt <= 0 or not np.isfinite(args.dt):
         raise UserError(f"--dt {args.dt}: must be a positive number of seconds")
     t_start = time.perf_counter()
-    clip = load_stream(args.stream)
     character = load_target(args.target)
-    if args.match is not None:
+    if args.stream is None:
+        if not character.chains:
+            raise UserError(f"--stream is needed: target {args.target} carries no motion of its own")
+        if args.bind or args.match is not None or args.loop:
+            raise UserError("--bind, --match and --loop need a --stream")
+    clip = load_stream(args.stream) if args.stream is not None else None
+    if clip is None:
+        pairs = []
+    elif args.match is not None:
         if args.bind:
             raise UserError("give either --bind or --match, not both")
         pairs = match_pairs(clip, character, args.match, args.extend)
@@ -65,10 +73,10 @@ def run(args) -> int:
         os.replace(tmp, args.out)
     duration = float(res["times"][-1]) if len(res["times"]) else 0.0
     secs = max(res["loop_seconds"], 1e-9)
-    out = {"frames": int(clip.frame_count), "ticks": int(len(res["times"])), "seconds": round(duration, 6),
+    out = {"frames": int(clip.frame_count) if clip is not None else int(sum(t.frame_count for t in character.tracks)), "ticks": int(len(res["times"])), "seconds": round(duration, 6),
            "realtime_factor": round(duration / secs, 1), "poses_sha256": digest,
            "bindings": [{"source": s, "target": t} for s, t in pairs],
-           "warnings": list(clip.warnings) + list(character.meta.get("warnings", [])),
+           "warnings": (list(clip.warnings) if clip is not None else []) + list(character.meta.get("warnings", [])),
            "telemetry": tel.summary(), "wall_seconds": round(time.perf_counter() - t_start, 4)}
     if args.json:
         print(json.dumps(out))

@@ -239,3 +239,14 @@ def open_project(path):
 def load_project(path) -> Character:
     """The project's current Character (what ``load_target`` gives for ``.animesh``)."""
     return open_project(path)[0]
+
+
+def inspect_project(path) -> dict:
+    """A JSON-able summary of a project (for ``animesh inspect``)."""
+    ch, log = open_project(path)
+    dur = max((t.duration for t in ch.tracks), default=0.0)
+    return {"file": os.fspath(path), "kind": "animesh project", "format_version": FORMAT_VERSION,
+            "character": ch.name, "joints": ch.skeleton.joint_count, "shapes": [s[0] for s in ch.shapes()],
+            "chains": [",".join(c.target_joints) for c in ch.chains], "tracks": len(ch.tracks),
+            "seconds": round(float(dur), 6), "vertices": ch.skin.vertex_count if ch.skin is not None else 0,
+            "edit_log": [o.to_json() for o in log.ops], "edit_cursor": log.cursor}

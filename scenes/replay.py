@@ -20,8 +20,11 @@ from .loaders import check_chain
 
 
 def resolve_pairs(character, clip, binds):
-    """The (source chain, target chain) pairs: the given ``--bind`` ones or the scene's defaults."""
+    """The (source chain, target chain) pairs: the given ``--bind`` ones or the scene's defaults.
+    A target that already carries bound motion (a project) needs none: it replays its own."""
     pairs = list(binds) if binds else list(character.default_binds)
+    if not pairs and character.chains and not binds:
+        return []
     if not pairs:
         raise UserError(f"target {character.name!r} has no default bindings: give --bind SRC=TGT")
     for src, tgt in pairs:
@@ -30,8 +33,18 @@ def resolve_pairs(character, clip, binds):
     return pairs
 
 
-def tick_times(clip, dt: float) -> np.ndarray:
-    n = int(np.floor(clip.duration / dt + 1e-9)) + 1
+def motion_duration(character, clip=None) -> float:
+    """How long there is motion to replay: the stream's duration, or the longest bound track's
+    (its time offset taken into account) when the target carries its own motion."""
+    if clip is not None:
+        return clip.duration
+    ends = [character.tracks[c.track].duration - c.time_offset for c in character.chains]
+    return max(max(ends, default=0.0), 0.0)
+
+
+def tick_times(clip, dt: float, duration: float | None = None) -> np.ndarray:
+    d = clip.duration if duration is None else duration
+    n = int(np.floor(d / dt + 1e-9)) + 1
     return np.arange(n) * dt
 
 
@@ -50,9 +63,10 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
     view = retarget.DEFAULT_VIEW if view is None else view
     up = retarget.DEFAULT_UP if up is None else up
     t0 = time.perf_counter()
-    retarget.bind_clip_chains(character, clip, pairs, view, up)
+    if pairs:
+        retarget.bind_clip_chains(character, clip, pairs, view, up)
     tel.record("bind", time.perf_counter() - t0)
-    times = tick_times(clip, dt)
+    times = tick_times(clip, dt, motion_duration(character, clip if pairs else None))
     t1 = time.perf_counter()
     anim = retarget.animation_at(character, times)
     t2 = time.perf_counter()
@@ -64,7 +78,7 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
         tel.record("retarget", (t2 - t1) / n)
         tel.record("fk", (t3 - t2) / n)
     tel.count("ticks", len(times))
-    tel.count("frames", clip.frame_count)
+    tel.count("frames", clip.frame_count if clip is not None else 0)
     loop_seconds = t3 - t1
     return {"times": times, "joint_names": np.array(character.skeleton.names),
             "world_positions": wp, "world_rotations": wr, "loop_seconds": loop_seconds}, tel

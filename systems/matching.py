@@ -395,12 +395,19 @@ class MatchState:
         return ms[self.cursor] if ms else None
 
     def rank_frame(self, source_positions, view=None) -> Ranking:
-        """Rank one source frame (J, 3); keeps the cursor on the same entry when it is still
-        among the top k, else clamps it."""
+        """Rank one source frame (J, 3; NaN rows = joints not tracked); keeps the cursor on the
+        same entry when it is still among the top k, else clamps it. A frame that cannot be
+        matched gives an empty ranking whose notes say why."""
         if view is not None:
             self.view = as_view(view)
         keep = self.current.key() if self.current is not None else None
-        source = simplify_source(source_positions, self.source_parent, self.source_names, self.source_joints)
+        try:
+            source = simplify_source(source_positions, self.source_parent, self.source_names, self.source_joints)
+        except UserError as e:
+            # A frame with too few tracked joints must not stop the loop: publish why instead.
+            self.ranking = Ranking([], 0, [str(e)], 0.0, None, self.view)
+            self.cursor = 0
+            return self.ranking
         self.ranking = rank(self.hierarchy, source, self.view, self.top, self.source_names, self.target_names)
         keys = [mt.key() for mt in self.ranking.matches]
         if keep in keys:

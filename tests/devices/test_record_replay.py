@@ -126,9 +126,10 @@ def test_animesh_record_cli_osceleton(tmp_path):
     s.close()
     out = tmp_path / "cli.mcap"
     proc = subprocess.Popen([sys.executable, "-c", "import sys; from scenes.cli import main; sys.exit(main())",
-                             "record", "--device", "osceleton", "--port", str(port), "--seconds", "1.5",
+                             "record", "--device", "osceleton", "--port", str(port), "--seconds", "2",
                              "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(0.6)
+    first = proc.stdout.readline()  # printed once the listener is bound
+    assert "recording osceleton" in first
     c = udp_client.SimpleUDPClient("127.0.0.1", port)
     for k in range(10):
         send_osceleton_frame(c, 4, k)

@@ -102,3 +102,10 @@ def test_skin_matrices_on_the_squid_at_rest_and_posed(small_squid):
     anim = quat.from_axis_angle(rng.normal(size=(sk.joint_count, 3)), rng.uniform(-0.5, 0.5, sk.joint_count))
     wp, wr = forward_kinematics(sk, small_squid.modeling, anim)
     np.testing.assert_allclose(skin_matrices(wp, wr, inv), ref.skin_matrices(wp, wr, inv), atol=1e-5)
+
+
+def test_warm_up_compiles_every_registered_kernel():
+    from engine import jit
+    times = jit.warm_up()
+    for name in ("fk", "sample_bindings", "lbs4"):
+        assert name in times and times[name] >= 0.0

@@ -62,7 +62,8 @@ def test_cut_keeps_world_orientations_at_t_and_merge_keeps_them_too(seed, pick, 
     cp = w0[names[p]]
     np.testing.assert_allclose(w1[f"{b}_root"][0], cp[0] + quat.rotate(cp[1], at * ch.skeleton.offset[names.index(b)]), atol=1e-9)
     # graft it back somewhere else on the first shape at another time
-    onto = names[pick % max(1, len(cut.shapes()[0]))] if names[pick % len(names)] in cut.shapes()[0] else names[0]
+    shape0 = cut.shapes()[0]
+    onto = shape0[pick % len(shape0)]
     merged = E.Merge(part=f"{b}_root", onto=onto, time=t2).apply(cut)
     wc, wm = _world(cut, t2), _world(merged, t2)
     assert len(merged.shapes()) == len(cut.shapes()) - 1

@@ -47,7 +47,7 @@ def bvh(name):
 # --- invariances -----------------------------------------------------------------------------
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(st.integers(5, 200), st.integers(0, 10_000),
        st.tuples(*[st.floats(-1e3, 1e3)] * 3), st.floats(1e-3, 1e3),
        st.sampled_from(["front", "side", "top", "0.3,-0.5,-0.8"]))
@@ -62,7 +62,7 @@ def test_ranking_invariant_to_translating_and_scaling_the_target(n, seed, shift,
     assert keys(a) == keys(b)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(st.integers(5, 200), st.integers(0, 10_000), st.integers(2, 4),
        st.floats(1e-2, 1e2), st.integers(0, 10_000))
 def test_target_containing_the_source_shape_ranks_it_first(n, seed, m, scale, where):
@@ -307,6 +307,8 @@ def test_match_state_cycles_and_makes_chains_with_both_strategies():
     assert all(s[0] == "root" for s, _ in stop)
     with pytest.raises(UserError):
         st_.selection_chains(match, "sideways")
+    lost = st_.rank_frame(np.full_like(spos, np.nan))  # nothing tracked: a note, not a crash
+    assert lost.matches == [] and st_.current is None and "at least two joints" in lost.notes[0]
 
 
 def test_selection_chains_on_the_real_squidless_cmu_pose():

@@ -174,3 +174,41 @@ def test_headless_driver_is_deterministic_simulated_time():
     assert frames == 120
     assert len(log) == 120 and math.isclose(log[-1], 1.0, rel_tol=1e-12)
     assert run() == (frames, log)
+
+
+# ------------------------------------------------------------------ telemetry and the realtime driver
+
+def test_telemetry_percentiles_window_and_counters():
+    tel = Telemetry(window=100)
+    for i in range(1, 201):             # only the last 100 (101..200 ms) stay in the window
+        tel.record("fk", i / 1000.0)
+    tel.count("ticks", 3)
+    tel.count("ticks")
+    for s in (0.001, 0.003):
+        tel.record_latency(s)
+    s = tel.summary()
+    fk = s["systems"]["fk"]
+    assert fk["n"] == 100
+    assert fk["max_ms"] == 200.0
+    assert math.isclose(fk["p50_ms"], 150.5, rel_tol=1e-9)
+    assert 198.0 < fk["p99_ms"] < 200.0
+    assert s["counters"] == {"ticks": 4}
+    assert math.isclose(s["latency"]["p50_ms"], 2.0, rel_tol=1e-9)
+    assert Telemetry().summary()["latency"]["n"] == 0
+    assert tel.series("fk").shape == (100,)
+
+
+def test_realtime_driver_follows_the_wall_clock():
+    import time as _time
+    from engine.clock import RealtimeDriver
+    s = Schedule()
+    s.add(_recorder([], "tick"), "fixed")
+    loop = Loop(World(), s, FixedClock(dt=0.01))
+    t0 = _time.perf_counter()
+    frames = RealtimeDriver(loop, fps=50).run(seconds=0.2)
+    wall = _time.perf_counter() - t0
+    assert 2 <= frames <= 11                          # about 0.2 s at up to 50 frames per second
+    # Simulated time is the wall time the frames covered: stepped, pending, or dropped by the clamp.
+    c = loop.clock
+    covered = c.tick * c.dt + c.accumulator + c.dropped_time
+    assert 0.1 <= covered <= wall + 1e-9

@@ -153,3 +153,27 @@ def test_random_spawn_despawn_matches_a_dict_model(ops):
     for e, rows in model.items():
         np.testing.assert_array_equal(t.view(e, "parent"), rows["parent"])
         np.testing.assert_array_equal(t.view(e, "offset"), rows["offset"])
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: systems.puppet stores global parent indices in the joints "
+                   "table; despawning an earlier character shifts the rows but not the parents, so FK of "
+                   "the remaining characters reads the wrong (or out-of-range) rows")
+def test_despawning_a_character_keeps_the_others_forward_kinematics():
+    from components.character import Character
+    from components.skeleton import Skeleton
+    from systems import puppet
+    from systems.fk import forward_kinematics
+
+    w = World()
+    a = Character("a", Skeleton(["r", "c"], [-1, 0], [[0, 0, 0], [1, 0, 0]]))
+    b = Character("b", Skeleton(["r", "c", "d"], [-1, 0, 1], [[5, 0, 0], [0, 1, 0], [0, 1, 0]]))
+    ea = puppet.spawn_character(w, a)
+    eb = puppet.spawn_character(w, b)
+    w.apply_commands()
+    puppet.fk(w)
+    want = forward_kinematics(b.skeleton)[0]
+    np.testing.assert_allclose(w.table("joints").view(eb, "world_pos"), want)
+    w.despawn(ea)
+    w.apply_commands()
+    puppet.fk(w)
+    np.testing.assert_allclose(w.table("joints").view(eb, "world_pos"), want)
