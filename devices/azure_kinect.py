@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from devices import joint_sets
-from devices.filters import LiveSource
+from devices.live import LiveSource
 from devices.osc_kinect import PersonSource
 from devices.source import CONNECTING, LOST, Topology
 

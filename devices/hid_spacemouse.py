@@ -33,7 +33,7 @@ import numpy as np
 
 from components import quat
 from components.skeleton import Skeleton
-from devices.filters import LiveSource
+from devices.live import LiveSource
 from devices.source import CONNECTING, LOST, Topology
 from engine.errors import FormatError
 

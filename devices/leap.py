@@ -27,7 +27,7 @@ import numpy as np
 
 from components.capture import Frame
 from devices import joint_sets
-from devices.filters import LiveSource
+from devices.live import LiveSource
 from devices.source import CONNECTING, LIVE, LOST, SourceStatus, Topology
 from engine.errors import FormatError
 

@@ -30,7 +30,7 @@ import threading
 import numpy as np
 
 from devices import joint_sets, oscwire
-from devices.filters import LiveSource
+from devices.live import LiveSource
 from devices.source import LOST, Topology
 
 NTP_EPOCH_OFFSET = 2208988800  # seconds from 1900 (NTP) to 1970 (Unix)

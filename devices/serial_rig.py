@@ -25,7 +25,7 @@ import numpy as np
 
 from components import quat
 from components.skeleton import Skeleton
-from devices.filters import LiveSource
+from devices.live import LiveSource
 from devices.source import CONNECTING, LOST, Topology
 
 VERSION = 1

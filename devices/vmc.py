@@ -30,7 +30,7 @@ import numpy as np
 
 from components import quat
 from devices import joint_sets, oscwire
-from devices.filters import LiveSource
+from devices.live import LiveSource
 from devices.source import LOST, Topology
 
 DEFAULT_PORT = 39539

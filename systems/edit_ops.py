@@ -1,6 +1,8 @@
-"""The editing operations (paper §6, DESIGN §4): each a small object with ``apply(character) ->
-character`` (the input is never changed and kept as the exact inverse, see
-:mod:`systems.editing`) and a JSON form ``{"op": name, ...fields}``.
+"""The editing operations on skeleton and skin (paper §6, DESIGN §4): each a small object with
+``apply(character) -> character`` (the input is never changed and kept as the exact inverse, see
+:mod:`systems.editing`) and a JSON form ``{"op": name, ...fields}``. The operations on motion
+alone (paste, layers, time shift) live in :mod:`systems.edit_motion`; :data:`OPS` and
+:func:`op_from_json` here cover both, and this module re-exports them.
 
 Derived names of new joints: ``insert_node`` → ``{bone}_mid``; ``cut`` → ``{bone}_cut`` (the new
 tip left on the parent's side) and ``{bone}_root`` (the cut-off shape's new root); ``copy`` →
@@ -11,85 +13,21 @@ from __future__ import annotations
 import numpy as np
 
 from components import quat
-from .editing import (EditError, bind_world, bone, chain_copy, clone, filter_chains, joint, local4,
-                      next_chain_id, rebuild, skeleton_arrays, sub_chain, unique_name)
+from .editing import (EditError, I4, Op, bind_world, bone, chain_copy, check_number, clone, filter_chains, joint,
+                      json_key, local4, next_chain_id, pose_now, rebuild, skeleton_arrays, split_chain, sub_chain,
+                      subtree_mask, unique_name)
+from .edit_motion import PasteLayer, PasteMotion, RecordLayer, TimeShift
 from .fk import forward_kinematics
 from . import mesh_edit
 
-I4 = np.array([0.0, 0.0, 0.0, 1.0])
-
-
-def _num(x, what, lo=None, hi=None, open_=True):
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise EditError(f"{what} must be a number, got {x!r}") from None
-    if not np.isfinite(v):
-        raise EditError(f"{what} must be finite")
-    if lo is not None and (v <= lo if open_ else v < lo) or hi is not None and (v >= hi if open_ else v > hi):
-        raise EditError(f"{what} = {v} is outside {'(' if open_ else '['}{lo}, {hi}{')' if open_ else ']'}")
-    return v
-
-
-def _names(x, what):
-    if not isinstance(x, list) or len(x) < 2 or not all(isinstance(n, str) for n in x):
-        raise EditError(f"{what} must be a list of at least two joint names root→tip")
-    return x
-
-
-def _pose(ch, t):
-    from .retarget import animation_at
-    anim = animation_at(ch, t)
-    pos, rot = forward_kinematics(ch.skeleton, ch.modeling, anim)
-    return anim, pos, rot
-
-
-def _subtree_mask(ch, r):
-    m = np.zeros(ch.skeleton.joint_count, bool)
-    m[ch.skeleton.subtree(r)] = True
-    return m
+__all__ = ["Op", "PoseBone", "InsertNode", "RemoveNode", "Cut", "Merge", "CopyPart", "PasteMotion", "PasteLayer",
+           "RecordLayer", "TimeShift", "DeletePart", "OPS", "op_from_json", "json_key"]
 
 
 def _ib_for(ch, names, extra):
     """(N, 4, 4) inverse binds in proposal order: ``extra`` for new joints, else the old skin's."""
     idx = {nm: i for i, nm in enumerate(ch.skeleton.names)}
     return np.stack([extra[nm] if nm in extra else ch.skin.inverse_bind[idx[nm]] for nm in names])
-
-
-class Op:
-    """Base: ``keys`` are attribute names; the JSON key drops a trailing underscore (``from`` and
-    ``to``, ``as`` are spelled ``src``, ``dst``, ``prefix`` here)."""
-    name = ""
-    keys: tuple = ()
-
-    def __init__(self, **kw):
-        for k in self.keys:
-            setattr(self, k, kw.get(k))
-        self.before = None
-
-    def apply(self, ch):
-        new = self._apply(ch)
-        self.before = ch
-        return new
-
-    def undo(self):
-        """The Character this op was applied to (the exact inverse)."""
-        return self.before
-
-    def to_json(self) -> dict:
-        out = {"op": self.name}
-        for k in self.keys:
-            v = getattr(self, k)
-            if v is not None:
-                out[json_key(k)] = v.tolist() if isinstance(v, np.ndarray) else v
-        return out
-
-
-_JSON_KEY = {"src": "from", "dst": "to", "prefix": "as"}
-
-
-def json_key(attr: str) -> str:
-    return _JSON_KEY.get(attr, attr.rstrip("_"))
 
 
 class PoseBone(Op):
@@ -114,7 +52,7 @@ class InsertNode(Op):
 
     def _apply(self, ch):
         p, b = bone(ch, self.bone)
-        at = _num(self.at, "at", 0.0, 1.0)
+        at = check_number(self.at, "at", 0.0, 1.0)
         names, parents, off, rest, mod = skeleton_arrays(ch)
         nm = self.name_ if self.name_ is not None else unique_name(names, f"{names[b]}_mid")
         if not isinstance(nm, str) or not nm or nm in names:
@@ -237,9 +175,9 @@ class Cut(Op):
 
     def _apply(self, ch):
         p, b = bone(ch, self.bone)
-        at = _num(self.at, "at", 0.0, 1.0)
-        t = _num(self.time, "time")
-        anim0, wp0, wr0 = _pose(ch, t)
+        at = check_number(self.at, "at", 0.0, 1.0)
+        t = check_number(self.time, "time")
+        anim0, wp0, wr0 = pose_now(ch, t)
         names, parents, off, rest, mod = skeleton_arrays(ch)
         pn, bn = names[p], names[b]
         tip, root = unique_name(names, f"{bn}_cut"), None
@@ -278,7 +216,7 @@ class Cut(Op):
     @staticmethod
     def _cut_skin(ch, names, p, b, bw, cut_local, bone_local, tip, root, extra):
         pos_of = {nm: i for i, nm in enumerate(names)}
-        part = _subtree_mask(ch, b)
+        part = subtree_mask(ch, b)
         old = ch.skeleton.names
         own = np.array([pos_of[nm] for nm in old])
         pos_map = np.where(part, own, pos_of[root])
@@ -301,14 +239,14 @@ class Merge(Op):
     def _apply(self, ch):
         r = joint(ch, self.part, "part")
         p = joint(ch, self.onto, "onto")
-        t = _num(self.time, "time")
+        t = check_number(self.time, "time")
         sk = ch.skeleton
         if sk.parent[r] >= 0:
             raise EditError(f"part {self.part!r} is not a shape root: cut it off first")
-        part = _subtree_mask(ch, r)
+        part = subtree_mask(ch, r)
         if part[p]:
             raise EditError(f"{self.onto!r} is inside part {self.part!r}: merging would make a cycle")
-        anim0, wp0, wr0 = _pose(ch, t)
+        anim0, wp0, wr0 = pose_now(ch, t)
         _, g0 = forward_kinematics(sk)
         names, parents, off, rest, mod = skeleton_arrays(ch)
         parents[r] = names[p]
@@ -375,7 +313,7 @@ class CopyPart(Op):
             raise EditError("'as' must be a non-empty name prefix")
         sk = ch.skeleton
         sub = sk.subtree(r)
-        part = _subtree_mask(ch, r)
+        part = subtree_mask(ch, r)
         names, parents, off, rest, mod = skeleton_arrays(ch)
         new_names = [self.prefix + names[i] for i in sub]
         clash = [n for n in new_names if n in names]
@@ -396,7 +334,7 @@ class CopyPart(Op):
         pre = self.prefix
         for c in ch.chains:
             tj = c.target_joints
-            for a, b in _runs(c, lambda k: part[sk.index(tj[k])]):
+            for a, b in split_chain(c, lambda k: part[sk.index(tj[k])]):
                 chains.append(sub_chain(c, a, b, chain_id=nid, target_joints=[pre + n for n in tj[a:b + 1]]))
                 nid += 1
         skin = "keep"
@@ -413,120 +351,6 @@ class CopyPart(Op):
         return rebuild(ch, names, parents, off, rest, mod, chains=chains, skin=skin)
 
 
-def _runs(c, keep):
-    from .editing import split_chain
-    return split_chain(c, keep)
-
-
-def _source_chain(ch, src):
-    for c in sorted(ch.chains, key=lambda c: c.layer):
-        tj = c.target_joints
-        for k in range(len(tj) - len(src) + 1):
-            if tj[k:k + len(src)] == src:
-                return c, k
-    raise EditError(f"chain {src[0]}..{src[-1]} carries no motion to copy")
-
-
-def _layers_on(ch, names):
-    joints = set(names[:-1])
-    return [c.layer for c in ch.chains if joints.intersection(c.target_joints[:-1])]
-
-
-def _bind(ch, dst, track, params, time_offset, layer, chains):
-    from .retarget import bind_chain
-    new = clone(ch, chains=chains)
-    try:
-        ch.skeleton.chain(dst)
-        bind_chain(new, dst, track, params=params, time_offset=time_offset, layer=layer)
-    except (KeyError, ValueError) as e:
-        raise EditError(str(e).strip("'\"")) from None
-    return new
-
-
-class PasteMotion(Op):
-    """Give chain ``to`` the motion of chain ``from``: the same track over the same parameter
-    range, spread along ``to`` by its own arc length. ``paste_motion`` replaces what ``to``
-    had on that layer; ``paste_layer`` adds it as a new layer on top."""
-    name, keys = "paste_motion", ("src", "dst")
-    new_layer = False
-
-    def _apply(self, ch):
-        src, dst = _names(self.src, "from"), _names(self.dst, "to")
-        for n in src + dst:
-            joint(ch, n)
-        try:
-            ch.skeleton.chain(src)
-            idx = ch.skeleton.chain(dst)
-        except ValueError as e:
-            raise EditError(str(e)) from None
-        c, k = _source_chain(ch, src)
-        ua, ub = c.params[k], c.params[k + len(src) - 1]
-        from .retarget import chain_params
-        pm, _ = forward_kinematics(ch.skeleton, ch.modeling)
-        u = ua + (ub - ua) * chain_params(pm[idx])
-        u[0], u[-1] = ua, ub
-        chains = list(ch.chains)
-        if self.new_layer:
-            layer = max(_layers_on(ch, dst), default=c.layer) + 1
-        else:
-            layer = c.layer
-            bones = set(zip(dst[:-1], dst[1:]))
-            chains = filter_chains(chains, lambda cc, kk: not (cc.layer == layer and
-                                   (cc.target_joints[kk], cc.target_joints[kk + 1]) in bones))
-        return _bind(ch, dst, c.track, u, c.time_offset, layer, chains)
-
-
-class PasteLayer(PasteMotion):
-    name = "paste_layer"
-    new_layer = True
-
-
-class RecordLayer(Op):
-    """Bind track ``track`` of the motion library (a recording) onto chain ``to`` over its whole
-    range, as a new layer above what the chain has (or on ``layer``)."""
-    name, keys = "record_layer", ("track", "dst", "layer")
-
-    def _apply(self, ch):
-        dst = _names(self.dst, "to")
-        if not isinstance(self.track, int) or not 0 <= self.track < len(ch.tracks):
-            raise EditError(f"track must be an index 0..{len(ch.tracks) - 1} of the motion library")
-        layer = self.layer if self.layer is not None else max(_layers_on(ch, dst), default=-1) + 1
-        if not isinstance(layer, int) or layer < 0:
-            raise EditError("layer must be a non-negative integer")
-        return _bind(ch, dst, self.track, None, 0.0, layer, list(ch.chains))
-
-
-class TimeShift(Op):
-    """Shift the motion of every bone inside ``part`` by ``seconds`` (chains crossing the
-    part's boundary are split there; the bones outside keep their timing)."""
-    name, keys = "time_shift", ("part", "seconds")
-
-    def _apply(self, ch):
-        r = joint(ch, self.part, "part")
-        s = _num(self.seconds, "seconds")
-        part = _subtree_mask(ch, r)
-        sk = ch.skeleton
-        out, nid = [], next_chain_id(ch.chains)
-        for c in ch.chains:
-            inside = [bool(part[sk.index(n)]) for n in c.target_joints[:-1]]
-            if not any(inside):
-                out.append(c)
-                continue
-            if all(inside):
-                out.append(chain_copy(c, time_offset=c.time_offset + s))
-                continue
-            runs = [(a, b, True) for a, b in _runs(c, lambda k: inside[k])]
-            runs += [(a, b, False) for a, b in _runs(c, lambda k: not inside[k])]
-            for i, (a, b, ins) in enumerate(sorted(runs)):
-                cid = c.chain_id if i == 0 else nid
-                nid += i > 0
-                out.append(sub_chain(c, a, b, chain_id=cid, time_offset=c.time_offset + (s if ins else 0.0)))
-        from .retarget import rebuild_rows
-        new = clone(ch, chains=out)
-        rebuild_rows(new)
-        return new
-
-
 class DeletePart(Op):
     """Delete the part rooted at ``part`` with the bone leading to it (a whole shape when it is
     a root), its motion and its skin; the skin left behind is capped where the part was."""
@@ -535,7 +359,7 @@ class DeletePart(Op):
     def _apply(self, ch):
         r = joint(ch, self.part, "part")
         sk = ch.skeleton
-        part = _subtree_mask(ch, r)
+        part = subtree_mask(ch, r)
         if part.all():
             raise EditError("cannot delete the last shape")
         p = int(sk.parent[r])

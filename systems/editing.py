@@ -1,5 +1,6 @@
-"""Motion-preserving editing (paper §6, DESIGN §4 "Editing"): the edit log and the helpers the
-operations in :mod:`systems.edit_ops` share.
+"""Motion-preserving editing (paper §6, DESIGN §4 "Editing"): the edit log, the operation base
+class and the helpers the operations in :mod:`systems.edit_ops` (skeleton and skin) and
+:mod:`systems.edit_motion` (motion and layers) share.
 
 An operation never changes the Character it is given: ``op.apply(character)`` returns a new
 Character that shares every array the edit did not touch, and keeps the one it was given as
@@ -230,6 +231,80 @@ def skeleton_arrays(ch: Character):
     sk = ch.skeleton
     parents = [None if p < 0 else sk.names[p] for p in sk.parent]
     return list(sk.names), parents, sk.offset.copy(), sk.rest_rotation.copy(), ch.modeling.copy()
+
+
+# --------------------------------------------------------------------------- operation base
+
+I4 = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def check_number(x, what, lo=None, hi=None, open_=True):
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise EditError(f"{what} must be a number, got {x!r}") from None
+    if not np.isfinite(v):
+        raise EditError(f"{what} must be finite")
+    if lo is not None and (v <= lo if open_ else v < lo) or hi is not None and (v >= hi if open_ else v > hi):
+        raise EditError(f"{what} = {v} is outside {'(' if open_ else '['}{lo}, {hi}{')' if open_ else ']'}")
+    return v
+
+
+def check_chain_names(x, what):
+    if not isinstance(x, list) or len(x) < 2 or not all(isinstance(n, str) for n in x):
+        raise EditError(f"{what} must be a list of at least two joint names root→tip")
+    return x
+
+
+def pose_now(ch, t):
+    from .fk import forward_kinematics
+    from .retarget import animation_at
+    anim = animation_at(ch, t)
+    pos, rot = forward_kinematics(ch.skeleton, ch.modeling, anim)
+    return anim, pos, rot
+
+
+def subtree_mask(ch, r):
+    m = np.zeros(ch.skeleton.joint_count, bool)
+    m[ch.skeleton.subtree(r)] = True
+    return m
+
+
+class Op:
+    """Base: ``keys`` are attribute names; the JSON key drops a trailing underscore (``from`` and
+    ``to``, ``as`` are spelled ``src``, ``dst``, ``prefix`` here)."""
+    name = ""
+    keys: tuple = ()
+
+    def __init__(self, **kw):
+        for k in self.keys:
+            setattr(self, k, kw.get(k))
+        self.before = None
+
+    def apply(self, ch):
+        new = self._apply(ch)
+        self.before = ch
+        return new
+
+    def undo(self):
+        """The Character this op was applied to (the exact inverse)."""
+        return self.before
+
+    def to_json(self) -> dict:
+        out = {"op": self.name}
+        for k in self.keys:
+            v = getattr(self, k)
+            if v is not None:
+                out[json_key(k)] = v.tolist() if isinstance(v, np.ndarray) else v
+        return out
+
+
+_JSON_KEY = {"src": "from", "dst": "to", "prefix": "as"}
+
+
+def json_key(attr: str) -> str:
+    return _JSON_KEY.get(attr, attr.rstrip("_"))
+
 
 
 # --------------------------------------------------------------------------- the log

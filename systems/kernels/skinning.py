@@ -17,41 +17,36 @@ def _make(parallel: bool):
         """rest_v, rest_n (V, 3) float32; joints (V, 4) uint16; weights (V, 4) float32;
         mats (J, 3, 4) float32 → out_v, out_n (V, 3) float32 (normals renormalised)."""
         for i in rng(rest_v.shape[0]):
-            m00 = m01 = m02 = m03 = np.float32(0.0)
-            m10 = m11 = m12 = m13 = np.float32(0.0)
-            m20 = m21 = m22 = m23 = np.float32(0.0)
+            # No test for zero weights: a branch per influence costs more than the multiply.
+            a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = a8 = a9 = a10 = a11 = np.float32(0.0)
             for k in range(4):
                 w = weights[i, k]
-                if w != 0.0:
-                    m = mats[joints[i, k]]
-                    m00 += w * m[0, 0]
-                    m01 += w * m[0, 1]
-                    m02 += w * m[0, 2]
-                    m03 += w * m[0, 3]
-                    m10 += w * m[1, 0]
-                    m11 += w * m[1, 1]
-                    m12 += w * m[1, 2]
-                    m13 += w * m[1, 3]
-                    m20 += w * m[2, 0]
-                    m21 += w * m[2, 1]
-                    m22 += w * m[2, 2]
-                    m23 += w * m[2, 3]
+                m = mats[joints[i, k]]
+                a0 += w * m[0, 0]
+                a1 += w * m[0, 1]
+                a2 += w * m[0, 2]
+                a3 += w * m[0, 3]
+                a4 += w * m[1, 0]
+                a5 += w * m[1, 1]
+                a6 += w * m[1, 2]
+                a7 += w * m[1, 3]
+                a8 += w * m[2, 0]
+                a9 += w * m[2, 1]
+                a10 += w * m[2, 2]
+                a11 += w * m[2, 3]
             x, y, z = rest_v[i, 0], rest_v[i, 1], rest_v[i, 2]
-            out_v[i, 0] = m00 * x + m01 * y + m02 * z + m03
-            out_v[i, 1] = m10 * x + m11 * y + m12 * z + m13
-            out_v[i, 2] = m20 * x + m21 * y + m22 * z + m23
+            out_v[i, 0] = a0 * x + a1 * y + a2 * z + a3
+            out_v[i, 1] = a4 * x + a5 * y + a6 * z + a7
+            out_v[i, 2] = a8 * x + a9 * y + a10 * z + a11
             a, b, c = rest_n[i, 0], rest_n[i, 1], rest_n[i, 2]
-            nx = m00 * a + m01 * b + m02 * c
-            ny = m10 * a + m11 * b + m12 * c
-            nz = m20 * a + m21 * b + m22 * c
-            n = math.sqrt(nx * nx + ny * ny + nz * nz)
-            if n > 0.0:
-                nx /= n
-                ny /= n
-                nz /= n
-            out_n[i, 0] = nx
-            out_n[i, 1] = ny
-            out_n[i, 2] = nz
+            nx = a0 * a + a1 * b + a2 * c
+            ny = a4 * a + a5 * b + a6 * c
+            nz = a8 * a + a9 * b + a10 * c
+            # The tiny bias keeps a degenerate (all-zero) normal at zero instead of NaN.
+            inv = np.float32(1.0) / math.sqrt(nx * nx + ny * ny + nz * nz + np.float32(1e-30))
+            out_n[i, 0] = nx * inv
+            out_n[i, 1] = ny * inv
+            out_n[i, 2] = nz * inv
 
     return njit(parallel=parallel)(_lbs4)
 

@@ -4,7 +4,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from components import quat
-from devices.filters import ClockMap, DropoutPolicy, LiveSource, OneEuroFilter
+from devices.filters import DropoutPolicy, OneEuroFilter
+from devices.live import ClockMap, LiveSource
 from devices.joint_sets import KINECT_V1, skeleton
 from devices.source import CONNECTING, LIVE, LOST, STALLED, Topology
 

@@ -310,3 +310,14 @@ def test_bad_bind_through_the_real_cli_process(run_cli, walk_path):
     assert "--bind" in err
     rc, out, err = run_cli("replay", "--stream", walk_path, "--target", walk_path, "--dt", "abc")
     _one_line_error(rc, err)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: scenes.cli._Parser.error prefixes top-level errors with "
+                   "'animesh : ' (a stray space before the colon)")
+def test_unknown_command_is_one_clean_line(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["nosuchcommand"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    _one_line_error(2, err)
+    assert err.startswith("animesh: ") and "nosuchcommand" in err

@@ -62,14 +62,17 @@ def test_cut_keeps_world_orientations_at_t_and_merge_keeps_them_too(seed, pick, 
     cp = w0[names[p]]
     np.testing.assert_allclose(w1[f"{b}_root"][0], cp[0] + quat.rotate(cp[1], at * ch.skeleton.offset[names.index(b)]), atol=1e-9)
     # graft it back somewhere else on the first shape at another time
-    shape0 = cut.shapes()[0]
+    # the shapes are listed by root index, which need not put the original shape first
+    shapes = cut.shapes()
+    part = next(s for s in shapes if f"{b}_root" in s)
+    shape0 = next(s for s in shapes if names[0] in s)
     onto = shape0[pick % len(shape0)]
     merged = E.Merge(part=f"{b}_root", onto=onto, time=t2).apply(cut)
     wc, wm = _world(cut, t2), _world(merged, t2)
     assert len(merged.shapes()) == len(cut.shapes()) - 1
-    for n in cut.shapes()[1]:
+    for n in part:
         assert _rot_close(wc[n][1], wm[n][1])
-    for n in cut.shapes()[0]:
+    for n in shape0:
         assert _rot_close(wc[n][1], wm[n][1]) and np.allclose(wc[n][0], wm[n][0], atol=1e-12)
 
 

@@ -1,0 +1,189 @@
+"""The common body of the live routes: clock mapping and a queued, self-reporting Source.
+
+- :class:`ClockMap` maps a device's timestamps onto the engine clock (``time.monotonic``).
+- :class:`LiveSource` is what every live route builds on: the reader thread calls
+  :meth:`LiveSource.emit`, the engine calls :meth:`LiveSource.poll`; status, faults, the bounded
+  queue and the stall/lost logic live here, so every route behaves the same when it breaks.
+
+Nothing raises out of ``poll``. Conditioning (One Euro filter, dropout policy) is in
+:mod:`devices.filters`.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from components.capture import Frame
+from devices.source import CONNECTING, LIVE, LOST, STALLED, BoundedQueue, SourceStatus, Topology
+
+
+class ClockMap:
+    """Device timestamps (seconds, the device's clock) → engine time (seconds, monotonic).
+
+    The offset estimate is the smallest ``arrival - t_device`` seen (the least-delayed sample
+    is the best clock reading), allowed to creep up by ``drift`` seconds per second so a device
+    clock that runs slow is followed. The mapped time never exceeds the arrival time and never
+    goes backwards. A timestamp that is not after the previous one is out of order: ``map``
+    returns None and the caller counts a fault. A jump back or forward of more than
+    ``reset_after`` seconds is a device restart: the map starts again (``resets`` counts it)."""
+
+    def __init__(self, drift: float = 1e-3, reset_after: float = 2.0) -> None:
+        self.drift = float(drift)
+        self.reset_after = float(reset_after)
+        self.resets = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self._offset: float | None = None
+        self._last_device = -np.inf
+        self._last_engine = -np.inf
+
+    def map(self, t_device: float, arrival: float) -> float | None:
+        if self._offset is not None:
+            step = t_device - self._last_device
+            if step < -self.reset_after or step > self.reset_after + (arrival - self._last_engine):
+                self.resets += 1
+                self.reset()
+            elif step <= 0.0:
+                return None
+        sample = arrival - t_device
+        if self._offset is None:
+            self._offset = sample
+        else:
+            self._offset = min(self._offset + self.drift * (t_device - self._last_device), sample)
+        t_engine = min(max(t_device + self._offset, self._last_engine), arrival)
+        self._last_device = t_device
+        self._last_engine = t_engine
+        return t_engine
+
+
+class LiveSource:
+    """Common body of the live sources (implements ``devices.source.Source``).
+
+    Subclasses start their reader in ``_start()`` and stop it in ``_stop()``; the reader calls
+    :meth:`emit` per decoded frame, :meth:`fault` per bad input and :meth:`link` when the
+    connection changes. ``poll`` drains the queue and works out the state:
+
+    - the link is down → its state (connecting / lost) and reason;
+    - no frame yet → connecting;
+    - no frame for ``stall_after`` seconds → stalled; for ``lost_after`` (if not None) → lost;
+    - otherwise live.
+
+    ``t_engine_is_monotonic`` (True) tells the ingest system that ``Frame.t_engine`` is a
+    ``time.monotonic()`` arrival time, not simulated time."""
+
+    stall_after = 0.5
+    lost_after: float | None = None
+    # Frames carry ``t_engine`` on time.monotonic() (the arrival, mapped from the device clock),
+    # so the engine's latency telemetry can measure device arrival → posed skin.
+    t_engine_is_monotonic = True
+
+    def __init__(self, name: str, topology: Topology, capacity: int = 1024) -> None:
+        self.name = name
+        self.topology = topology
+        self.status = SourceStatus(CONNECTING, "not opened")
+        self._queue = BoundedQueue(capacity)
+        self.clock = ClockMap()
+        self._lock = threading.Lock()
+        self._link_up = False
+        self._link_state, self._link_reason = CONNECTING, "not opened"
+        self._last_arrival: float | None = None
+        self._faults = 0
+        self._last_fault = ""
+        self._extra_dropped = 0
+        self._opened = False
+
+    # -- reader side (any thread) ---------------------------------------------------------
+    def emit(self, t_device: float, arrival: float, positions=None, rotations=None,
+             translations=None, confidence=None) -> bool:
+        """Queue one frame; False (and a fault) when it holds non-finite values or is out of order."""
+        for what, arr in (("position", positions), ("rotation", rotations),
+                          ("translation", translations), ("confidence", confidence)):
+            if arr is not None and not np.all(np.isfinite(arr)):
+                self.fault(f"non-finite {what} value")
+                return False
+        if not np.isfinite(t_device):
+            self.fault("non-finite device timestamp")
+            return False
+        with self._lock:
+            t_engine = self.clock.map(float(t_device), float(arrival))
+        if t_engine is None:
+            self.fault(f"out-of-order device timestamp {t_device:.6f} s")
+            return False
+        self._queue.put(Frame(t_device=float(t_device), t_engine=t_engine, positions=positions,
+                              rotations=rotations, translations=translations,
+                              confidence=confidence))
+        self._last_arrival = arrival
+        return True
+
+    def fault(self, why: str) -> None:
+        with self._lock:
+            self._faults += 1
+            self._last_fault = why
+
+    def drop(self, n: int = 1) -> None:
+        """Count frames lost before they reached the queue (a sequence gap, a full socket)."""
+        with self._lock:
+            self._extra_dropped += n
+
+    def link(self, up: bool, state: str = CONNECTING, reason: str = "") -> None:
+        self._link_up = up
+        if not up:
+            self._link_state, self._link_reason = state, reason
+
+    # -- engine side ----------------------------------------------------------------------
+    def open(self) -> None:
+        if self._opened:
+            return
+        self._opened = True
+        self.link(False, CONNECTING, "opening")
+        self._start()
+
+    def close(self) -> None:
+        if not self._opened:
+            return
+        self._opened = False
+        self._stop()
+        self.link(False, LOST, "closed")
+        self.status.state, self.status.reason = LOST, "closed"
+
+    def _start(self) -> None:  # pragma: no cover - subclasses
+        raise NotImplementedError
+
+    def _stop(self) -> None:  # pragma: no cover - subclasses
+        raise NotImplementedError
+
+    def _on_poll(self, now: float) -> None:
+        """Hook for timeouts a subclass handles on the engine thread."""
+
+    def poll(self, now: float | None = None) -> list[Frame]:
+        now = time.monotonic() if now is None else now
+        try:
+            self._on_poll(now)
+        except Exception as err:  # a bug in a decoder must not stop the show
+            self.fault(f"poll: {err}")
+        frames = self._queue.drain()
+        st = self.status
+        st.frames += len(frames)
+        with self._lock:
+            st.faults = self._faults
+            st.last_fault = self._last_fault
+            st.dropped = self._queue.dropped + self._extra_dropped
+        last = self._last_arrival
+        if not self._opened:
+            st.state, st.reason = LOST, "closed"
+        elif not self._link_up:
+            st.state, st.reason = self._link_state, self._link_reason
+        elif last is None:
+            st.state, st.reason = CONNECTING, "waiting for the first frame"
+        else:
+            quiet = now - last
+            if self.lost_after is not None and quiet > self.lost_after:
+                st.state, st.reason = LOST, f"no data for {quiet:.1f} s"
+            elif quiet > self.stall_after:
+                st.state, st.reason = STALLED, f"no data for {quiet:.1f} s"
+            else:
+                st.state, st.reason = LIVE, ""
+        return frames
