@@ -149,16 +149,18 @@ def run(args) -> int:
            "vertices": skin.vertex_count, "joints": character.skeleton.joint_count,
            "bindings": [{"source": s, "target": t} for s, t in pairs], "telemetry": summary,
            "source": {"name": getattr(source, "name", ""), "state": source.status.state, "frames": source.status.frames}}
+    os.makedirs(args.out, exist_ok=True)
+    tpath = os.path.join(args.out, "telemetry.json")
+    with open(tpath + ".tmp", "w") as f:
+        json.dump(out, f, indent=1)
+    os.replace(tpath + ".tmp", tpath)
+    tick = summary["systems"]
     if headless:
-        os.makedirs(args.out, exist_ok=True)
-        tpath = os.path.join(args.out, "telemetry.json")
-        with open(tpath + ".tmp", "w") as f:
-            json.dump(out, f, indent=1)
-        os.replace(tpath + ".tmp", tpath)
         print(f"wrote {gif} ({len(frames)} frames, {width}x{height}, {renderer.backend} rendering)")
         print(f"wrote {still} (a contact sheet of the GIF)")
-        print(f"wrote {tpath}")
-        tick = summary["systems"]
-        print(f"first frame after {out['first_frame_s']:.2f} s; render p50 {tick.get('render', {}).get('p50_ms')} ms; "
-              f"skin p50 {tick.get('skin', {}).get('p50_ms')} ms")
+    else:
+        print(f"showed {out['frames_rendered']} frames in a window ({renderer.backend} rendering)")
+    print(f"wrote {tpath}")
+    print(f"first frame after {out['first_frame_s']:.2f} s; render p50 {tick.get('render', {}).get('p50_ms')} ms; "
+          f"skin p50 {tick.get('skin', {}).get('p50_ms')} ms")
     return 0

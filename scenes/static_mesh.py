@@ -110,7 +110,7 @@ def single_joint_character(name: str, vertices, triangles, normals=None, colors=
 def gltf_static_character(g, warnings: list[str]) -> Character:
     """All meshes of an unskinned glTF (a ``GltfFile``) in world space, as one static shape."""
     from components import quat
-    from .gltf_import import node_parents, node_trs
+    from .gltf_skin import node_parents, node_trs
     nodes = g.items("nodes")
     parent = node_parents(g)
     world = [None] * len(nodes)

@@ -3,15 +3,30 @@
 Both trees are projected to screen space with one camera (orthographic), each is translated so
 its root is at the origin and scaled so its longest projected branch has length 1; a source with
 m branches is scored against every m-subset of every candidate's n ≥ m branches, each subset by
-its best of the m! assignments (sum of dot products of paired branch vectors). All entries of all
-levels are ranked together: score descending (scores within 1e-9 are ties), then level, then
-root joint index, then subset in lexicographic order of branch tip indices.
+its best of the m! assignments. All entries of all levels are ranked together: score descending
+(scores within 1e-9 are ties), then the smaller length error, then level, then root joint index,
+then subset in lexicographic order of branch tip indices.
+
+The score is the sum over the m pairs of the cosine similarity of the paired screen-space branch
+directions (unit vectors), the paper's own words ("the sum of cosine similarities"). DESIGN §4
+says "sum of dot products of paired branch vectors" after scaling the longest branch to 1; taken
+literally that rewards long target branches: a target whose branches are all as long as the
+source's longest one outscores the source's own shape whenever the source's branches differ in
+length (a Mixamo hand matches its mirror hand better than itself; the mocapbank skeleton seen
+from the front prefers its legs to its own arms-and-head). With cosines the score is at most m,
+and exactly m when every pair is parallel, so a target that contains the source's own shape (at
+any scale, anywhere) always has the best possible score. Branch lengths still count, second:
+among scores within 1e-9, the entry with the smaller sum of squared differences of the
+normalised branch vectors (``Match.length_error``) ranks first, so the identical shape beats a
+merely parallel one.
 
 Degenerate cases give notes, not exceptions:
 - a source with more branches than any candidate: its longest (projected) branches are kept, as
   many as the richest candidate has, and a note says which were dropped;
-- a branch seen end-on (projected length ≤ 5 % of its length): a note; a sub-tree seen entirely
-  end-on scores 0 for every subset;
+- a branch seen end-on (projected length ≤ 5 % of its length): its direction is noise, so it
+  contributes 0 to every score it takes part in, and a note says so; a source seen entirely
+  end-on is not ranked (a note asks for another view); a sub-tree seen entirely end-on scores 0
+  for every subset;
 - a single-chain target: see ``systems.abstraction`` (root in the middle, two ends as branches).
 """
 from __future__ import annotations
@@ -26,9 +41,8 @@ import numpy as np
 
 from engine.errors import UserError
 from .abstraction import Branch, Candidate, Hierarchy, SourceShape, hierarchy_for, simplify_source
-from .kernels.matching import ENDON_RATIO, rank_entries
+from .kernels.matching import ENDON_RATIO, TIE, rank_entries
 
-TIE = 1e-9
 MAX_ENTRIES = 20_000_000
 
 
@@ -152,6 +166,8 @@ def suggest_view(positions, parent, samples: int = 512) -> tuple[View, float]:
 class Match:
     """One ranked entry: a candidate sub-tree with one subset of its branches.
 
+    score : sum of the pairs' cosine similarities (at most m); length_error : sum of squared
+    differences of the paired normalised branch vectors (0 for the identical shape);
     pairs : (source branch index, candidate branch index) in source branch order."""
 
     rank: int
@@ -162,6 +178,7 @@ class Match:
     subset: tuple[int, ...]
     pairs: tuple[tuple[int, int], ...]
     endon: tuple[bool, ...] = ()
+    length_error: float = 0.0
 
     def key(self) -> tuple:
         return (self.level, self.root, self.subset)
@@ -218,6 +235,15 @@ def comb_count(n: int, m: int) -> int:
     return comb(n, m) if n >= m else 0
 
 
+def source_units(v: np.ndarray, l2: np.ndarray, l3: np.ndarray) -> np.ndarray:
+    """(m, 2) unit directions of screen vectors ``v`` with projected lengths ``l2`` and 3D
+    lengths ``l3``; zero rows for branches seen end-on (they must not vote)."""
+    ok = (l2 > ENDON_RATIO * l3) & (l2 > 0)
+    out = np.zeros_like(v)
+    out[ok] = v[ok] / np.linalg.norm(v[ok], axis=1, keepdims=True)
+    return out
+
+
 def source_vectors(source: SourceShape, proj: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(m, 2) normalised screen vectors of a source, with (m,) projected and 3D lengths."""
     root = np.asarray(source.root_position)
@@ -249,7 +275,7 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
     if source.m == 0 or max_n == 0:
         notes.append("nothing to match: " + ("the source has no branch" if source.m == 0 else "the target has no candidate"))
         return Ranking([], 0, notes, time.perf_counter() - t0, source, v)
-    if not np.any(src):
+    if not np.any(src) or not np.any(l2 > ENDON_RATIO * l3):
         notes.append("the source is seen entirely end-on: choose another view")
         return Ranking([], 0, notes, time.perf_counter() - t0, source, v)
     if source.m > max_n:
@@ -263,17 +289,20 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
         src, l2, l3 = source_vectors(source, proj)
     m = source.m
     table, comb_off, perms, entry_off, entry_cand = _tables(hierarchy, m)
+    unit = source_units(src, l2, l3)
     if use_reference:
         from ._ref_matching import rank_entries as ref
-        scores, best_perm, endon, degenerate = ref(hierarchy.root_pos, hierarchy.tip_pos,
-                                                   hierarchy.branch_offsets, proj, src)
+        scores, ssd, best_perm, endon, degenerate = ref(hierarchy.root_pos, hierarchy.tip_pos,
+                                                        hierarchy.branch_offsets, proj, src, unit)
     else:
-        scores, best_perm, endon, degenerate = rank_entries(
-            hierarchy.root_pos, hierarchy.tip_pos, hierarchy.branch_offsets, proj, src,
+        scores, ssd, best_perm, endon, degenerate = rank_entries(
+            hierarchy.root_pos, hierarchy.tip_pos, hierarchy.branch_offsets, proj, src, unit,
             table, comb_off, perms, entry_off)
-    # Entries are generated in (level, root, subset) order, so the entry index breaks ties.
+    # Entries are generated in (level, root, subset) order, so the entry index breaks the ties
+    # that the score and the length error (both to 1e-9) leave.
     quant = np.rint(scores / TIE).astype(np.int64)
-    order = np.lexsort((np.arange(len(scores)), -quant))
+    qssd = np.rint(ssd / TIE).astype(np.int64)
+    order = np.lexsort((np.arange(len(scores)), qssd, -quant))
     ndeg = int(degenerate.sum())
     if ndeg:
         notes.append(f"{ndeg} candidate sub-trees are seen entirely end-on and score 0")
@@ -288,7 +317,7 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
         pairs = tuple((i, sub[int(perm[i])]) for i in range(m))
         b0 = int(hierarchy.branch_offsets[c])
         eo = tuple(bool(endon[b0 + t]) for _, t in pairs)
-        matches.append(Match(r, float(scores[e]), cand.level, cand.root, cand, sub, pairs, eo))
+        matches.append(Match(r, float(scores[e]), cand.level, cand.root, cand, sub, pairs, eo, float(ssd[e])))
         for (_, t), flag in zip(pairs, eo):
             if flag:
                 notes.append(f"match {r}: target branch ending at {tname(cand.branches[t].tip)} is seen end-on")
@@ -452,7 +481,7 @@ def match_to_json(match: Match, source: SourceShape, source_names, target_names)
 
 
 __all__ = ["View", "VIEWS", "as_view", "suggest_view", "Match", "Ranking", "rank", "MatchState",
-           "chains_for", "extend_to_leaf", "match_to_json", "source_vectors", "Branch", "Candidate",
+           "chains_for", "extend_to_leaf", "match_to_json", "source_vectors", "source_units", "Branch", "Candidate",
            "Hierarchy", "SourceShape", "hierarchy_for", "simplify_source", "frame_positions",
            "character_positions", "match_pairs_for_replay"]
 
