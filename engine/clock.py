@@ -29,14 +29,14 @@ class FixedClock:
         d = min(max(frame_delta, 0.0), self.max_delta)
         self.dropped_time += max(frame_delta, 0.0) - d
         self.accumulator += d
-        steps = int(self.accumulator // self.dt)
+        # The tolerance keeps a whole step from being lost to rounding (7 × dt is 7 steps).
+        steps = int((self.accumulator + 1e-6 * self.dt) // self.dt)
+        taken = min(steps, self.max_steps)
         if steps > self.max_steps:
             self.dropped_time += (steps - self.max_steps) * self.dt
-            self.accumulator -= (steps - self.max_steps) * self.dt
-            steps = self.max_steps
-        self.accumulator -= steps * self.dt
-        self.alpha = self.accumulator / self.dt
-        return steps
+        self.accumulator = max(self.accumulator - steps * self.dt, 0.0)
+        self.alpha = min(self.accumulator / self.dt, 1.0 - 1e-12)
+        return taken
 
     def step(self) -> None:
         self.tick += 1

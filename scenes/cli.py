@@ -29,7 +29,8 @@ COMMANDS = {
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2
-        self.exit(2, f"animesh {self.prog.split()[-1] if ' ' in self.prog else ''}: {message}\n".replace("  ", " "))
+        sub = self.prog.split()[-1] if " " in self.prog else ""
+        self.exit(2, f"animesh{' ' + sub if sub else ''}: {message}\n")
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:

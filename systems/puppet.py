@@ -42,16 +42,12 @@ def spawn_character(world, character) -> int:
     define_tables(world)
     sk = character.skeleton
     j = sk.joint_count
-    base = len(world.table("joints"))
-    pending = world.resource("_pending_joints", 0)
+    # Parents stay local to the character: the fk system adds each entity's row offset, so a
+    # despawn that shifts the rows of later characters cannot break their hierarchy.
     parent = sk.parent.astype(np.int32)
-    parent = np.where(parent >= 0, parent + base + pending, -1)
-    world.insert_resource("_pending_joints", pending + j)
     values = dict(parent=parent, offset=sk.offset, rest_rotation=sk.rest_rotation, modeling=character.modeling,
                   animation=quat.identity(j), world_pos=np.zeros((j, 3)), world_rot=quat.identity(j))
-    e = world.spawn({"joints": values}, {"character": character})
-    world.defer(lambda w: w.insert_resource("_pending_joints", 0))
-    return e
+    return world.spawn({"joints": values}, {"character": character})
 
 
 @dataclass
@@ -69,6 +65,7 @@ class Link:
     consumed: int = 0
     rejected: int = 0
     pending_latency: list = field(default_factory=list)
+    clock_offset: float | None = None  # engine time − device time, fixed at the first frame
 
 
 def link_source(world, source_entity: int, character_entity: int, source, pairs, view=DEFAULT_VIEW,
@@ -121,7 +118,9 @@ def _bind_link(character, link: Link, view, up, flip_y) -> None:
 def ingest(world) -> None:
     """Drain every source; each valid frame becomes one row of each of its link's live tracks."""
     tel = world.resource("telemetry")
-    now = world.resource("clock").frame_end
+    clock = world.resource("clock")
+    # A frame stamped within a millionth of a step of the tick belongs to it.
+    now = clock.frame_end + 1e-6 * clock.dt
     for e, source in world.each("source"):
         polled_at = time.monotonic()
         frames = source.poll(now)
@@ -131,7 +130,17 @@ def ingest(world) -> None:
         link = world.get("link", e)
         if link is None:
             continue
+        if link.clock_offset is None and frames:
+            # Track times are engine times: a device clock that starts elsewhere is shifted so
+            # the newest frame of the first poll lands on the engine time it was polled at
+            # (0 for a recording started with the engine).
+            newest = max(fr.t_device for fr in frames)
+            if np.isfinite(newest):
+                link.clock_offset = clock.frame_end - newest
         for fr in frames:
+            if link.clock_offset is None:
+                link.rejected += 1
+                continue
             if not fr.t_device > link.newest_device_time:
                 link.rejected += 1
                 continue
@@ -143,7 +152,7 @@ def ingest(world) -> None:
                 if chain.rest_pos is None:
                     chain.set_rest(wp, wr)
                     link.library.set_params(k, chain.params)
-                link.library.append(k, fr.t_device, chain.rotations(wp, wr))
+                link.library.append(k, fr.t_device + link.clock_offset, chain.rotations(wp, wr))
             link.newest_device_time = fr.t_device
             link.newest_engine_time = fr.t_engine if live_clock else polled_at
             link.pending_latency.append(link.newest_engine_time)
@@ -170,12 +179,25 @@ def retarget(world) -> None:
         anim[rows] = out[0]
 
 
+def _global_parents(table) -> np.ndarray:
+    """Parent row indices across all characters, cached until the table's rows change."""
+    cached = getattr(table, "_global_parents", None)
+    if cached is not None and cached[0] is table.offsets:
+        return cached[1]
+    base = np.repeat(table.offsets[:-1], np.diff(table.offsets))
+    local = table.columns["parent"]
+    gp = np.where(local >= 0, local + base, -1).astype(np.int32)
+    table._global_parents = (table.offsets, gp)
+    return gp
+
+
 def fk(world) -> None:
     """Forward kinematics of every character's joints in one kernel call."""
-    c = world.table("joints").columns
+    table = world.table("joints")
+    c = table.columns
     wp = c["world_pos"][None]
     wr = c["world_rot"][None]
-    _fk(c["parent"], c["offset"][None], c["rest_rotation"], c["modeling"], c["animation"][None], wp, wr)
+    _fk(_global_parents(table), c["offset"][None], c["rest_rotation"], c["modeling"], c["animation"][None], wp, wr)
 
 
 def skin(world) -> None:

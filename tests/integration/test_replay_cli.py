@@ -99,8 +99,6 @@ def test_batch_and_loop_agree_exactly_on_frames_at_tick_times(small_squid, walk_
     assert np.ptp(b["world_positions"][:, list(b["joint_names"]).index("tentacle0_11")], axis=0).max() > 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: a frame stamped 1 ulp after a tick (times = arange(F)/120 vs "
-                   "tick·(1/120)) is not ingested at that tick, so the loop path holds the previous frame")
 def test_batch_and_loop_agree_when_frame_times_are_n_over_120(small_squid, walk_clip):
     # arange(F)/120 and arange(F)*(1/120) differ in the last bit at a few frames: both are
     # "frames at every tick"; the pose must not depend on that bit.
@@ -312,8 +310,6 @@ def test_bad_bind_through_the_real_cli_process(run_cli, walk_path):
     _one_line_error(rc, err)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: scenes.cli._Parser.error prefixes top-level errors with "
-                   "'animesh : ' (a stray space before the colon)")
 def test_unknown_command_is_one_clean_line(capsys):
     with pytest.raises(SystemExit) as e:
         cli.main(["nosuchcommand"])

@@ -132,9 +132,6 @@ def test_alpha_is_the_fraction_of_a_step_left():
     assert math.isclose(c.alpha, 0.0, abs_tol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: FixedClock.advance uses float floor division and two "
-                   "subtractions: 7·dt gives 6 steps, and after a capped frame the accumulator ends "
-                   "above dt (alpha = 1.0000000000000004)")
 def test_alpha_stays_below_one_and_whole_steps_are_not_lost_to_rounding():
     dt = 1 / 144
     c = FixedClock(dt=dt)

@@ -155,9 +155,6 @@ def test_random_spawn_despawn_matches_a_dict_model(ops):
         np.testing.assert_array_equal(t.view(e, "offset"), rows["offset"])
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: systems.puppet stores global parent indices in the joints "
-                   "table; despawning an earlier character shifts the rows but not the parents, so FK of "
-                   "the remaining characters reads the wrong (or out-of-range) rows")
 def test_despawning_a_character_keeps_the_others_forward_kinematics():
     from components.character import Character
     from components.skeleton import Skeleton
