@@ -24,6 +24,8 @@ def add_arguments(p) -> None:
     p.add_argument("--vertices", type=int, default=24000, help="squid mesh resolution (default 24000)")
     p.add_argument("--skeleton", choices=("bound", "all", "none"), default="bound",
                    help="skeleton drawn over the mesh: the driven chains (default), every bone, or none")
+    p.add_argument("--no-overlay", dest="overlay", action="store_false",
+                   help="leave the telemetry line off the GIF frames")
     p.add_argument("--rest", choices=("zero", "first"), default="zero",
                    help="the source's rest pose: its zero-rotation pose (default; a BVH's OFFSETs) or its first frame")
 
@@ -48,6 +50,20 @@ def _size(text: str) -> tuple[int, int]:
     if w < 64 or h < 48:
         raise UserError(f"--size {text}: at least 64x48")
     return w, h
+
+
+def telemetry_overlay(img, tel, t: float):
+    """The frame with a line of live figures in its corner: engine time, tick cost, latency."""
+    from PIL import Image, ImageDraw
+    frame = tel.series("frame")
+    lat = tel.summary()["latency"]
+    tick_ms = 1e3 * float(np.median(frame[-120:])) if frame.size else 0.0
+    text = f"t {t:5.2f} s   tick {tick_ms:4.2f} ms   latency p99 {lat['p99_ms'] or 0:4.2f} ms"
+    im = Image.fromarray(img)
+    d = ImageDraw.Draw(im)
+    d.rectangle((4, im.height - 18, 8 + 6 * len(text), im.height - 4), fill=(12, 14, 20))
+    d.text((7, im.height - 17), text, fill=(230, 230, 210))
+    return np.asarray(im)
 
 
 def overlay_subset(skeleton, pairs, mode: str):
@@ -122,7 +138,8 @@ def run(args) -> int:
         frames = []
         for i in range(n):
             loop.frame(0.0 if i == 0 else 1.0 / args.fps)
-            frames.append(draw())
+            img = draw()
+            frames.append(telemetry_overlay(img, tel, loop.clock.time) if args.overlay else img)
             if first_frame_s is None:
                 first_frame_s = _process_age()
         gif = write_gif(os.path.join(args.out, "demo.gif"), frames, fps=args.fps)
