@@ -90,7 +90,10 @@ def run(args) -> int:
         if args.duration is not None:
             duration = args.duration
         n = int(np.floor(duration * args.fps + 1e-6)) + 1
-        poses = _sample_character(character, np.arange(n) / args.fps)
+        times = np.arange(n) / args.fps
+        if duration - times[-1] > 1e-6:  # keep the stream's last instant: the export lasts as long as the stream
+            times = np.append(times, duration)
+        poses = _sample_character(character, times)
     elif clip is not None:
         poses = poses_from_clip(character, clip)
     else:

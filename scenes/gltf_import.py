@@ -340,7 +340,10 @@ def _idx(g, lst, i, where) -> int:
 def load_gltf(path: str | Path, animation: str | None = None) -> GltfAsset:
     """Read a skinned glTF / GLB. ``animation``: sample only that animation (UserError when the
     file has none by that name). A file without skins becomes a single-joint static character."""
-    g = GltfFile(path)
+    return _load(GltfFile(path), animation)
+
+
+def _load(g: GltfFile, animation: str | None) -> GltfAsset:
     warnings: list[str] = []
     if not g.items("skins"):
         from .static_mesh import gltf_static_character
@@ -369,6 +372,31 @@ def load_gltf(path: str | Path, animation: str | None = None) -> GltfAsset:
               "triangles": len(combined.triangles) if combined else 0,
               "joints": n_joints, "nodes": skel.joint_count}
     return GltfAsset(ch, skins, clips, warnings, counts, node_of_joint)
+
+
+def inspect_gltf(path: str | Path) -> dict:
+    """What ``animesh inspect FILE.glb --json`` reports, as plain JSON types.
+
+    kind : "character" (skinned) or "shape" (no skin: a static mesh); joints : names of the
+    distinct skin joints, in skeleton order; skeleton_joints / skeleton_parents : every joint of
+    the imported skeleton (skin joints plus the nodes between them: the names ``--bind``
+    accepts) and its parent index (-1 for a root); skins : {"count", "joint_counts" (per skin),
+    "names"}; vertices / triangles : of all meshes together; animations : [{"name" (what
+    ``FILE.glb#name`` selects), "duration" (s), "keys"}]; warnings : what the import adjusted."""
+    g = GltfFile(path)
+    a = _load(g, None)
+    sk = a.character.skeleton
+    skins = g.items("skins")
+    skin_nodes = {j for s in skins for j in s.get("joints", [])}
+    joints = [sk.names[k] for k, n in enumerate(a.node_of_joint) if skins and int(n) in skin_nodes]
+    return {"kind": "character" if skins else "shape", "file": g.where,
+            "joints": joints, "skeleton_joints": list(sk.names), "skeleton_parents": [int(p) for p in sk.parent],
+            "skins": {"count": len(skins), "joint_counts": [len(s.get("joints", [])) for s in skins],
+                      "names": [str(s.get("name") or f"skin{i}") for i, s in enumerate(skins)]},
+            "vertices": int(a.counts["vertices"]), "triangles": int(a.counts["triangles"]),
+            "animations": [{"name": k, "duration": round(c.duration, 6), "keys": int(c.frame_count)}
+                           for k, c in a.clips.items()],
+            "warnings": list(a.warnings)}
 
 
 def split_spec(spec: str) -> tuple[str, str | None]:

@@ -28,7 +28,13 @@ def resolve_pairs(character, clip, binds):
     if not pairs:
         raise UserError(f"target {character.name!r} has no default bindings: give --bind SRC=TGT")
     for src, tgt in pairs:
-        check_chain(clip.skeleton, src, "source")
+        try:
+            check_chain(clip.skeleton, src, "source")
+        except UserError as e:
+            if binds:
+                raise
+            raise UserError(f"{e} (the stream's joints differ from the scene's default bindings: "
+                            "give --bind SRC=TGT; `animesh inspect STREAM` lists them)") from None
         check_chain(character.skeleton, tgt, "target")
     return pairs
 

@@ -110,7 +110,9 @@ def test_demo_animation_exports_validates_and_reimports_with_the_same_poses(tmp_
     a = load_gltf(out)
     clip = next(iter(a.clips.values()))
     sk = a.character.skeleton
-    assert sk.names == squid.skeleton.names
+    # The importer orders joints depth-first, which need not be the squid's order: match by name.
+    assert sorted(sk.names) == sorted(squid.skeleton.names)
+    perm = [sk.names.index(n) for n in squid.skeleton.names]
     want_p, want_r = pose_at(squid, clip.times)
     for f in range(0, len(clip.times), 7):
         pos, rot = np.zeros((sk.joint_count, 3)), np.zeros((sk.joint_count, 4))
@@ -119,5 +121,5 @@ def test_demo_animation_exports_validates_and_reimports_with_the_same_poses(tmp_
             p = sk.parent[i]
             pos[i], rot[i] = ((clip.local_translations[f, i], loc) if p < 0 else
                               (pos[p] + quat.rotate(rot[p], clip.local_translations[f, i]), quat.multiply(rot[p], loc)))
-        np.testing.assert_allclose(pos, want_p[f], atol=1e-5 * max(sk.size(), 1.0))
-        assert np.max(quat.angle_between(rot, want_r[f])) < 1e-5
+        np.testing.assert_allclose(pos[perm], want_p[f], atol=1e-5 * max(sk.size(), 1.0))
+        assert np.max(quat.angle_between(rot[perm], want_r[f])) < 1e-5
