@@ -4,7 +4,9 @@ at 1 kHz with 32 channels (drops), a Leap stream at 120 fps (drops).
 The OSC figure is measured from the arrival of a frame's last datagram at the listener
 (``time.monotonic()`` at ``recv``; OSCeleton has no device clock, so that is the frame's
 ``t_device``) to the moment ``poll`` returns the frame, polling every 0.2 ms as a busy engine
-would; ``osc_send_to_capture_p99_ms`` adds the kernel's loopback path (from ``sendto``)."""
+would; ``osc_send_to_capture_p99_ms`` adds the kernel's loopback path (from ``sendto``) and the
+listener's backlog within a frame's burst of 15 datagrams. p50s are reported too: on a shared
+machine the p99 of 1000 frames is mostly other processes' scheduling."""
 from __future__ import annotations
 
 import asyncio
@@ -46,8 +48,11 @@ def _osc_latency(frames: int) -> tuple[float, float]:
         b.close()
         sock.close()
     if not lat:
-        return float("nan"), float("nan")
-    return float(np.percentile(np.array(lat) * 1e3, 99)), float(np.percentile(np.array(lat_send) * 1e3, 99))
+        return {"arrival_p50": float("nan"), "arrival_p99": float("nan"),
+                "send_p50": float("nan"), "send_p99": float("nan")}
+    a, s = np.array(lat) * 1e3, np.array(lat_send) * 1e3
+    return {"arrival_p50": float(np.percentile(a, 50)), "arrival_p99": float(np.percentile(a, 99)),
+            "send_p50": float(np.percentile(s, 50)), "send_p99": float(np.percentile(s, 99))}
 
 
 def _serial_drops(seconds: float) -> dict:
@@ -125,10 +130,12 @@ def _leap_drops(frames: int) -> dict:
 def run(quick: bool) -> dict:
     serial = _serial_drops(1.0 if quick else 5.0)
     leap = _leap_drops(120 if quick else 600)
-    arrival, send = _osc_latency(200 if quick else 1000)
+    osc = _osc_latency(200 if quick else 1000)
     return {"ingest": {
-        "osc_arrival_to_capture_p99_ms": arrival,
-        "osc_send_to_capture_p99_ms": send,
+        "osc_arrival_to_capture_p99_ms": osc["arrival_p99"],
+        "osc_send_to_capture_p99_ms": osc["send_p99"],
+        "osc_arrival_to_capture_p50_ms": osc["arrival_p50"],
+        "osc_send_to_capture_p50_ms": osc["send_p50"],
         "serial_1khz_32ch_drops": serial["drops"],
         "leap_120fps_drops": leap["drops"],
         "serial_1khz_32ch": serial,

@@ -144,3 +144,72 @@ UNITY_HUMANOID = _hbb_rows()  # "Root" (VMC's /VMC/Ext/Root/Pos) + the 55 HumanB
 
 SETS = {"kinect-v1": KINECT_V1, "kinect-v2": KINECT_V2, "azure-kinect": AZURE_KINECT,
         "leap-hands": LEAP_HANDS, "unity-humanoid": UNITY_HUMANOID}
+
+
+# -- Arm-like chains, for puppets with two limbs (the squid's tentacles) -------------------------
+# Left chains as each device spells them, most specific first; the right chain is the same with
+# the side swapped. Kinect v1/v2 (and OSCeleton/NI mate, decoded into v1), Azure Kinect, OpenNI's
+# own names, Unity HumanBodyBones (VMC), CMU BVH, and the Leap hand (palm → index finger).
+_ARM_CANDIDATES = [
+    (["ShoulderLeft", "ElbowLeft", "WristLeft", "HandLeft"], ("Left", "Right")),
+    (["SHOULDER_LEFT", "ELBOW_LEFT", "WRIST_LEFT", "HAND_LEFT"], ("LEFT", "RIGHT")),
+    (["l_shoulder", "l_elbow", "l_wrist", "l_hand"], ("l_", "r_")),
+    (["l_shoulder", "l_elbow", "l_hand"], ("l_", "r_")),
+    (["LeftUpperArm", "LeftLowerArm", "LeftHand"], ("Left", "Right")),
+    (["LeftArm", "LeftForeArm", "LeftHand"], ("Left", "Right")),
+    (["left_palm"] + [f"left_index_{p}" for p in LEAP_POINTS], ("left_", "right_")),
+]
+
+
+def _is_chain(sk: Skeleton, names: list[str]) -> bool:
+    try:
+        sk.chain(names)
+    except (KeyError, ValueError):
+        return False
+    return True
+
+
+def _longest_paths(sk: Skeleton) -> list[list[int]]:
+    """Root → leaf joint paths, longest first (ties: skeleton order)."""
+    leaves = [i for i in range(sk.joint_count) if not sk.children(i)]
+    paths = []
+    for leaf in leaves:
+        path = [leaf]
+        while sk.parent[path[-1]] >= 0:
+            path.append(int(sk.parent[path[-1]]))
+        paths.append(path[::-1])
+    return sorted(paths, key=len, reverse=True)
+
+
+def arm_chains(topology) -> list[tuple[list[str], list[str]]]:
+    """The arm-like (left, right) chain pairs of a topology (or a Skeleton), best first.
+
+    Found by name (shoulder → elbow → wrist → hand of the Kinect sets, OpenNI's ``l_shoulder``...,
+    Unity's ``LeftUpperArm → LeftLowerArm → LeftHand``, CMU's ``LeftArm → LeftForeArm →
+    LeftHand``, the Leap palm → index finger). A skeleton with none of those (a serial rig) gets
+    its longest root → leaf path; the right chain is the longest path off another branch, or the
+    same chain when there is only one. Each chain has at least two joints and goes parent →
+    child; [] for a skeleton with fewer than two joints."""
+    sk = getattr(topology, "skeleton", topology)
+    out = []
+    for left, (a, b) in _ARM_CANDIDATES:
+        right = [n.replace(a, b, 1) for n in left]
+        if _is_chain(sk, left) and _is_chain(sk, right):
+            out.append((list(left), right))
+    if out or sk.joint_count < 2:
+        return out
+    paths = [p for p in _longest_paths(sk) if len(p) >= 2]
+    if not paths:
+        return out
+    first = paths[0]
+    second = first
+    for p in paths[1:]:
+        k = 0
+        while k < min(len(p), len(first)) and p[k] == first[k]:
+            k += 1
+        branch = p[max(k - 1, 0):]  # from the joint where it leaves the first path
+        if len(branch) >= 2:
+            second = branch
+            break
+    names = sk.names
+    return [([names[i] for i in first], [names[i] for i in second])]

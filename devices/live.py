@@ -5,17 +5,23 @@
   :meth:`LiveSource.emit`, the engine calls :meth:`LiveSource.poll`; status, faults, the bounded
   queue and the stall/lost logic live here, so every route behaves the same when it breaks.
 
-Nothing raises out of ``poll``. Conditioning (One Euro filter, dropout policy) is in
-:mod:`devices.filters`.
+- :class:`EngineFeed` wraps a live source for the engine loop: polls it on the wall clock,
+  conditions its frames (dropout policy, One Euro filter) and re-stamps them onto the loop's
+  simulated timeline, so a puppet samples each frame at the time it arrived.
+
+Nothing raises out of ``poll``. The filters themselves are in :mod:`devices.filters`.
 """
 from __future__ import annotations
 
 import threading
 import time
 
+import dataclasses
+
 import numpy as np
 
 from components.capture import Frame
+from devices.filters import HOLD, DropoutPolicy, OneEuroFilter
 from devices.source import CONNECTING, LIVE, LOST, STALLED, BoundedQueue, SourceStatus, Topology
 
 
@@ -133,6 +139,11 @@ class LiveSource:
         if not up:
             self._link_state, self._link_reason = state, reason
 
+    def link_state(self) -> tuple[bool, str, str]:
+        """(link up, state when down, reason): what the reader last said about the connection,
+        without draining the queue (``poll`` would)."""
+        return self._link_up, self._link_state, self._link_reason
+
     # -- engine side ----------------------------------------------------------------------
     def open(self) -> None:
         if self._opened:
@@ -187,3 +198,101 @@ class LiveSource:
             else:
                 st.state, st.reason = LIVE, ""
         return frames
+
+
+class EngineFeed:
+    """A live source as an engine loop consumes it (implements ``devices.source.Source``).
+
+    The engine polls with its simulated time (``clock.frame_end``) and samples live tracks at
+    that time, while live frames carry device and ``time.monotonic()`` times. This wrapper polls
+    the source on the monotonic clock (so its stall/lost logic and frame timeouts work) and
+    gives each frame ``t_device`` = its arrival moved onto the simulated timeline (the offset
+    between the two clocks measured at this poll), clamped to ``<= now`` and strictly
+    increasing; ``t_engine`` stays the monotonic arrival, for latency telemetry.
+
+    Conditioning, in this order: ``dropout`` (:class:`DropoutPolicy`: "hold" or "relax"; a
+    joint below ``threshold`` confidence, or NaN, holds its last good value or relaxes to the
+    topology's rest) and ``smooth`` (:class:`OneEuroFilter` with its documented defaults,
+    scaled by the topology's units). Recordings should read the raw source, not this."""
+
+    t_engine_is_monotonic = True
+
+    def __init__(self, source, smooth: bool = True, dropout: str = HOLD, relax_seconds: float = 1.0,
+                 threshold: float = 0.3) -> None:
+        self.source = source
+        self.smooth = bool(smooth)
+        self._dropout_args = (dropout, relax_seconds, threshold)
+        self._last = -np.inf
+        self._joints = -1
+        self.restamped = 0  # frames whose arrival fell before the previous one or after ``now``
+
+    @property
+    def name(self) -> str:
+        return self.source.name
+
+    @property
+    def topology(self) -> Topology:
+        return self.source.topology
+
+    @property
+    def status(self) -> SourceStatus:
+        return self.source.status
+
+    def open(self) -> None:
+        self.source.open()
+
+    def close(self) -> None:
+        self.source.close()
+
+    def _conditioners(self):
+        sk = self.topology.skeleton
+        if sk.joint_count != self._joints:  # first poll, or a rig that sent a new HELLO
+            self._joints = sk.joint_count
+            mode, relax, threshold = self._dropout_args
+            self._policy = DropoutPolicy(sk.joint_count, mode, relax, threshold) if sk.joint_count else None
+            self._filter = OneEuroFilter(units=self.topology.units) if self.smooth else None
+            self._rest = sk.rest_world()[0] / max(float(self.topology.units), 1e-12)
+        return self._policy, self._filter
+
+    def poll(self, now: float | None = None) -> list[Frame]:
+        """now : the engine's simulated time (seconds) → frames stamped on that timeline."""
+        mono = time.monotonic()
+        now = mono if now is None else float(now)
+        frames = self.source.poll(mono)
+        if not frames:
+            return frames
+        offset = now - mono
+        policy, smoother = self._conditioners()
+        out = []
+        for fr in frames:
+            t = min(fr.t_engine + offset, now)
+            if t <= self._last:
+                t = self._last + 1e-6
+                self.restamped += 1
+            self._last = t
+            pos, rot, conf = fr.positions, fr.rotations, fr.confidence
+            try:
+                if policy is not None and pos is not None and len(pos) == self._joints:
+                    pos, conf = policy.apply_positions(pos, conf, t, self._rest)
+                    if smoother is not None:
+                        pos = smoother(pos, t)
+                elif policy is not None and rot is not None and len(rot) == self._joints:
+                    rot, conf = policy.apply_rotations(rot, conf, t)
+                    if smoother is not None:
+                        rot = smoother.rotations(rot, t)
+            except (ValueError, IndexError) as err:  # a frame that does not fit: skip, never stop
+                fault = getattr(self.source, "fault", None)
+                if fault is not None:
+                    fault(f"conditioning: {err}")
+                continue
+            out.append(dataclasses.replace(fr, t_device=t, positions=pos, rotations=rot, confidence=conf))
+        return out
+
+
+def wait_for_topology(source, timeout: float = 3.0, step: float = 0.02) -> bool:
+    """Wait (without polling frames away) until ``source.topology`` has joints; a serial rig
+    declares its joints in HELLO. True when it has them."""
+    end = time.monotonic() + timeout
+    while source.topology.skeleton.joint_count == 0 and time.monotonic() < end:
+        time.sleep(step)
+    return source.topology.skeleton.joint_count > 0

@@ -15,7 +15,9 @@ lack the leading slash that python-osc's dispatcher needs.
 
 Frames: one per person, assembled from the per-joint messages. A frame ends at a sync marker,
 at the end of a bundle, when a joint repeats, when as many joints arrived as in the last full
-frame, or 50 ms after its first message. Joints a frame lacks have confidence 0 (position 0).
+frame, or 50 ms after its first message. Joints a frame lacks have confidence 0 (position 0),
+except the Kinect v1 hip centre and wrists, which OpenNI does not send: they are put between
+the hips, and on the forearm between elbow and hand.
 
 :class:`OscKinectBridge` listens and is a Source for the first person it tracks (the primary
 performer, kept until lost). ``bridge.people`` maps each person's stable id (the bridge's user
@@ -24,6 +26,7 @@ one never takes frames from another.
 """
 from __future__ import annotations
 
+import math
 import re
 import threading
 
@@ -37,6 +40,7 @@ NTP_EPOCH_OFFSET = 2208988800  # seconds from 1900 (NTP) to 1970 (Unix)
 STATE_CONFIDENCE = {"tracked": 1.0, "inferred": 0.5, "nottracked": 0.0}
 BRIDGES = {"osceleton": 7110, "kinectv2-osc": 12345, "nimate": 7000}
 FRAME_TIMEOUT = 0.05
+WRIST_ALONG_FOREARM = 0.75
 
 
 class PersonSource(LiveSource):
@@ -70,12 +74,13 @@ class _Assembly:
 class OscKinectBridge(LiveSource):
     """Listener for one bridge ``kind`` ("osceleton", "kinectv2-osc", "nimate").
 
-    port None → the bridge's usual port; 0 → a free port (``self.port`` after ``open``)."""
+    port None → the bridge's usual port; 0 → a free port (``self.port`` after ``open``);
+    capacity: frames the queue holds between polls (a flood drops the oldest, counted)."""
 
     lost_after = 5.0
 
     def __init__(self, kind: str = "osceleton", port: int | None = None, listen: str = "127.0.0.1",
-                 units: float = 1.0) -> None:
+                 units: float = 1.0, capacity: int = 1024) -> None:
         if kind not in BRIDGES:
             raise ValueError(f"unknown OSC Kinect bridge {kind!r} (one of {', '.join(BRIDGES)})")
         rows = joint_sets.KINECT_V2 if kind == "kinectv2-osc" else joint_sets.KINECT_V1
@@ -83,7 +88,8 @@ class OscKinectBridge(LiveSource):
         self._skeleton = joint_sets.skeleton(rows)
         self._index = {n: i for i, n in enumerate(self._skeleton.names)}
         self._lookup = self._build_lookup()
-        super().__init__(kind, self._topology(units))
+        self._joint_cache: dict[str, int | None] = {}
+        super().__init__(kind, self._topology(units), capacity)
         self.units = units
         self.listen = listen
         self.port = BRIDGES[kind] if port is None else int(port)
@@ -110,6 +116,18 @@ class OscKinectBridge(LiveSource):
         return table
 
     def _joint(self, raw: str) -> int | None:
+        # Bridges send the same few names over and over: remember each answer (bounded, so a
+        # peer sending random names cannot grow it).
+        try:
+            return self._joint_cache[raw]
+        except KeyError:
+            pass
+        j = self._normalised_joint(raw)
+        if len(self._joint_cache) < 512:
+            self._joint_cache[raw] = j
+        return j
+
+    def _normalised_joint(self, raw: str) -> int | None:
         key = raw.strip("/").lower()
         if key.startswith("skeleton_"):
             key = key[len("skeleton_"):]
@@ -215,7 +233,7 @@ class OscKinectBridge(LiveSource):
             self.ignored += 1
             return
         try:
-            v = np.array([float(x) for x in xyz])
+            x, y, z = (float(c) for c in xyz)
         except (TypeError, ValueError):
             self.fault(f"joint {name!r} of {pid}: coordinates are not numbers")
             return
@@ -229,8 +247,8 @@ class OscKinectBridge(LiveSource):
         asm.last = arrival
         asm.t_device = t_dev
         asm.seen.add(j)
-        if np.all(np.isfinite(v)) and np.isfinite(conf):
-            asm.pos[j] = v
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(conf):
+            asm.pos[j] = (x, y, z)
             asm.conf[j] = np.float32(min(max(conf, 0.0), 1.0))
         else:
             self.fault(f"non-finite value for joint {name!r} of {pid}")
@@ -253,6 +271,13 @@ class OscKinectBridge(LiveSource):
             if conf[hc] == 0 and conf[hl] > 0 and conf[hr] > 0:
                 pos[hc] = 0.5 * (pos[hl] + pos[hr])
                 conf[hc] = min(conf[hl], conf[hr])
+            # OSCeleton sends elbows and hands but no wrists: put a missing wrist on the forearm,
+            # where Kinect v1 has it (0.25 m of the 0.33 m elbow → hand), so the arm stays a chain.
+            for side in ("Left", "Right"):
+                w, el, ha = (self._index[n + side] for n in ("Wrist", "Elbow", "Hand"))
+                if conf[w] == 0 and conf[el] > 0 and conf[ha] > 0:
+                    pos[w] = pos[el] + WRIST_ALONG_FOREARM * (pos[ha] - pos[el])
+                    conf[w] = min(conf[el], conf[ha])
         t_dev = asm.last if asm.t_device is None else asm.t_device
         person = self._person(pid)
         person.emit(t_dev, asm.last, positions=pos, confidence=conf)

@@ -157,7 +157,11 @@ def encode_bundle(elements: list[bytes], timetag: int = IMMEDIATE) -> bytes:
 class UdpReceiver:
     """A thread that receives datagrams on ``(host, port)`` and hands each to
     ``handler(datagram: bytes, arrival: float)``. Port 0 picks a free port (see ``port``).
-    The socket binds at construction, so a port in use fails at once with OSError."""
+    The socket binds at construction, so a port in use fails at once with OSError.
+
+    The thread blocks in one ``recv`` per datagram (no socket timeout: a timeout makes every
+    receive a ``poll`` then a ``recv``, two GIL hand-offs instead of one) and stamps the
+    arrival as soon as it returns. ``stop`` wakes it by shutting the socket down."""
 
     def __init__(self, handler, host: str = "127.0.0.1", port: int = 0, name: str = "osc") -> None:
         import socket
@@ -168,7 +172,6 @@ class UdpReceiver:
         except OSError:
             pass
         self._sock.bind((host, int(port)))
-        self._sock.settimeout(0.1)
         self.host, self.port = self._sock.getsockname()[:2]
         self._name = name
         self._stop = False
@@ -181,26 +184,32 @@ class UdpReceiver:
         self._thread.start()
 
     def _run(self) -> None:
-        import socket
         import time
+        recv, handler, clock = self._sock.recv, self._handler, time.monotonic
         while not self._stop:
             try:
-                data = self._sock.recv(65536)
-            except socket.timeout:
-                continue
+                data = recv(65536)
             except OSError:
                 if self._stop:
                     return
                 self.errors += 1
                 time.sleep(0.01)
                 continue
+            arrival = clock()
+            if not data:  # stop()'s shutdown, or an empty datagram (not OSC: ignored)
+                continue
             try:
-                self._handler(data, time.monotonic())
+                handler(data, arrival)
             except Exception:  # a decoder bug must not kill the listener
                 self.errors += 1
 
     def stop(self) -> None:
+        import socket
         self._stop = True
+        try:  # wakes the blocked recv on Linux (it returns b""), though UDP reports ENOTCONN
+            self._sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
         if self._thread is not None:
             self._thread.join(timeout=1.0)
         self._sock.close()

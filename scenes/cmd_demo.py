@@ -1,6 +1,7 @@
 """``animesh demo``: the squid driven by the built-in walk, in a window or as a GIF."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -21,6 +22,9 @@ def add_arguments(p) -> None:
     p.add_argument("--size", default="480x360", help="image size WxH (default 480x360)")
     p.add_argument("--stream", default="walk", help="the motion (default: the built-in CMU walk)")
     p.add_argument("--device", default=None, metavar="ROUTE", help="drive the squid from a live device route instead")
+    p.add_argument("--port", type=int, default=None, help="with --device: the port to listen on (default: the route's)")
+    p.add_argument("--listen", default="127.0.0.1", metavar="HOST",
+                   help="with --device: the address listeners bind (default 127.0.0.1)")
     p.add_argument("--vertices", type=int, default=24000, help="squid mesh resolution (default 24000)")
     p.add_argument("--skeleton", choices=("bound", "all", "none"), default="bound",
                    help="skeleton drawn over the mesh: the driven chains (default), every bone, or none")
@@ -87,12 +91,36 @@ def overlay_subset(skeleton, pairs, mode: str):
 def _source(args, clip):
     if args.device:
         try:
+            from devices.live import EngineFeed, wait_for_topology
             from devices.routes import open_route
         except ImportError as e:
             raise UserError(f"--device needs the device routes ({e})") from None
-        return open_route(args.device)
+        src = open_route(args.device, port=args.port, listen=args.listen)
+        up, state, reason = src.link_state() if hasattr(src, "link_state") else (True, "", "")
+        if not up and state == "lost":
+            src.close()
+            raise UserError(f"--device {args.device}: {reason}")
+        if not wait_for_topology(src):
+            src.close()
+            raise UserError(f"--device {args.device}: the device did not say which joints it has (no HELLO?)")
+        return EngineFeed(src) if getattr(src, "t_engine_is_monotonic", False) else src
     from devices.clip_source import ClipSource
     return ClipSource(clip, loop=True)
+
+
+def _device_pairs(character, args, source):
+    """(source chain, squid tentacle chain) pairs: the scene's own for this route if it has
+    them, else the route's arm-like chains onto the default bindings' target chains."""
+    binds = character.meta.get("device_binds", {})
+    if args.device in binds:
+        return binds[args.device]
+    from devices.joint_sets import arm_chains
+    found = arm_chains(source.topology)
+    if not found:
+        raise UserError(f"--device {args.device}: no arm-like chains among its joints")
+    left, right = found[0]
+    targets = [t for _, t in character.default_binds]
+    return [(left, targets[0]), (right, targets[1])][:len(targets)]
 
 
 def run(args) -> int:
@@ -105,11 +133,9 @@ def run(args) -> int:
         raise UserError("--seconds must be ≥ 0 and --fps > 0")
     warm = warm_up()
     character = build_squid(args.vertices)
-    clip = load_stream(args.stream)
-    pairs = character.default_binds
+    clip = None if args.device else load_stream(args.stream)
     source = _source(args, clip)
-    if args.device:
-        pairs = character.meta.get("device_binds", {}).get(args.device, pairs)
+    pairs = _device_pairs(character, args, source) if args.device else character.default_binds
     world, loop, ce = build_world(character, source, pairs, rest="first" if args.rest == "first" else "auto")
     cam = character.meta.get("camera", {})
     camera = Camera(eye=cam.get("eye", (0, 0.2, 4.5)), target=cam.get("target", (0, 0.2, 0)),
@@ -136,7 +162,10 @@ def run(args) -> int:
         os.makedirs(args.out, exist_ok=True)
         n = max(int(round(args.seconds * args.fps)), 30)
         frames = []
+        start = time.perf_counter()
         for i in range(n):
+            if args.device:  # a live device runs in real time: one GIF frame per 1/fps s
+                time.sleep(max(start + i / args.fps - time.perf_counter(), 0.0))
             loop.frame(0.0 if i == 0 else 1.0 / args.fps)
             img = draw()
             frames.append(telemetry_overlay(img, tel, loop.clock.time) if args.overlay else img)
@@ -159,13 +188,15 @@ def run(args) -> int:
             return not renderer.has_exit
         driver.run(seconds=args.seconds or None, on_frame=on_frame)
         gif = still = None
+    st = dataclasses.replace(source.status)  # as the show ended, not "closed"
     source.close()
     summary = tel.summary()
     out = {"backend": renderer.backend, "gl": renderer.gl_info(), "frames_rendered": tel.summary()["systems"].get("render", {}).get("n"),
            "first_frame_s": round(first_frame_s or 0.0, 3), "jit_warmup_s": {k: round(v, 4) for k, v in warm.items()},
            "vertices": skin.vertex_count, "joints": character.skeleton.joint_count,
            "bindings": [{"source": s, "target": t} for s, t in pairs], "telemetry": summary,
-           "source": {"name": getattr(source, "name", ""), "state": source.status.state, "frames": source.status.frames}}
+           "source": {"name": getattr(source, "name", ""), "state": st.state, "frames": st.frames, "dropped": st.dropped,
+                      "faults": st.faults, "reason": st.reason, "last_fault": st.last_fault}}
     os.makedirs(args.out, exist_ok=True)
     tpath = os.path.join(args.out, "telemetry.json")
     with open(tpath + ".tmp", "w") as f:

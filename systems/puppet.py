@@ -123,7 +123,8 @@ def ingest(world) -> None:
     now = clock.frame_end + 1e-6 * clock.dt
     for e, source in world.each("source"):
         polled_at = time.monotonic()
-        frames = source.poll(now)
+        # Live devices keep wall-clock time (stall detection, timeouts); recordings the engine's.
+        frames = source.poll(polled_at if getattr(source, "t_engine_is_monotonic", False) else now)
         # Live devices stamp arrival on time.monotonic(); recorded ones on the simulated clock,
         # where the poll itself is the arrival.
         live_clock = getattr(source, "t_engine_is_monotonic", False)
@@ -150,7 +151,13 @@ def ingest(world) -> None:
                 continue
             for k, chain in enumerate(link.chains):
                 if chain.rest_pos is None:
-                    chain.set_rest(wp, wr)
+                    # The rest pose waits for a frame in which the whole chain is seen.
+                    if fr.confidence is not None and np.any(fr.confidence[chain.idx] < 0.3):
+                        continue
+                    try:
+                        chain.set_rest(wp, wr)
+                    except ValueError:  # a zero-length chain: an absent limb
+                        continue
                     link.library.set_params(k, chain.params)
                 link.library.append(k, fr.t_device + link.clock_offset, chain.rotations(wp, wr))
             link.newest_device_time = fr.t_device

@@ -59,10 +59,15 @@ def test_osceleton_python_osc_two_people(osceleton):
     for fr, f in enumerate(frames):
         for k, name in enumerate(OPENNI):
             np.testing.assert_array_equal(f.positions[sk.index(V1_OF[name])], joint_value(1, k, fr))
-    # HipCenter is not sent by OpenNI: the midpoint of the hips, and the wrists stay unknown.
+    # HipCenter is not sent by OpenNI: the midpoint of the hips. Nor are the wrists: 3/4 of the
+    # way from elbow to hand (Kinect v1's 0.25 m of 0.33 m), so the arm stays one chain.
     hc = frames[0].positions[sk.index("HipCenter")]
     np.testing.assert_allclose(hc, 0.5 * (np.array(joint_value(1, 9, 0)) + joint_value(1, 12, 0)))
-    assert frames[0].confidence[sk.index("WristLeft")] == 0.0
+    for side, elbow, hand in (("Left", 7, 8), ("Right", 4, 5)):
+        e, h = np.array(joint_value(1, elbow, 2)), np.array(joint_value(1, hand, 2))
+        np.testing.assert_allclose(frames[2].positions[sk.index("Wrist" + side)], e + 0.75 * (h - e), atol=1e-12)
+        assert frames[2].confidence[sk.index("Wrist" + side)] == 1.0
+    assert frames[0].confidence[sk.index("AnkleLeft")] == 0.0  # unknown, and said so
     p2 = collect(osceleton.people[2], 4)
     assert len(p2) == 4
     np.testing.assert_array_equal(p2[3].positions[sk.index("Head")], joint_value(2, 0, 3))
