@@ -251,30 +251,155 @@ def subset_skin(skin: Skin, vertex_mask, joint_map, inverse_bind) -> Skin:
     return _assemble(skin, [(piece, *_piece_skin_arrays(skin, piece, joint_map))], inverse_bind)
 
 
-def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None) -> tuple[Skin, np.ndarray]:
+def _closed_surface(triangles, vertex_count) -> bool:
+    """Every directed edge used once and its reverse once: a closed, consistently oriented surface."""
+    e = _edges(np.asarray(triangles, np.int64))
+    key = np.sort(e[:, 0] * vertex_count + e[:, 1])
+    if len(key) and np.any(key[1:] == key[:-1]):
+        return False
+    rev = e[:, 1] * vertex_count + e[:, 0]
+    pos = np.minimum(np.searchsorted(key, rev), max(len(key) - 1, 0))
+    return bool(len(key) == 0 or np.all(key[pos] == rev))
+
+
+def _clip_to_box(v, t, lo, hi):
+    """Split a closed mesh at the face planes of the box [lo, hi]: the triangles wholly beyond a
+    plane go to the far part, the rest stays near and is closed again by a fan over each
+    boundary loop (just beyond the plane, so outside the box). No triangle is split and no
+    original vertex moves. Returns (vertices (N, 3) float64: the V original ones then the fan
+    centres, near triangles (T, 3), cap (T,) bool, far triangles (F, 3) in original indices),
+    or None where a boundary loop is not simple."""
+    verts = np.asarray(v, np.float64)
+    tris = np.asarray(t, np.int64)
+    cap = np.zeros(len(tris), bool)
+    far = []
+    for axis in range(3):
+        for sign, bound in ((1.0, hi[axis]), (-1.0, lo[axis])):
+            beyond = sign * (verts[:, axis] - bound) > 0
+            out = np.all(beyond[tris], axis=1)
+            if not out.any():
+                continue
+            far.append(tris[out & ~cap])
+            tris, cap = tris[~out], cap[~out]
+            # Boundary half-edges x → y of the near part: their reverse went with the far part.
+            # Both ends lie beyond the plane, so only the near triangles touching it are looked at.
+            n = len(verts)
+            band = tris[np.any(beyond[tris], axis=1)]
+            e = _edges(band)
+            e = e[beyond[e[:, 0]] & beyond[e[:, 1]]]
+            key = np.sort(e[:, 0] * n + e[:, 1])
+            rev = e[:, 1] * n + e[:, 0]
+            pos = np.minimum(np.searchsorted(key, rev), len(key) - 1)
+            bnd = e[key[pos] != rev]
+            ids, hx = np.unique(bnd[:, 0], return_inverse=True)
+            hy = np.minimum(np.searchsorted(ids, bnd[:, 1]), len(ids) - 1)
+            if len(ids) != len(bnd) or np.any(ids[hy] != bnd[:, 1]):
+                return None          # a vertex where the boundary touches itself
+            loop = _loop_labels(hx, hy, len(ids))
+            nl = int(loop.max()) + 1
+            cen = np.zeros((nl, 3))
+            np.add.at(cen, loop, verts[ids])
+            cen /= np.bincount(loop, minlength=nl)[:, None]
+            fan = np.stack([n + loop[hx], bnd[:, 1], bnd[:, 0]], 1)
+            verts = np.concatenate([verts, cen])
+            tris = np.concatenate([tris, fan])
+            cap = np.concatenate([cap, np.ones(len(fan), bool)])
+    return verts, tris, cap, (np.concatenate(far) if far else np.zeros((0, 3), np.int64))
+
+
+def _local_union(av, at, bv, bt):
+    """Boolean union of two closed meshes computed where their bounding boxes overlap: both are
+    split at the faces of that overlap box (plus a margin), the near parts closed and unioned by
+    manifold3d, the closing fans dropped and the far triangles put back unchanged.
+    Returns (vertices (N, 3) float32, triangles (T, 3) int64, source (N,) int64: index into
+    the stacked input vertices [av; bv], -1 for new vertices), or None when there is nothing
+    to gain or the pieces do not give a closed surface (the caller unions the whole meshes)."""
+    import manifold3d
+    lo = np.maximum(av.min(0), bv.min(0))
+    hi = np.minimum(av.max(0), bv.max(0))
+    if np.any(lo > hi):
+        return None
+    # Any margin will do: what lies wholly beyond a face plane lies outside the other mesh's box.
+    margin = 1e-3 * float(np.linalg.norm(hi - lo)) + 1e-6
+    lo, hi = lo - margin, hi + margin
+    sides = [_clip_to_box(av, at, lo, hi), _clip_to_box(bv, bt, lo, hi)]
+    if any(s is None for s in sides) or not any(len(s[3]) for s in sides):
+        return None
+    # A face id per triangle keeps manifold3d from re-triangulating coplanar triangles, which
+    # could drop the boundary vertices that the far triangles are stitched to.
+    mans = [manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.ascontiguousarray(s[0], np.float32),
+                                                tri_verts=np.ascontiguousarray(s[1], np.uint32),
+                                                face_id=np.arange(len(s[1]), dtype=np.uint32)))
+            for s in sides]
+    if any(m.status() != manifold3d.Error.NoError for m in mans):
+        return None
+    out = (mans[0] + mans[1]).to_mesh()
+    ov = np.asarray(out.vert_properties, np.float32)[:, :3]
+    ot = np.asarray(out.tri_verts, np.int64)
+    run_id, run_at, face = np.asarray(out.run_original_id), np.asarray(out.run_index) // 3, np.asarray(out.face_id)
+    # Runs come in the operands' creation order: the smaller original id is the first mesh.
+    ids = np.unique(run_id)
+    if len(ids) > 2 or len(run_at) != len(run_id) + 1:
+        return None
+    is_cap = np.zeros(len(ot), bool)
+    for r, rid in enumerate(run_id):
+        cap = sides[0 if rid == ids[0] else 1][2]
+        f = face[run_at[r]:run_at[r + 1]]
+        if len(f) and f.max() >= len(cap):
+            return None
+        is_cap[run_at[r]:run_at[r + 1]] = cap[f]
+    # Which input vertex each union vertex is (manifold3d keeps input coordinates exactly).
+    nv = [len(av), len(bv)]
+    src = np.concatenate([np.arange(nv[0]), nv[0] + np.arange(nv[1])])
+    # Only vertices of the near parts can be in the union.
+    near = np.concatenate([np.unique(sides[0][1][sides[0][1] < nv[0]]),
+                           nv[0] + np.unique(sides[1][1][sides[1][1] < nv[1]])])
+    hit = _exact_match(np.concatenate([av, bv])[near], ov)
+    source = np.where(hit >= 0, near[np.maximum(hit, 0)], -1)
+    final = np.full(len(src), -1, np.int64)
+    final[source[source >= 0]] = np.nonzero(source >= 0)[0]
+    far = np.concatenate([sides[0][3], sides[1][3] + nv[0]])
+    missing = np.unique(far[final[far] < 0])
+    final[missing] = len(ov) + np.arange(len(missing))
+    v = np.concatenate([ov, np.concatenate([av, bv])[missing].astype(np.float32)])
+    t = np.concatenate([ot[~is_cap], final[far]])
+    source = np.concatenate([source, src[missing]])
+    keep, t = np.unique(t, return_inverse=True)     # drops the fan centres with the fans
+    v, t, source = v[keep], t.reshape(-1, 3), source[keep]
+    if not _closed_surface(t, len(v)):
+        return None
+    return v, t, source
+
+
+def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None, local=True) -> tuple[Skin, np.ndarray]:
     """Boolean union of two closed skins (same joint index space) by manifold3d, with the skin
     weights recomputed near the seam only: new vertices (on the intersection curve) take half
     the weights of the nearest vertex of each input; input vertices closer than
     ``seam_radius`` to a new vertex blend in the other input's nearest weights, fading to 0 at
-    the radius; every other vertex keeps its weights bit for bit. Returns (Skin, seam (V,) bool:
-    vertices whose weights were recomputed)."""
+    the radius; every other vertex keeps its weights bit for bit. ``local``: union only where
+    the bounding boxes overlap (:func:`_local_union`; the whole meshes where that fails).
+    Returns (Skin, seam (V,) bool: vertices whose weights were recomputed)."""
     import manifold3d
 
-    def man(s):
-        return manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.ascontiguousarray(s.rest_vertices, np.float32),
-                                                   tri_verts=np.ascontiguousarray(s.triangles, np.uint32)))
-    ma, mb = man(a), man(b)
-    if ma.status() != manifold3d.Error.NoError or mb.status() != manifold3d.Error.NoError:
-        raise ValueError("merge needs closed (watertight, consistently oriented) meshes on both sides")
-    out = (ma + mb).to_mesh()
-    ov = np.asarray(out.vert_properties, np.float32)[:, :3]
-    ot = np.asarray(out.tri_verts, np.int64)
+    res = _local_union(a.rest_vertices, a.triangles, b.rest_vertices, b.triangles) if local else None
+    if res is not None:
+        ov, ot, match = res
+    else:
+        def man(s):
+            return manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.ascontiguousarray(s.rest_vertices, np.float32),
+                                                       tri_verts=np.ascontiguousarray(s.triangles, np.uint32)))
+        ma, mb = man(a), man(b)
+        if ma.status() != manifold3d.Error.NoError or mb.status() != manifold3d.Error.NoError:
+            raise ValueError("merge needs closed (watertight, consistently oriented) meshes on both sides")
+        out = (ma + mb).to_mesh()
+        ov = np.asarray(out.vert_properties, np.float32)[:, :3]
+        ot = np.asarray(out.tri_verts, np.int64)
+        match = _exact_match(np.concatenate([a.rest_vertices, b.rest_vertices]), ov)
     src_v = np.concatenate([a.rest_vertices, b.rest_vertices])
     side = np.concatenate([np.zeros(a.vertex_count, np.int8), np.ones(b.vertex_count, np.int8)])
     src_j = np.concatenate([a.joints, b.joints])
     src_w = np.concatenate([a.weights, b.weights])
     src_n = np.concatenate([a.rest_normals, b.rest_normals])
-    match = _exact_match(src_v, ov)
     old = match >= 0
     joints = np.zeros((len(ov), 4), np.uint16)
     weights = np.zeros((len(ov), 4), np.float32)
@@ -283,16 +408,19 @@ def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None) -> tuple[Skin,
     new_idx = np.nonzero(~old)[0]
     seam = ~old
     if len(new_idx):
-        ta, tb = cKDTree(a.rest_vertices), cKDTree(b.rest_vertices)
         if seam_radius is None:
             e = ot[:, :2]
             seam_radius = 3.0 * float(np.median(np.linalg.norm(ov[e[:, 0]] - ov[e[:, 1]], axis=1)))
+        box = (ov[new_idx].min(0) - seam_radius, ov[new_idx].max(0) + seam_radius)
+        ta, tb = _NearTree(a.rest_vertices, box), _NearTree(b.rest_vertices, box)
         _, ia = ta.query(ov[new_idx])
         _, ib = tb.query(ov[new_idx])
         joints[new_idx], weights[new_idx] = _blend(a.joints[ia], a.weights[ia], b.joints[ib], b.weights[ib], 0.5)
         normals[new_idx] = _face_normals_at(ov, ot, new_idx)
-        dist, _ = cKDTree(ov[new_idx]).query(ov[old], distance_upper_bound=seam_radius)
-        near = np.nonzero(old)[0][np.isfinite(dist)]
+        # Only old vertices inside the seam's box can be within the radius of a new one.
+        cand = np.nonzero(old & np.all((ov >= box[0]) & (ov <= box[1]), axis=1))[0]
+        dist, _ = cKDTree(ov[new_idx]).query(ov[cand], distance_upper_bound=seam_radius)
+        near = cand[np.isfinite(dist)]
         if len(near):
             alpha = 0.5 * (1.0 - dist[np.isfinite(dist)] / seam_radius)
             from_b = side[match[near]] == 1
@@ -312,6 +440,26 @@ def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None) -> tuple[Skin,
         cols[old] = np.concatenate([a.colors, b.colors])[match[old]]
     return Skin(rest_vertices=ov, rest_normals=normals, triangles=ot, joints=joints, weights=weights,
                 inverse_bind=inverse_bind, colors=cols, name=a.name), seam
+
+
+class _NearTree:
+    """Nearest-vertex queries for points inside ``box`` (lo, hi): a KD-tree of the vertices in
+    the box grown by its own size, exact because a query whose answer is farther than that
+    margin falls back to a tree of all vertices."""
+
+    def __init__(self, vertices, box):
+        lo, hi = box
+        self.margin = float(np.max(hi - lo)) + 1e-9
+        inside = np.all((vertices >= lo - self.margin) & (vertices <= hi + self.margin), axis=1)
+        self.vertices, self.idx = vertices, np.nonzero(inside)[0]
+        self.tree = cKDTree(vertices[self.idx]) if len(self.idx) else None
+
+    def query(self, points):
+        if self.tree is not None:
+            d, k = self.tree.query(points)
+            if np.all(d <= self.margin):
+                return d, self.idx[k]
+        return cKDTree(self.vertices).query(points)
 
 
 def _exact_match(src, query) -> np.ndarray:
@@ -343,6 +491,9 @@ def _blend(ja, wa, jb, wb, alpha):
 
 
 def _face_normals_at(v, t, idx):
+    mark = np.zeros(len(v), bool)
+    mark[idx] = True
+    t = t[np.any(mark[t], axis=1)]      # only the triangles around the wanted vertices count
     fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]).astype(np.float64)
     vn = np.zeros((len(v), 3))
     for k in range(3):

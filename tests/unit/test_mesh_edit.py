@@ -101,3 +101,27 @@ def test_union_refuses_open_meshes():
     sb = _skin(trimesh.creation.box(), 1)
     with pytest.raises(ValueError, match="closed"):
         mesh_edit.union_skins(sa, sb, np.tile(np.eye(4), (2, 1, 1)))
+
+
+def test_local_union_equals_the_whole_union_and_keeps_far_triangles():
+    a = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    b = trimesh.creation.capsule(height=1.5, radius=0.25, count=[24, 24])
+    b.apply_transform(trimesh.transformations.rotation_matrix(0.6, [1, 0, 0]))
+    b.apply_translation([0.2, 0.3, 1.3])
+    sa, sb = _skin(a, 0), _skin(b, 1)
+    ib = np.tile(np.eye(4), (2, 1, 1))
+    res = mesh_edit._local_union(sa.rest_vertices, sa.triangles, sb.rest_vertices, sb.triangles)
+    assert res is not None                       # the local path did run
+    local, _ = mesh_edit.union_skins(sa, sb, ib)
+    whole, _ = mesh_edit.union_skins(sa, sb, ib, local=False)
+    ok_l, ml = _closed(local.rest_vertices, local.triangles)
+    ok_w, mw = _closed(whole.rest_vertices, whole.triangles)
+    assert ok_l and ok_w and ml.body_count == 1
+    assert ml.volume == pytest.approx(mw.volume, rel=1e-6)
+    assert ml.volume < a.volume + b.volume - 1e-3      # they did overlap
+    # the sphere's triangles away from the capsule come through as they were
+    far = np.all(np.asarray(a.vertices)[a.faces][:, :, 2] < 0.0, axis=1)
+    tri_xyz = {tuple(np.round(x, 6).ravel()) for x in local.rest_vertices[local.triangles]}
+    kept = [tuple(np.round(x, 6).ravel()) in tri_xyz for x in np.asarray(a.vertices, np.float32)[a.faces[far]]]
+    assert all(kept)
+    np.testing.assert_allclose(local.weights.sum(1), 1.0, rtol=1e-6)
