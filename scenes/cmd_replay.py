@@ -39,6 +39,8 @@ def run(args) -> int:
     if args.dt <= 0 or not np.isfinite(args.dt):
         raise UserError(f"--dt {args.dt}: must be a positive number of seconds")
     t_start = time.perf_counter()
+    from engine.jit import warm_up
+    warm_up()  # compile or load every kernel now, so the timed replay measures only the replay
     character = load_target(args.target)
     if args.stream is None:
         if not character.chains:
