@@ -64,6 +64,7 @@ def run(quick: bool = False) -> dict:
         state.rank_frame(frame)
         times.append(time.perf_counter() - t0)
     out["live_tick_ms_500"] = _stats(times)
+    out["live_tick_ms_squid"] = _squid_tick(reps)
     parent, pos = random_tree(5000, seed=5000)
     times = []
     for _ in range(3 if quick else 10):
@@ -72,6 +73,30 @@ def run(quick: bool = False) -> dict:
         times.append(time.perf_counter() - t0)
     out["rebuild_ms_5000"] = _stats(times)
     return out
+
+
+def _squid_tick(reps: int) -> dict:
+    """What the live match system does per tick for the built-in walk on the squid: the frame's
+    world pose (FK of 31 joints) and its ranking against the cached squid hierarchy."""
+    from components.capture import Frame
+    from scenes.loaders import load_stream
+    from scenes.squid import build_squid
+    from systems.live import source_world_pose
+    from systems.matching import MatchState, character_positions
+
+    clip = load_stream("walk")
+    squid = build_squid(2000)
+    sk = clip.skeleton
+    state = MatchState(squid.skeleton.parent, character_positions(squid), sk.parent, top=8)
+    frames = [Frame(t_device=float(t), rotations=clip.local_rotations[i], translations=clip.local_translations[i])
+              for i, t in enumerate(clip.times)]
+    state.rank_frame(source_world_pose(sk, frames[0])[0])
+    times = []
+    for i in range(reps):
+        t0 = time.perf_counter()
+        state.rank_frame(source_world_pose(sk, frames[1 + i % (len(frames) - 1)])[0])
+        times.append(time.perf_counter() - t0)
+    return _stats(times) | {"entries": state.ranking.count, "levels": len(state.hierarchy.levels)}
 
 
 if __name__ == "__main__":

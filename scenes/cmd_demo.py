@@ -32,6 +32,9 @@ def add_arguments(p) -> None:
                    help="leave the telemetry line off the GIF frames")
     p.add_argument("--rest", choices=("zero", "first"), default="zero",
                    help="the source's rest pose: its zero-rotation pose (default; a BVH's OFFSETs) or its first frame")
+    p.add_argument("--match", type=int, default=None, metavar="K",
+                   help="bind the K-th match candidate of the stream's frame 1 (frame 0 of a CMU walk is "
+                        "its T-pose) instead of the default bindings")
 
 
 def _process_age() -> float:
@@ -136,6 +139,13 @@ def run(args) -> int:
     clip = None if args.device else load_stream(args.stream)
     source = _source(args, clip)
     pairs = _device_pairs(character, args, source) if args.device else character.default_binds
+    if args.match is not None:
+        if args.device:
+            source.close()
+            raise UserError("--match ranks a recorded --stream; it cannot be used with --device")
+        from systems.matching import match_pairs_for_replay
+        pairs = match_pairs_for_replay(clip, character, args.match, frame=min(1, clip.frame_count - 1))
+        print(f"--match {args.match} chose: " + "; ".join(f"{s[0]}..{s[-1]} -> {t[0]}..{t[-1]}" for s, t in pairs))
     world, loop, ce = build_world(character, source, pairs, rest="first" if args.rest == "first" else "auto")
     cam = character.meta.get("camera", {})
     camera = Camera(eye=cam.get("eye", (0, 0.2, 4.5)), target=cam.get("target", (0, 0.2, 0)),

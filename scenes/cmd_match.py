@@ -15,7 +15,9 @@ def add_arguments(p) -> None:
                    help="only these source joints take part (comma-separated names)")
     p.add_argument("--view", default="front", metavar="front|side|top|auto|X,Y,Z",
                    help="camera direction for the screen-space comparison (default front)")
-    p.add_argument("--top", type=int, default=10, metavar="K", help="how many candidates to list (default 10)")
+    p.add_argument("--top", type=int, default=None, metavar="K",
+                   help="how many candidates to list (default: the best 10, and the best of each "
+                        "level of detail that has none among them)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -34,7 +36,7 @@ def run(args) -> int:
     from systems.matching import (character_positions, frame_positions, match_to_json, rank,
                                   suggest_view)
 
-    if args.top < 0:
+    if args.top is not None and args.top < 0:
         raise UserError(f"--top {args.top}: must be 0 or more")
     path, frame = _split_source(args.source)
     clip = load_stream(path)
@@ -59,7 +61,8 @@ def run(args) -> int:
                      f"{fraction:.1%} of the target's bone length")
     hierarchy = hierarchy_for(tgt_pos, tgt_sk.parent)
     source = simplify_source(src_pos, src_sk.parent, src_sk.names, joints)
-    ranking = rank(hierarchy, source, view, args.top, src_sk.names, tgt_sk.names)
+    ranking = rank(hierarchy, source, view, 10 if args.top is None else args.top, src_sk.names,
+                   tgt_sk.names, every_level=args.top is None)
     seconds = time.perf_counter() - t0
     used = ranking.source or source
     out = {

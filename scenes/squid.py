@@ -6,7 +6,13 @@ origin; ``mantle_1``, ``mantle_2``, ``mantle_tip`` run up the mantle. Ten append
 ring under the head, 36° apart around +Y: ``tentacle1`` at +X, ``tentacle0`` at −X and the arms
 ``arm0``…``arm7`` in between. Each appendage is a planar curve that leaves outward and droops
 downward; the front arms (+Z, towards the default camera) hang steeper than the back ones, so
-from the front no arm hides another.
+from the front no arm hides another. Two fin joints, ``fin_l`` (+X, the squid's left when it
+faces the camera like a BVH performer) and ``fin_r`` (−X), hang from ``mantle_2`` and point
+out to the tips of the arrow-head fins near the mantle's top; the fin skin follows them.
+
+For matching (paper §4) this gives the skeleton two levels: at level 1 the fins (``mantle_2``
+with ``fin_l``, ``fin_r`` and ``mantle_tip``) and the crown of arms and tentacles (``mantle``),
+at level 2 the whole squid.
 
 Default bindings: the performer's ``LeftArm`` chain drives ``tentacle0`` and ``RightArm`` drives
 ``tentacle1``. Seen from the front camera (looking along −Z, screen right = +X) a performer
@@ -35,7 +41,7 @@ SCALE = 0.88            # the shapes below are drawn 1.7 m tall; the scene is 1.
 BASE_JOINT_S = 0.045    # arc length from the head's surface to each appendage's first joint
 
 # Share of the vertex budget per part (before the union removes what ends up inside).
-_SHARE = {"body": 0.25, "fin": 0.05, "eye": 0.015, "arm": 0.052, "tentacle": 0.135}
+_SHARE = {"body": 0.22, "fin": 0.12, "eye": 0.015, "arm": 0.052, "tentacle": 0.135}
 # The union drops the buried bases of the appendages and the inside of the fins and eyes;
 # measured once, it scales the budget so the output lands near the requested count.
 _UNION_KEEP = 0.93
@@ -43,6 +49,17 @@ _UNION_KEEP = 0.93
 # The root owns the head below it, down to the mouth between the arms: without this segment the
 # bottom of the head is equidistant from all ten appendages and four of them win by a hair.
 _HEAD_AXIS = (np.array([[0.0, 0.0, 0.0]]), np.array([[0.0, HEAD_CENTRE_Y - 0.10, 0.0]]), np.array([0]))
+
+# The fins: an ellipsoid in the XY plane, narrowed on top and widened below (an arrow head);
+# drawn, like the rest, at 1/SCALE.
+FIN_CENTRE = (0.0, 0.66, 0.0)
+FIN_RADII = (0.2, 0.16, 0.022)
+FIN_TAPER = 0.45
+FIN_NAMES = ("fin_l", "fin_r")   # +X, -X
+# Where a fin leaves the mantle, as a share of the way from the axis to the fin tip.
+FIN_ROOT_SHARE = 0.6
+FIN_SOFT = 0.1          # blend width of the fin segments (see _skin_weights)
+FIN_BAND_Y = 0.42        # the body above this height may follow the fins
 
 _BASE = np.array([0.88, 0.42, 0.33])
 _SUCKER = np.array([1.0, 0.84, 0.76])
@@ -136,6 +153,22 @@ def _appendage_mesh(spec: dict, vertex_budget: float):
     return v, tri, col
 
 
+def _fin_shape(v: np.ndarray) -> np.ndarray:
+    """Taper ellipsoid points (N, 3) into the arrow-head fin (in place; returned)."""
+    v[:, 0] *= 1.0 - FIN_TAPER * (v[:, 1] - FIN_CENTRE[1]) / FIN_RADII[1]
+    return v
+
+
+def fin_tips() -> np.ndarray:
+    """(2, 3) float64: the outermost points of the fin on +X and -X (unscaled), where
+    ``fin_l`` and ``fin_r`` sit."""
+    phi = np.linspace(0.0, np.pi, 20001)
+    outline = np.stack([FIN_RADII[0] * np.sin(phi), FIN_CENTRE[1] - FIN_RADII[1] * np.cos(phi),
+                        np.zeros_like(phi)], 1)
+    tip = _fin_shape(outline)[int(np.argmax(outline[:, 0]))]
+    return np.array([tip, tip * np.array([-1.0, 1.0, 1.0])])
+
+
 def _body_mesh(vertex_budget: float):
     """Head and mantle as one body of revolution around +Y, rounded below, pointed on top."""
     from scipy.interpolate import PchipInterpolator
@@ -176,35 +209,83 @@ def _skeleton(specs: list[dict]) -> tuple[Skeleton, list[np.ndarray]]:
             parent.append(0 if k == 0 else len(names) - 1)
             names.append(f"{spec['name']}_{k}")
             world.append(pts[k])
+    # Last, so that the joints before them keep the indices they always had.
+    for name, tip in zip(FIN_NAMES, fin_tips()):
+        parent.append(names.index("mantle_2"))
+        names.append(name)
+        world.append(tip)
     world = np.array(world) * SCALE
     par = np.array(parent)
     offset = world - np.where(par[:, None] >= 0, world[np.maximum(par, 0)], 0.0)
     return Skeleton(names, par, offset), world
 
 
+def _fin_segments(skeleton: Skeleton):
+    """Extra skin segments along each fin, from where it leaves the mantle to its tip, voting
+    for the fin joint: (start (2, 3), end (2, 3), joint (2,)), scaled like the skeleton."""
+    pos, _ = skeleton.rest_world()
+    joint = np.array([skeleton.index(n) for n in FIN_NAMES])
+    tip = pos[joint]
+    axis = np.stack([np.zeros(2), tip[:, 1], np.zeros(2)], 1)
+    return axis + FIN_ROOT_SHARE * (tip - axis), tip, joint
+
+
+def _skin_weights(verts, tris, skeleton: Skeleton, vgroup, mask):
+    """``skin_weights.automatic_weights`` with its defaults, except that the fin segments get a
+    wider blend (``FIN_SOFT``): the fin is flat and coarsely meshed, and the default blend would
+    change its weights by more than the rest of the skin between two neighbouring vertices."""
+    start, end, seg_joint, seg_bone = skin_weights.bone_segments(skeleton)
+    soft = 0.3 * float(np.median(np.linalg.norm(end - start, axis=1)[seg_joint != seg_bone]))
+    fa, fb, fj = _fin_segments(skeleton)
+    start = np.concatenate([start, _HEAD_AXIS[0] * SCALE, fa])
+    end = np.concatenate([end, _HEAD_AXIS[1] * SCALE, fb])
+    seg_joint = np.concatenate([seg_joint, _HEAD_AXIS[2], fj])
+    softs = np.full(len(seg_joint), soft)
+    softs[-len(fj):] = FIN_SOFT * SCALE
+    w = skin_weights.distance_weights(verts, start, end, seg_joint, skeleton.joint_count,
+                                      mask[vgroup], 4.0, softs)
+    return skin_weights.top_influences(skin_weights.smooth_weights(w, tris, 16, 0.5), 4)
+
+
 def _segment_groups(skeleton: Skeleton, specs: list[dict]) -> np.ndarray:
-    """(1 + appendages, S + 1) bool: the segments the body and each appendage may be weighted
-    to; the last column is the extra head-axis segment."""
+    """(5 + appendages, S + 3) bool: the segments each group of vertices may be weighted to.
+    Rows: the body (with the eyes), each appendage, the top of the body (above ``FIN_BAND_Y``)
+    on +X, the same on -X, the +X fin, the -X fin; the last three columns are the extra
+    segments (the head axis, then the fin segments of :func:`_fin_segments`, ``fin_l`` on +X
+    first)."""
     _, _, seg_joint, seg_bone = skin_weights.bone_segments(skeleton)
     names = skeleton.names
     prefix = [n.rsplit("_", 1)[0] for n in names]
-    mask = np.zeros((1 + len(specs), len(seg_joint) + 1), dtype=bool)
+    s = len(seg_joint)
+    mask = np.zeros((5 + len(specs), s + 3), dtype=bool)
     body_joint = np.array([p == "mantle" or n == "mantle" for n, p in zip(names, prefix)])
+    fin_joint = np.array([n in FIN_NAMES for n in names])
     # The body does not see the appendages: their first joint sits a little outside the head,
     # so the root's bone reaches into each appendage's base and owns both sides of the seam.
-    mask[0, :-1] = body_joint[seg_joint]
-    mask[0, -1] = True      # the head's own axis (see _HEAD_AXIS)
+    mask[0, :s] = body_joint[seg_joint]
+    mask[0, s] = True       # the head's own axis (see _HEAD_AXIS)
+    # The fins see the body's bones but not the bones mantle_2 → fin tip, which run through the
+    # fin and would hand it back to mantle_2, nor the fin joints' leaf segments beyond the tips:
+    # the fin segments alone, with their wider blend, give the fins their weights.
+    fins = body_joint[seg_joint] & ~fin_joint[seg_bone]
+    mask[-2, :s] = mask[-1, :s] = fins
+    # The top of the body sees the fin segments too, so that the weights agree across the seam
+    # where a fin leaves the mantle; each side of it and each fin sees its own side's fin only,
+    # so that nothing on the other side follows a fin (and nothing below, the head and arms).
+    mask[-4] = mask[-3] = mask[0]
+    for row, col in ((-4, s + 1), (-2, s + 1), (-3, s + 2), (-1, s + 2)):
+        mask[row, col] = True
     order = np.argsort([spec["phi"] for spec in specs])
     ring_pos = np.empty(len(specs), dtype=int)
     ring_pos[order] = np.arange(len(specs))
     for g, spec in enumerate(specs, start=1):
         own = np.array([p == spec["name"] for p in prefix])
-        mask[g, :-1] = own[seg_joint] | ((seg_joint == 0) & own[seg_bone])
+        mask[g, :s] = own[seg_joint] | ((seg_joint == 0) & own[seg_bone])
         # Neighbouring bases touch (a web between the arms): each side of that seam sees both
         # first bones, so the weights agree across it.
         for step in (-1, 1):
             other = specs[order[(ring_pos[g - 1] + step) % len(specs)]]["name"]
-            mask[g, :-1] |= np.array([n == f"{other}_0" for n in names])[seg_joint]
+            mask[g, :s] |= np.array([n == f"{other}_0" for n in names])[seg_joint]
     return mask
 
 
@@ -225,12 +306,12 @@ def build_squid(vertices: int = 24000) -> Character:
         parts.append(_appendage_mesh(spec, budget * _SHARE[kind]))
         groups.append(len(groups))
     fin_rings = max(int(np.sqrt(budget * _SHARE["fin"] / 2.0)), 6)
-    fv, ft, _ = meshgen.ellipsoid((0.0, 0.66, 0.0), (0.2, 0.16, 0.022), fin_rings, 2 * fin_rings)
+    fv, ft, _ = meshgen.ellipsoid(FIN_CENTRE, FIN_RADII, fin_rings, 2 * fin_rings)
     # Narrow the top and widen the bottom: an arrow-head fin rather than a disc.
-    fv[:, 0] *= 1.0 - 0.45 * (fv[:, 1] - 0.66) / 0.16
+    _fin_shape(fv)
     fy = np.clip((fv[:, 1] - 0.51) / 0.3, 0, 1)[:, None]
     parts.append((fv, ft, (1 - fy) * np.array([0.90, 0.47, 0.38]) + fy * np.array([0.80, 0.32, 0.27])))
-    groups.append(0)
+    groups.append(len(specs) + 3)   # the fins (split by side below)
     eye_rings = max(int(np.sqrt(budget * _SHARE["eye"] / 4.0)), 5)
     for side in (-1.0, 1.0):
         ev, et, _ = meshgen.ellipsoid((side * 0.074, HEAD_CENTRE_Y + 0.005, 0.018), (0.024, 0.028, 0.024),
@@ -248,12 +329,15 @@ def build_squid(vertices: int = 24000) -> Character:
     _, near = cKDTree(src_v).query(verts / SCALE)
     colors = src_c[near]
     vgroup = src_g[near]
+    # The top of the body by side, and the fins by side (see _segment_groups).
+    top = (vgroup == 0) & (verts[:, 1] > FIN_BAND_Y * SCALE)
+    vgroup[top] = np.where(verts[top, 0] < 0.0, len(specs) + 2, len(specs) + 1)
+    fin = vgroup == len(specs) + 3
+    vgroup[fin] = np.where(verts[fin, 0] < 0.0, len(specs) + 4, len(specs) + 3)
 
     skeleton, _ = _skeleton(specs)
     mask = _segment_groups(skeleton, specs)
-    joints, weights = skin_weights.automatic_weights(verts, tris, skeleton, vgroup, mask,
-                                                     extra_segments=(_HEAD_AXIS[0] * SCALE, _HEAD_AXIS[1] * SCALE,
-                                                                     _HEAD_AXIS[2]))
+    joints, weights = _skin_weights(verts, tris, skeleton, vgroup, mask)
     pos, rot = skeleton.rest_world()
     bind = np.tile(np.eye(4), (skeleton.joint_count, 1, 1))
     bind[:, :3, :3] = quat.to_matrix(rot)

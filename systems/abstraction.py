@@ -14,7 +14,7 @@ A tree with no given root is abstracted from its leaves inward, one level per it
    leaves weighted by their accumulated lengths.
 
 The shape's root is the last single node, or, when a chain remains, its node nearest the shape's
-centre of mass (bones as uniform rods).
+centre of mass (bones as uniform rods), among the chain's inner nodes (see below).
 
 Choices where DESIGN is silent (all reduce to the rule as written at level 1):
 
@@ -24,7 +24,10 @@ Choices where DESIGN is silent (all reduce to the rule as written at level 1):
   branch node included, so that a leaf hanging directly off a branch node still weighs its bone
   and the total length of the skeleton is conserved up the hierarchy;
 - a remaining chain (also a target that is a single chain from the start) is one more candidate:
-  its root with the two halves of the chain as branches (one branch when the root is an end);
+  its root with the two halves of the chain as branches. The root is the chain's *inner* node
+  nearest the centre (an end only when the chain has two nodes): when two sub-trees of very
+  different mass are joined by a chain (the squid's arm crown and fins), the centre lies near
+  the heavy end, and a root there would leave the whole shape a one-branch candidate;
 - a forest (a skeleton after a cut) is abstracted shape by shape, in the same level loop.
 
 Everything is iterative (no recursion), amortised O(N) over all levels; positions are kept as
@@ -217,8 +220,9 @@ def _wire_centres(n: int, edges: np.ndarray, positions: np.ndarray, label: np.nd
 # the abstraction loop
 
 
-def _run(positions: np.ndarray, edges: np.ndarray, max_levels: int | None):
-    """The level loop of DESIGN §4 on an undirected forest. Returns (candidates, roots, notes)."""
+def _run(positions: np.ndarray, edges: np.ndarray, max_levels: int | None, label=None):
+    """The level loop of DESIGN §4 on an undirected forest. Returns (candidates, roots, notes).
+    ``label`` : the component labels of the nodes, when the caller already has them."""
     n = len(positions)
     pos = positions.tolist()
     adj: list[dict[int, float]] = [dict() for _ in range(n)]
@@ -227,8 +231,9 @@ def _run(positions: np.ndarray, edges: np.ndarray, max_levels: int | None):
         for (a, b), w in zip(edges.tolist(), lens):
             adj[a][b] = w
             adj[b][a] = w
-    label = _components(n, edges)
-    centres = _wire_centres(n, edges, positions, label)
+    if label is None:
+        label = _components(n, edges)
+    centres: dict[int, np.ndarray] = {}   # filled when the first chain remains
     carried = [0.0] * n
     alive = [True] * n
     path_of: list[tuple[int, ...]] = [()] * n
@@ -266,9 +271,14 @@ def _run(positions: np.ndarray, edges: np.ndarray, max_levels: int | None):
         return Branch(joints, end, total)  # type: ignore[arg-type]
 
     def finish_chain(path: list[int], lvl: int) -> None:
+        if not centres:
+            centres.update(_wire_centres(n, edges, positions, label))
         centre = centres[int(label[path[0]])]
         d = [(pos[v][0] - centre[0]) ** 2 + (pos[v][1] - centre[1]) ** 2 + (pos[v][2] - centre[2]) ** 2 for v in path]
-        i = min(range(len(path)), key=lambda k: (d[k], path[k]))
+        # Inner nodes only (an end only for a two-node chain): rooted at an end, the chain would
+        # be a candidate with a single branch that no source of two or more branches can match.
+        inner = range(1, len(path) - 1) if len(path) > 2 else range(len(path))
+        i = min(inner, key=lambda k: (d[k], path[k]))
         r = path[i]
         brs = []
         if i > 0:
@@ -330,6 +340,7 @@ def _run(positions: np.ndarray, edges: np.ndarray, max_levels: int | None):
             adj[leaf] = {cur: 0.0}
             carried[leaf] += total
             touched[cur] = None
+        last = max_levels is not None and level >= max_levels
         found = []
         for v in touched:
             if not alive[v] or len(adj[v]) < 3:
@@ -343,7 +354,7 @@ def _run(positions: np.ndarray, edges: np.ndarray, max_levels: int | None):
                          key=lambda b: b.tip)
             candidates.append(Candidate(level, v, tuple(pos[v]), tuple(brs)))  # type: ignore[arg-type]
             w_sum = sum(carried[u] for u in leaves)
-            if w_sum > 0:
+            if w_sum > 0 and not last:  # the collapsed position only matters to a next level
                 pos[v] = [sum(carried[u] * pos[u][k] for u in leaves) / w_sum for k in range(3)]
             carried[v] = w_sum
             for u in leaves:
@@ -428,6 +439,53 @@ def clear_cache() -> None:
 # the source: one step
 
 
+_TOPOLOGY: OrderedDict[bytes, tuple] = OrderedDict()
+
+
+def _source_topology(parent: np.ndarray, mask: np.ndarray):
+    """The part of a source that takes part, from its parent array and the (J,) bool mask of
+    joints with positions that were chosen: (keep (K,) original indices, local edges (E, 2),
+    component label (K,), note or ""). Cached: a live source sends the same topology and mostly
+    the same mask every frame, and these checks cost more than the step itself."""
+    key = parent.tobytes() + b"|" + mask.tobytes()
+    hit = _TOPOLOGY.get(key)
+    if hit is not None:
+        _TOPOLOGY.move_to_end(key)
+        return hit
+    j = len(parent)
+    keep = np.nonzero(mask)[0]
+    if len(keep) < 2:
+        raise UserError("the source needs at least two joints with positions to match")
+    _check_tree(parent, j)
+    e = edges_from_parent(parent)
+    e = e[mask[e[:, 0]] & mask[e[:, 1]]]
+    local = -np.ones(j, dtype=np.int64)
+    local[keep] = np.arange(len(keep))
+    le = local[e]
+    label = _components(len(keep), le)
+    sizes = np.bincount(label, minlength=len(keep))
+    note = ""
+    if int((sizes > 0).sum()) > 1:
+        best = int(np.argmax(sizes))  # first maximum: the part with the lowest joint index
+        note = (f"source joints split into {int((sizes > 0).sum())} parts; using the largest "
+                f"({int(sizes[best])} joints)")
+        keep = keep[label == best]
+        local[:] = -1
+        local[keep] = np.arange(len(keep))
+        le = local[e]
+        le = le[(le[:, 0] >= 0) & (le[:, 1] >= 0)]
+        label = np.zeros(len(keep), np.int64)
+    if len(keep) < 2:
+        raise UserError("the source needs at least two connected joints to match")
+    for a in (keep, le, label):
+        a.setflags(write=False)  # shared by every frame that hits the cache
+    out = (keep, le, label, note)
+    _TOPOLOGY[key] = out
+    while len(_TOPOLOGY) > 64:
+        _TOPOLOGY.popitem(last=False)
+    return out
+
+
 def simplify_source(positions, parent, names=None, joints=None) -> SourceShape:
     """One step of the abstraction for a source.
 
@@ -458,30 +516,10 @@ def simplify_source(positions, parent, names=None, joints=None) -> SourceShape:
                     raise UserError(f"source has no joint named {q!r}")
                 want[list(names).index(q)] = True
         mask &= want
-    keep = np.nonzero(mask)[0]
-    if len(keep) < 2:
-        raise UserError("the source needs at least two joints with positions to match")
-    _check_tree(parent, j)
-    e = edges_from_parent(parent)
-    e = e[mask[e[:, 0]] & mask[e[:, 1]]]
-    local = -np.ones(j, dtype=np.int64)
-    local[keep] = np.arange(len(keep))
-    le = local[e]
-    label = _components(len(keep), le)
-    sizes = np.bincount(label, minlength=len(keep))
-    if int((sizes > 0).sum()) > 1:
-        best = int(np.argmax(sizes))  # first maximum: the part with the lowest joint index
-        notes.append(f"source joints split into {int((sizes > 0).sum())} parts; using the largest "
-                     f"({int(sizes[best])} joints)")
-        sel = label == best
-        keep = keep[sel]
-        local[:] = -1
-        local[keep] = np.arange(len(keep))
-        le = local[e]
-        le = le[(le[:, 0] >= 0) & (le[:, 1] >= 0)]
-    if len(keep) < 2:
-        raise UserError("the source needs at least two connected joints to match")
-    cands, _roots, _n = _run(positions[keep], le, 1)
+    keep, le, label, split = _source_topology(parent, mask)
+    if split:
+        notes.append(split)
+    cands, _roots, _n = _run(positions[keep], le, 1, label)
     if not cands:
         raise UserError("the source simplifies to nothing (internal error: no candidate at level 1)")
 

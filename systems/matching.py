@@ -58,15 +58,23 @@ class View:
     up: tuple[float, float, float] = (0.0, 1.0, 0.0)
 
     def matrix(self) -> np.ndarray:
-        """(2, 3) float64: rows are the screen's right and up axes in world space."""
-        d = np.asarray(self.direction, np.float64)
-        d = d / np.linalg.norm(d)
-        right = np.cross(d, np.asarray(self.up, np.float64))
-        nr = np.linalg.norm(right)
-        if nr < 1e-9:
-            raise UserError(f"view up {self.up} is parallel to the view direction {self.direction}")
-        right /= nr
-        return np.stack([right, np.cross(right, d)])
+        """(2, 3) float64, read-only: rows are the screen's right and up axes in world space."""
+        return _screen_axes(tuple(map(float, self.direction)), tuple(map(float, self.up)))
+
+
+@lru_cache(maxsize=256)
+def _screen_axes(direction, up) -> np.ndarray:
+    # Cached: the live loop asks for the same view every tick.
+    d = np.asarray(direction, np.float64)
+    d = d / np.linalg.norm(d)
+    right = np.cross(d, np.asarray(up, np.float64))
+    nr = np.linalg.norm(right)
+    if nr < 1e-9:
+        raise UserError(f"view up {up} is parallel to the view direction {direction}")
+    right /= nr
+    out = np.stack([right, np.cross(right, d)])
+    out.setflags(write=False)
+    return out
 
 
 VIEWS = {
@@ -256,11 +264,14 @@ def source_vectors(source: SourceShape, proj: np.ndarray) -> tuple[np.ndarray, n
 
 
 def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None = 10,
-         names_source=None, names_target=None, use_reference: bool = False) -> Ranking:
+         names_source=None, names_target=None, use_reference: bool = False,
+         every_level: bool = False) -> Ranking:
     """Rank every (candidate, m-subset) entry of every level of ``hierarchy`` for ``source``.
 
     view : anything :func:`as_view` accepts; top : how many matches to materialise (None: all);
-    names_* : joint names, only for readable notes; use_reference : score with the numpy twin."""
+    names_* : joint names, only for readable notes; use_reference : score with the numpy twin;
+    every_level : after the top entries, also the best entry of each level that has none among
+    them (each keeps its global ``rank``), so that every level of detail shows."""
     t0 = time.perf_counter()
     v = as_view(view)
     proj = v.matrix()
@@ -270,7 +281,7 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
     tname = (lambda i: repr(names_target[i])) if names_target is not None else (lambda i: f"joint {i}")
     for i, b in enumerate(source.branches):
         if l2[i] <= ENDON_RATIO * l3[i]:
-            notes.append(f"source branch ending at {sname(b.tip)} is seen end-on: its direction hardly counts")
+            notes.append(f"source branch ending at {sname(b.tip)} is seen end-on: it contributes 0 to every score")
     max_n = hierarchy.max_branches
     if source.m == 0 or max_n == 0:
         notes.append("nothing to match: " + ("the source has no branch" if source.m == 0 else "the target has no candidate"))
@@ -307,8 +318,14 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
     if ndeg:
         notes.append(f"{ndeg} candidate sub-trees are seen entirely end-on and score 0")
     k = len(order) if top is None else min(int(top), len(order))
+    picks = list(range(k))
+    if every_level and k < len(order):
+        lv = hierarchy.level[entry_cand[order]]
+        shown = set(lv[:k].tolist())
+        _, first = np.unique(lv, return_index=True)
+        picks += sorted(int(i) for i in first if int(lv[i]) not in shown)
     matches = []
-    for r in range(k):
+    for r in picks:
         e = int(order[r])
         c = int(entry_cand[e])
         cand = hierarchy.candidates[c]
@@ -483,7 +500,7 @@ def match_to_json(match: Match, source: SourceShape, source_names, target_names)
 __all__ = ["View", "VIEWS", "as_view", "suggest_view", "Match", "Ranking", "rank", "MatchState",
            "chains_for", "extend_to_leaf", "match_to_json", "source_vectors", "source_units", "Branch", "Candidate",
            "Hierarchy", "SourceShape", "hierarchy_for", "simplify_source", "frame_positions",
-           "character_positions", "match_pairs_for_replay"]
+           "character_positions", "match_pairs_for_replay", "bindable_pairs"]
 
 
 def frame_positions(clip, frame: int) -> np.ndarray:
@@ -523,4 +540,24 @@ def match_pairs_for_replay(clip, character, k: int, strategy: str = "stop", fram
             if any(sk.parent[b] != a for a, b in zip(idx[:-1], idx[1:])):
                 raise UserError(f"match {k}: {what} chain {','.join(names)} runs against the skeleton's "
                                 f"parent→child direction and cannot be bound; choose another --match")
-    return pairs
+    return bindable_pairs(pairs, tgt_sk)
+
+
+def bindable_pairs(pairs, target_skeleton) -> list[tuple[list[str], list[str]]]:
+    """The chain pairs of a selection as they are bound: a target chain that starts at a joint
+    other bones also leave (the sub-tree root the branches share) starts at its second joint,
+    when it has three joints or more. A joint's rotation turns every bone that leaves it, so
+    binding the root's bone would turn the whole sub-tree, the other branches, and, at the
+    skeleton's root, the whole character; without it the chosen part moves and the rest of the
+    sub-tree stays, as Figure 5 has it. The source chain is kept whole (the motion of its first
+    bone goes to the target chain's first bone)."""
+    sk = target_skeleton
+    out = []
+    for s, t in pairs:
+        t = list(t)
+        if len(t) >= 3:
+            root = sk.index(t[0])
+            if len(sk.children(root)) > 1:
+                t = t[1:]
+        out.append((list(s), t))
+    return out

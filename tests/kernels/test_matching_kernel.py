@@ -30,19 +30,27 @@ def unit_source(m, rng):
     return v / np.linalg.norm(v, axis=1).max()
 
 
-def compare(h, proj, src):
+def units(src):
+    n = np.linalg.norm(src, axis=1, keepdims=True)
+    return np.where(n > 0, src / np.where(n > 0, n, 1.0), 0.0)
+
+
+def compare(h, proj, src, unit=None):
     m = len(src)
+    unit = units(src) if unit is None else unit
     table, comb_off, perms, entry_off, _ = _tables(h, m)
-    got = rank_entries(h.root_pos, h.tip_pos, h.branch_offsets, proj, src, table, comb_off, perms, entry_off)
-    want = reference(h.root_pos, h.tip_pos, h.branch_offsets, proj, src)
-    s, p, e, d = got
-    rs, rp, re_, rd = want
-    assert s.shape == rs.shape == (h.match_count(m),)
+    got = rank_entries(h.root_pos, h.tip_pos, h.branch_offsets, proj, src, unit, table, comb_off, perms, entry_off)
+    want = reference(h.root_pos, h.tip_pos, h.branch_offsets, proj, src, unit)
+    s, q, p, e, d = got
+    rs, rq, rp, re_, rd = want
+    assert s.shape == rs.shape == q.shape == (h.match_count(m),)
     np.testing.assert_allclose(s, rs, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q, rq, rtol=0, atol=1e-12)
+    assert np.all(s <= m + 1e-12) and np.all(q >= 0)
     np.testing.assert_array_equal(e, re_)
     np.testing.assert_array_equal(d, rd)
     np.testing.assert_array_equal(p, rp)  # first best assignment, same order
-    return got
+    return s, p, e, d
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -66,6 +74,31 @@ def test_kernel_matches_reference_with_end_on_and_flat_candidates():
     h = abstract_tree(pos, np.array([-1, 0, 0, 0]))
     s, p, e, d = compare(h, as_view("front").matrix(), np.array([[1.0, 0], [0, 0.5]]))
     assert e.tolist() == [False, True, False] and not d.any()
+    # Subsets (0, 1), (0, 2), (1, 2): the end-on branch 1 adds nothing to a pair's cosine.
+    np.testing.assert_allclose(s, [1.0, 2.0, 1.0], atol=1e-12)
+    # A source branch seen end-on (zero unit row) adds nothing either.
+    s, p, e, d = compare(h, as_view("front").matrix(), np.array([[1.0, 0], [0, 0.03]]),
+                         np.array([[1.0, 0], [0, 0]]))
+    np.testing.assert_allclose(s, [1.0, 1.0, 0.0], atol=1e-12)
+
+
+def test_kernel_breaks_equal_cosines_by_length_agreement():
+    # Two candidates parallel to the source; the one with the source's length ratio wins the
+    # assignment inside a subset: source arms (1, 0) and (0, 0.5); target arms along +x of
+    # length 1 and 0.5 and along +y of length 0.5 and 1.
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0, 0], [0, 0.5, 0], [0, 1.0, 0]])
+    h = abstract_tree(pos, np.array([-1, 0, 0, 0, 0]))
+    src = np.array([[1.0, 0], [0, 0.5]])
+    s, p, e, d = compare(h, as_view("front").matrix(), src)
+    table, comb_off, perms, entry_off, _ = _tables(h, 2)
+    _, q, _, _, _ = rank_entries(h.root_pos, h.tip_pos, h.branch_offsets, as_view("front").matrix(), src,
+                                 units(src), table, comb_off, perms, entry_off)
+    subsets = [tuple(r) for r in table[comb_off[4]:comb_off[4] + 6]]
+    full = [i for i, sub in enumerate(subsets) if np.isclose(s[i], 2.0)]
+    # Branches sorted by tip: 1 (x, 1), 2 (x, 0.5), 3 (y, 0.5), 4 (y, 1) → indices 0…3.
+    assert sorted(subsets[i] for i in full) == [(0, 2), (0, 3), (1, 2), (1, 3)]
+    best = min(full, key=lambda i: q[i])
+    assert subsets[best] == (0, 2) and q[best] == pytest.approx(0.0, abs=1e-12)
 
 
 @pytest.mark.parametrize("name", ["pybvh_cmu_12_01_walk.bvh", "bvhpython_test_freebvh.bvh", "pybvh_bvh_test3.bvh"])
@@ -81,8 +114,9 @@ def test_kernel_matches_reference_on_real_skeletons(name, view):
     proj = as_view(view).matrix()
     src = simplify_source(frame_positions(clip, 0), sk.parent, sk.names)
     m = min(src.m, h.max_branches)
-    vec = source_vectors(src, proj)[0][:m]
-    compare(h, proj, vec)
+    vec, l2, l3 = source_vectors(src, proj)
+    from systems.matching import source_units
+    compare(h, proj, vec[:m], source_units(vec, l2, l3)[:m])
 
 
 def test_warmup_is_registered():

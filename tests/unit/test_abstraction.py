@@ -144,6 +144,26 @@ def test_root_of_symmetric_h_tree_is_the_middle_of_its_bar():
     assert sorted(names[b.tip] for b in last.branches) == ["p", "q"]
 
 
+def test_chain_between_a_heavy_and_a_light_fork_is_rooted_inside():
+    # A crown of five long arms at one end of a bar, a small fork at the other: the centre of
+    # mass lies beyond the bar's heavy end, yet the last candidate is rooted at the bar's inner
+    # node, with the two collapsed forks as its two branches.
+    pts = {"c": (0, 0, 0), "m": (0, 1, 0), "f": (0, 2, 0), "f1": (0.3, 2.2, 0), "f2": (-0.3, 2.2, 0),
+           "f3": (0, 2.3, 0)}
+    paths = [["c", "m", "f", n] for n in ("f1", "f2", "f3")]
+    for k in range(5):
+        a = 2 * np.pi * k / 5
+        pts[f"a{k}"] = (3 * np.cos(a), -2.5, 3 * np.sin(a))
+        paths.append(["c", f"a{k}"])
+    names, parent, pos = tree_from_paths(paths, pts)
+    h = abstract_tree(pos, parent)
+    assert sorted(names[k.root] for k in h.levels[0]) == ["c", "f"]
+    last = h.candidates[-1]
+    assert last.level == 2 and last.kind == "chain" and names[last.root] == "m" and last.n == 2
+    assert sorted(names[b.tip] for b in last.branches) == ["c", "f"]
+    assert names[h.root] == "m"
+
+
 def test_single_chain_target_is_one_candidate_with_two_ends():
     pos = np.array([[x, 0.1 * x * x, 0] for x in range(7)], float)
     parent = np.arange(-1, 6)

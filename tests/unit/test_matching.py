@@ -64,20 +64,23 @@ def test_ranking_invariant_to_translating_and_scaling_the_target(n, seed, shift,
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(5, 200), st.integers(0, 10_000), st.integers(2, 4),
-       st.floats(1e-2, 1e2), st.integers(0, 10_000))
-def test_target_containing_the_source_shape_ranks_it_first(n, seed, m, scale, where):
-    # A star source with m equal one-bone arms in random screen directions (for m = 2 a chain,
-    # rooted at its middle); a scaled copy of it hangs off a random joint of a random tree.
-    # Equal arm lengths make the self-match the best possible score (m): DESIGN's dot-product
-    # metric guarantees no more than that (see the Mixamo test below).
+       st.floats(1e-2, 1e2), st.integers(0, 10_000), st.booleans())
+def test_target_containing_the_source_shape_ranks_it_first(n, seed, m, scale, where, equal):
+    # A star source with m one-bone arms in random screen directions, of equal or of random
+    # unequal lengths (for m = 2 a chain, rooted at its middle when the arms are equal); a
+    # scaled copy of it hangs off a random joint of a random tree.
     rng = np.random.default_rng(seed + 1)
     ang = np.sort(rng.uniform(0, 2 * np.pi, m))
-    arms = np.stack([np.cos(ang), np.sin(ang), np.zeros(m)], 1)
+    lengths = np.ones(m) if equal else rng.uniform(0.3, 1.0, m)
+    arms = np.stack([np.cos(ang), np.sin(ang), np.zeros(m)], 1) * lengths[:, None]
     assume(np.min(np.linalg.norm(arms[:, None] - arms[None], axis=2) + 9 * np.eye(m)) > 0.05)
     spos = np.concatenate([[np.zeros(3)], arms])
     sparent = np.array([-1] + [0] * m)
     src = simplify_source(spos, sparent)
-    assert src.m == m and src.root == 0
+    # A two-arm chain is re-rooted at its joint nearest the centre: the star's own root only if
+    # that is still the middle joint.
+    assume(src.root == 0)
+    assert src.m == m
     parent, pos = random_tree(n, seed)
     at = where % n
     # If the rest of the tree is one bare chain ending at the graft, step 1 folds all of it into
@@ -91,7 +94,8 @@ def test_target_containing_the_source_shape_ranks_it_first(n, seed, m, scale, wh
     r = rank(abstract_tree(tpos, tparent), src, "front", top=3)
     top = r.matches[0]
     assert top.root == base
-    assert top.score == pytest.approx(m, abs=1e-9)
+    assert top.score == pytest.approx(m, abs=1e-9)       # the best a score can be
+    assert top.length_error == pytest.approx(0.0, abs=1e-9)
     # Source arm i pairs with the copy of arm i.
     for i, t in top.pairs:
         assert top.candidate.branches[t].tip - base == src.branches[i].tip
@@ -101,23 +105,25 @@ REAL = ["pybvh_cmu_12_01_walk.bvh", "dme_xia_neutral_01_000.bvh", "bvhpython_tes
         "pybvh_bvh_test3.bvh", "pybvh_standard_skeleton.bvh", "bvhio_example.bvh"]
 
 
-# DESIGN's metric rewards long target branches: with the mocapbank skeleton seen from the front
-# the legs-and-spine sub-tree (longer branches) outscores the identical copy of the source's
-# arms-and-head (arms twice the head's length). The copy's own score is still exact.
-_METRIC = pytest.mark.xfail(strict=True, reason="dot-product metric prefers longer target branches")
-CASES = [pytest.param(n, v, marks=_METRIC) if (n, v) == ("bvhpython_test_mocapbank.bvh", "front") else (n, v)
-         for n in REAL for v in ("front", "side", "top")]
+CASES = [(n, v) for n in REAL for v in ("front", "side", "top")]
 
 
 def test_copy_scores_exactly_its_self_score():
+    # Every pair of the copy is parallel: its score is the number of source branches that are
+    # not seen end-on (those contribute 0), with no length error.
     clip = bvh("bvhpython_test_mocapbank.bvh")
     sk = clip.skeleton
     pos = frame_positions(clip, clip.frame_count // 2)
     src = simplify_source(pos, sk.parent, sk.names)
     r = rank(abstract_tree(pos * 7 - 3, sk.parent), src, "front", top=None)
     own = [m for m in r.matches if m.root == src.root]
-    v = _normalised(src, View())
-    assert own and own[0].score == pytest.approx(float((v * v).sum()), abs=1e-12)
+    from systems.matching import source_vectors
+    _, l2, l3 = source_vectors(src, View().matrix())
+    seen = int(np.sum(l2 > 0.05 * l3))
+    assert seen == src.m >= 2
+    assert own and own[0].score == pytest.approx(seen, abs=1e-12)
+    assert own[0].length_error == pytest.approx(0.0, abs=1e-12)
+    assert r.matches[0].root == src.root
 
 
 @pytest.mark.parametrize("name, view", CASES)
@@ -138,25 +144,19 @@ def test_real_skeleton_finds_its_own_pose_first_anywhere_at_any_scale(name, view
     assert [top.candidate.branches[t].tip - base for _, t in top.pairs] == [b.tip for b in src.branches]
 
 
-def test_mixamo_hands_show_the_dot_product_metric_prefers_longer_branches():
-    # DESIGN's metric (sum of dot products after scaling the longest branch to 1) is not
-    # maximal at the identical shape when the source's branches differ in length: the mirror
-    # hand, whose longer fingers line up with the shorter ones, outscores the hand itself.
+def test_mixamo_hand_ranks_itself_before_its_mirror_hand():
+    # Under DESIGN's literal dot-product metric the mirror hand, whose longer fingers line up
+    # with the shorter ones, outscored the hand itself; with cosines the hand comes first.
     clip = bvh("bvhpython_test_freebvh.bvh")
     sk = clip.skeleton
     pos = frame_positions(clip, 0)
     src = simplify_source(pos, sk.parent, sk.names)
     r = rank(abstract_tree(pos, sk.parent), src, "front", top=2)
     assert sk.names[src.root] == "mixamorig:LeftHand"
-    assert [sk.names[m.root] for m in r.matches] == ["mixamorig:RightHand", "mixamorig:LeftHand"]
-    self_score = sum(float(np.dot(a, a)) for a in
-                     _normalised(src, View()))
-    assert r.matches[1].score == pytest.approx(self_score)
-
-
-def _normalised(src, view):
-    from systems.matching import source_vectors
-    return source_vectors(src, view.matrix())[0]
+    assert sk.names[r.matches[0].root] == "mixamorig:LeftHand"
+    assert r.matches[0].score == pytest.approx(src.m, abs=1e-9)
+    assert [p for p in r.matches[0].pairs] == [(i, i) for i in range(src.m)]
+    assert r.matches[0].score > r.matches[1].score + 1e-6
 
 
 # --- counts, order, degenerate cases ---------------------------------------------------------
@@ -191,6 +191,19 @@ def test_ties_break_by_level_root_then_subset():
     assert r.matches[0].subset == (0, 1) and r.matches[0].score == pytest.approx(2.0)
     tied = [m.subset for m in r.matches if abs(m.score - r.matches[1].score) < 1e-9]
     assert tied == sorted(tied) and len(tied) >= 2
+
+
+def test_equal_cosines_rank_the_shape_whose_lengths_agree_first():
+    # Two forks, both parallel to the source; the one at the higher root index has the
+    # source's length ratio and must rank first, ahead of the level/root order.
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-5, 0, 0], [-4, 0, 0], [-5, 0.5, 0]], float)
+    h = abstract_tree(pos, np.array([-1, 0, 0, 0, 3, 3]))
+    src = simplify_source(np.array([[0, 0, 0], [2, 0, 0], [0, 1.0, 0]]), np.array([-1, 0, 0]))
+    r = rank(h, src, "front", top=None)
+    assert [m.root for m in r.matches[:2]] == [3, 0]
+    assert r.matches[0].score == pytest.approx(r.matches[1].score, abs=1e-12) == pytest.approx(2.0)
+    assert r.matches[0].length_error == pytest.approx(0.0, abs=1e-12)
+    assert r.matches[1].length_error == pytest.approx(0.25)
 
 
 def test_source_with_more_branches_than_any_candidate_falls_back_to_its_longest():
@@ -374,6 +387,54 @@ def test_cli_match_bad_input_is_one_line(capsys, argv, what):
     assert rc == 2 and what in err and len(err.strip().splitlines()) == 1
 
 
+def test_cli_match_walk_on_the_squid_lists_several_levels(capsys):
+    walk = str(DATA / "pybvh_cmu_12_01_walk.bvh")
+    rc, out, err = _cli(capsys, "--source", walk + "@1", "--target", "squid", "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    levels = {c["level"] for c in d["candidates"]}
+    assert len(levels) >= 2 and d["levels"] >= 2
+    # Level 1: the crown of arms at the mantle root and the fins at mantle_2; level 2: the whole.
+    roots = {(c["level"], c["root"]) for c in d["candidates"]}
+    assert (1, "mantle") in roots and (2, "mantle_1") in roots
+    assert d["count"] == comb(10, 2) + comb(3, 2) + comb(2, 2)
+    # The walking legs hang down: the first ten are pairs of hanging arms, in score order; the
+    # best of the other level follows with its own global rank.
+    top = d["candidates"][:10]
+    assert [c["rank"] for c in top] == list(range(10)) and {c["root"] for c in top} == {"mantle"}
+    assert all(p["target"][1].startswith("arm") for c in top for p in c["pairs"])
+    assert d["candidates"][10]["rank"] > 9 and d["candidates"][10]["level"] == 2
+    rc, out, _ = _cli(capsys, "--source", walk + "@1", "--target", "squid", "--json", "--top", "3")
+    assert [c["rank"] for c in json.loads(out)["candidates"]] == [0, 1, 2]
+
+
+def test_cli_replay_match_0_drives_the_chosen_part_of_the_squid(capsys, tmp_path):
+    from scenes.cli import main
+    walk = str(DATA / "pybvh_cmu_12_01_walk.bvh")
+    npz = tmp_path / "poses.npz"
+    assert main(["replay", "--stream", walk, "--target", "squid", "--match", "0", "--json",
+                 "--out", str(npz)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    chosen = [b["target"] for b in d["bindings"]]
+    # Two arms from their first joint on: the root's bone, shared by all ten appendages, is
+    # left unbound so that the rest of the squid does not turn with the hips.
+    assert len(chosen) == 2 and all(t[0].startswith("arm") and t[0].endswith("_0") for t in chosen)
+    poses = np.load(npz)
+    names = list(poses["joint_names"])
+    wp = poses["world_positions"]
+    moving = {n for t in chosen for n in t[1:]}
+    still = [i for i, n in enumerate(names) if n not in moving]
+    np.testing.assert_allclose(wp[:, still], np.broadcast_to(wp[:1, still], wp[:, still].shape), atol=1e-9)
+    def reach(arm):  # base-to-tip distance: changes only when the arm itself bends
+        return np.linalg.norm(wp[:, names.index(f"{arm}_8")] - wp[:, names.index(f"{arm}_0")], axis=1)
+
+    picked = {t[0].rsplit("_", 1)[0] for t in chosen}
+    for arm in picked:
+        assert np.ptp(reach(arm)) > 0.03, arm     # bends with the knee: centimetres
+    for arm in {f"arm{i}" for i in range(8)} - picked:
+        assert np.ptp(reach(arm)) < 1e-9, arm     # carried rigidly
+
+
 def test_replay_match_pairs_on_the_squid_are_bindable_chains():
     from scenes.loaders import load_stream, load_target
     from systems.matching import match_pairs_for_replay
@@ -383,6 +444,7 @@ def test_replay_match_pairs_on_the_squid_are_bindable_chains():
         pairs = match_pairs_for_replay(clip, squid, 0, strategy)
         assert len(pairs) == 2
         for s, t in pairs:
+            assert s[0] == "Hips" and t[0] != "mantle"  # the shared root's bone stays unbound
             clip.skeleton.chain(s)
             squid.skeleton.chain(t)  # raises unless parent→child
 

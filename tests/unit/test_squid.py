@@ -104,7 +104,37 @@ def test_skeleton_has_mantle_eight_arms_and_two_longer_tentacles(squid):
             assert pos[idx[-1], 1] < pos[idx[0], 1] - 0.2, "arms hang downward"
         else:  # tentacles rest raised out to the sides, like T-pose arms
             assert abs(pos[idx[-1], 0]) > 0.8 and abs(pos[idx[-1], 1] - pos[idx[0], 1]) < 0.3
-    assert sk.joint_count == 4 + 8 * 9 + 2 * 12
+    assert sk.joint_count == 4 + 8 * 9 + 2 * 12 + 2
+
+
+def test_fin_joints_hang_from_mantle_2_and_point_to_the_fin_tips(squid):
+    sk, v = squid.skeleton, squid.skin.rest_vertices
+    pos, _ = sk.rest_world()
+    m2 = sk.index("mantle_2")
+    for name, side in (("fin_l", 1.0), ("fin_r", -1.0)):
+        j = sk.index(name)
+        assert sk.parent[j] == m2 and not sk.children(j)
+        bone = pos[j] - pos[m2]
+        assert np.sign(bone[0]) == side and abs(bone[0]) > 0.15 and abs(bone[2]) < 1e-9
+        # the joint sits at the fin's outermost point: no skin lies farther out on that side
+        band = v[v[:, 1] > 0.3]                   # above the head: mantle and fins only
+        outer = band[np.argmax(side * band[:, 0])]
+        assert np.linalg.norm(outer - pos[j]) < 0.01
+    # the whole fin stays above mantle_2 and below the mantle tip
+    assert pos[m2, 1] < pos[sk.index("fin_l"), 1] < pos[sk.index("mantle_tip"), 1]
+
+
+def test_squid_abstracts_into_fins_and_crown_then_the_whole(squid):
+    from systems.abstraction import abstract_tree
+    sk = squid.skeleton
+    h = abstract_tree(sk.rest_world()[0], sk.parent)
+    lv = h.levels
+    assert len(lv) == 2
+    first = {sk.names[k.root]: sorted(sk.names[b.tip] for b in k.branches) for k in lv[0]}
+    assert first["mantle_2"] == ["fin_l", "fin_r", "mantle_tip"]
+    assert sorted(first["mantle"]) == sorted([f"{a}_8" for a in ARMS] + [f"{t}_11" for t in TENTACLES])
+    whole, = lv[1]
+    assert sorted(sk.names[b.tip] for b in whole.branches) == ["mantle", "mantle_2"]
 
 
 def test_size_about_one_and_a_half_metres(squid):
@@ -254,6 +284,30 @@ def test_bending_a_tentacle_moves_only_that_tentacle(squid):
     assert moved[near_tip].min() > 0.3
     far = (s.rest_vertices[:, 0] > 0.05) | (s.rest_vertices[:, 1] > 0.1)   # other side, mantle
     assert moved[far].max() < 1e-6
+
+
+def test_fins_are_skinned_to_the_fin_joints(squid):
+    sk, s = squid.skeleton, squid.skin
+    w = _dense(s, sk.joint_count)
+    pos, _ = sk.rest_world()
+    for name, other in (("fin_l", "fin_r"), ("fin_r", "fin_l")):
+        j, o = sk.index(name), sk.index(other)
+        near_tip = np.linalg.norm(s.rest_vertices - pos[j], axis=1) < 0.03
+        assert near_tip.sum() >= 5 and w[near_tip, j].min() > 0.6
+        # a fin joint's skin is its own fin and the mantle beside it: none on the far half (past
+        # the smoothing's reach across the middle), nothing below the fins
+        side = np.sign(pos[j, 0])
+        assert np.all(w[side * s.rest_vertices[:, 0] < -0.02, j] == 0.0)
+        assert np.all(w[s.rest_vertices[:, 1] < 0.3, j] == 0.0)
+        assert w[:, o][near_tip].max() == 0.0
+    # Flapping fin_l (a turn about its bone's up axis) moves the +X fin, and not the other fin,
+    # the arms or the tentacles.
+    local = quat.identity(sk.joint_count)
+    local[sk.index("fin_l")] = [0.0, 0.0, np.sin(np.pi / 8), np.cos(np.pi / 8)]
+    moved = np.linalg.norm(_lbs(s, _pose(sk, local)) - s.rest_vertices, axis=1)
+    tip = np.linalg.norm(s.rest_vertices - pos[sk.index("fin_l")], axis=1) < 0.06
+    assert moved[tip].max() > 0.01
+    assert moved[(s.rest_vertices[:, 0] < -0.02) | (s.rest_vertices[:, 1] < 0.2)].max() < 1e-6
 
 
 # --- skin_weights on small inputs -------------------------------------------------------------
