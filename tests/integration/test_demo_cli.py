@@ -13,7 +13,8 @@ WIDTH, HEIGHT, FPS = 480, 360, 30.0  # the demo's defaults
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory, run_cli):
     out = tmp_path_factory.mktemp("demo")
-    rc, so, se = run_cli("demo", "--headless", "--seconds", "1", "--out", out, timeout=300)
+    # Without the telemetry line, whose figures change every frame wherever the squid is.
+    rc, so, se = run_cli("demo", "--headless", "--seconds", "1", "--out", out, "--no-overlay", timeout=300)
     return out, rc, so, se
 
 
