@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from engine.clock import DEFAULT_DT, FixedClock, HeadlessDriver, Loop
+from engine.clock import DEFAULT_DT, FixedClock, Loop
 from engine.errors import UserError
 from engine.telemetry import Telemetry
 from engine.world import World

@@ -56,30 +56,27 @@ class LiveLibrary:
     def __init__(self, node_counts: list[int], capacity: int = 1024) -> None:
         self.nk = np.asarray(node_counts, np.int64)
         self.count = np.zeros(len(node_counts), np.int64)
+        self.param_start = np.concatenate([[0], np.cumsum(self.nk)[:-1]]).astype(np.int64)
+        self.params_buf = np.zeros(int(np.sum(self.nk)))
+        self.times = None
         self._alloc(max(int(capacity), 2))
 
     def _alloc(self, cap: int) -> None:
-        old = getattr(self, "times", None)
-        old_cap = getattr(self, "capacity", 0)
-        self.capacity = cap
+        """(Re)allocate regions of ``cap`` frames per track, keeping what was recorded."""
         nt = len(self.nk)
         times = np.zeros(nt * cap)
         rots = np.zeros((int(np.sum(self.nk)) * cap, 4))
         rots[:, 3] = 1.0
-        self.time_start = (np.arange(nt) * cap).astype(np.int64)
-        self.param_start = np.concatenate([[0], np.cumsum(self.nk)[:-1]]).astype(np.int64)
-        self.rot_start = (np.concatenate([[0], np.cumsum(self.nk)[:-1]]) * cap).astype(np.int64)
-        if old is not None:
+        time_start = (np.arange(nt) * cap).astype(np.int64)
+        rot_start = (self.param_start * cap).astype(np.int64)
+        if self.times is not None:
             for k in range(nt):
-                n = self.count[k]
-                times[self.time_start[k]:self.time_start[k] + n] = old[k * old_cap:k * old_cap + n]
-                a = self._old_rot_start[k]
-                rots[self.rot_start[k]:self.rot_start[k] + n * self.nk[k]] = self.rots[a:a + n * self.nk[k]]
-            self.params_buf = self.params_buf
-        else:
-            self.params_buf = np.zeros(int(np.sum(self.nk)))
+                n, rows = int(self.count[k]), int(self.count[k] * self.nk[k])
+                times[time_start[k]:time_start[k] + n] = self.times[self.time_start[k]:self.time_start[k] + n]
+                rots[rot_start[k]:rot_start[k] + rows] = self.rots[self.rot_start[k]:self.rot_start[k] + rows]
+        self.capacity = cap
         self.times, self.rots = times, rots
-        self._old_rot_start = self.rot_start.copy()
+        self.time_start, self.rot_start = time_start, rot_start
 
     def set_params(self, k: int, params) -> None:
         a = self.param_start[k]

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from components import quat
-from components.binding import empty_bindings
+from components.binding import ChainBinding, empty_bindings
 from engine.schedule import Schedule
 from .fk import forward_kinematics, skin_matrices
 from .kernels.fk import _fk
@@ -25,7 +25,6 @@ from .kernels.sampling import _sample_bindings
 from .live import LiveChain, LiveLibrary, source_world_pose
 from .retarget import DEFAULT_UP, DEFAULT_VIEW, chain_params, chain_basis
 from .skinning import lbs4
-from components.binding import ChainBinding
 
 JOINT_FIELDS = dict(parent=(np.int32, ()), offset=(np.float64, (3,)), rest_rotation=(np.float64, (4,)),
                     modeling=(np.float64, (4,)), animation=(np.float64, (4,)),

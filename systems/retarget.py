@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from components import quat
-from components.binding import BINDING_DTYPE, ChainBinding, empty_bindings
+from components.binding import ChainBinding, empty_bindings
 from components.motion import Clip, MotionTrack
 from .fk import forward_kinematics
 from .kernels.sampling import _sample_bindings
