@@ -24,6 +24,8 @@ def add_arguments(p) -> None:
     p.add_argument("--out", help="write the poses to this .npz")
     p.add_argument("--json", action="store_true", help="print one JSON object of figures")
     p.add_argument("--dt", type=float, default=1.0 / 120.0, help="tick length in seconds (default 1/120)")
+    p.add_argument("--flip-y", action="store_true",
+                   help="flip the y axis of the chain bases (turns the transferred rotations the other way)")
     p.add_argument("--loop", action="store_true", help="tick by tick through the engine loop instead of one batch")
 
 
@@ -62,7 +64,7 @@ def run(args) -> int:
         res, tel = replay_loop(character, clip, pairs, args.dt)
         res["loop_seconds"] = time.perf_counter() - t0
     else:
-        res, tel = replay_batch(character, clip, pairs, args.dt)
+        res, tel = replay_batch(character, clip, pairs, args.dt, flip_y=args.flip_y)
     names = [str(n) for n in res["joint_names"]]
     digest = poses_digest(res["times"], names, res["world_positions"], res["world_rotations"])
     if args.out:

@@ -63,14 +63,16 @@ def poses_digest(times, names, positions, rotations) -> str:
     return h.hexdigest()
 
 
-def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None):
-    """Bind ``pairs`` on ``character`` and pose every tick. Returns (result dict, telemetry)."""
+def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None, flip_y: bool = False):
+    """Bind ``pairs`` on ``character`` and pose every tick. Returns (result dict, telemetry).
+    ``flip_y`` flips the y axis of every chain basis (DESIGN §4: the user's way to turn the
+    transferred rotations the other way round the bone)."""
     tel = Telemetry()
     view = retarget.DEFAULT_VIEW if view is None else view
     up = retarget.DEFAULT_UP if up is None else up
     t0 = time.perf_counter()
     if pairs:
-        retarget.bind_clip_chains(character, clip, pairs, view, up)
+        retarget.bind_clip_chains(character, clip, pairs, view, up, flip_y=flip_y)
     tel.record("bind", time.perf_counter() - t0)
     times = tick_times(clip, dt, motion_duration(character, clip if pairs else None))
     t1 = time.perf_counter()

@@ -244,7 +244,8 @@ def bind_clip_chains(character, clip: Clip, pairs, view=DEFAULT_VIEW, up=DEFAULT
     the library and the target chain bound to it. Returns the ChainBindings."""
     out = []
     for src, tgt in pairs:
-        track = track_from_clip(clip, src, view, up, flip_y=flip_y)
+        # The flip is the target's: flipping both bases would cancel out.
+        track = track_from_clip(clip, src, view, up)
         character.tracks.append(track)
         out.append(bind_chain(character, tgt, len(character.tracks) - 1, view=view, up=up, flip_y=flip_y))
     return out

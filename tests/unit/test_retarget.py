@@ -273,3 +273,25 @@ def test_rebinding_after_rebuild_rows_gives_the_same_pose(walk_clip):
     target.bindings = target.bindings[:0]
     retarget.rebuild_rows(target)
     np.testing.assert_array_equal(retarget.pose_at(target, 1.3)[0], before)
+
+
+def test_flip_y_mirrors_the_transferred_rotation_about_the_bone(walk_clip):
+    """Flipping the target basis's y (and with it x: a half turn about the first bone) turns the
+    transferred rotation round the bone: the first bone's direction keeps its component along z
+    and reverses its components across it."""
+    from components.character import Character
+    from systems import retarget
+    src = ["LeftArm", "LeftForeArm", "LeftHand"]
+    runs = []
+    for flip in (False, True):
+        ch = Character("t", walk_clip.skeleton.copy())
+        retarget.bind_clip_chains(ch, walk_clip, [(src, src)], flip_y=flip)
+        wp, _ = retarget.pose_at(ch, walk_clip.times[100:400:50])
+        runs.append((wp, ch.chains[0].basis))
+    (a, basis), (b, _) = runs
+    idx = walk_clip.skeleton.chain(src)
+    da = (a[:, idx[1]] - a[:, idx[0]]) @ basis
+    db = (b[:, idx[1]] - b[:, idx[0]]) @ basis
+    np.testing.assert_allclose(da[:, 2], db[:, 2], atol=1e-9)   # same component along the bone
+    np.testing.assert_allclose(da[:, :2], -db[:, :2], atol=1e-9)  # opposite across it
+    assert np.abs(da[:, :2]).max() > 0.3 * np.linalg.norm(da, axis=1).max()  # it really turned
