@@ -29,7 +29,7 @@ def add_arguments(p) -> None:
     p.add_argument("--skeleton", choices=("bound", "all", "none"), default="bound",
                    help="skeleton drawn over the mesh: the driven chains (default), every bone, or none")
     p.add_argument("--no-overlay", dest="overlay", action="store_false",
-                   help="leave the telemetry line off the GIF frames")
+                   help="leave the telemetry line off the frames (GIF and window)")
     p.add_argument("--rest", choices=("zero", "first"), default="zero",
                    help="the source's rest pose: its zero-rotation pose (default; a BVH's OFFSETs) or its first frame")
     p.add_argument("--match", type=int, default=None, metavar="K",
@@ -59,18 +59,12 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def telemetry_overlay(img, tel, t: float):
-    """The frame with a line of live figures in its corner: engine time, tick cost, latency."""
-    from PIL import Image, ImageDraw
+def telemetry_text(tel, t: float) -> str:
+    """A line of live figures for the frame's corner: engine time, tick cost, latency."""
     frame = tel.series("frame")
     lat = tel.summary()["latency"]
     tick_ms = 1e3 * float(np.median(frame[-120:])) if frame.size else 0.0
-    text = f"t {t:5.2f} s   tick {tick_ms:4.2f} ms   latency p99 {lat['p99_ms'] or 0:4.2f} ms"
-    im = Image.fromarray(img)
-    d = ImageDraw.Draw(im)
-    d.rectangle((4, im.height - 18, 8 + 6 * len(text), im.height - 4), fill=(12, 14, 20))
-    d.text((7, im.height - 17), text, fill=(230, 230, 210))
-    return np.asarray(im)
+    return f"t {t:5.2f} s   tick {tick_ms:4.2f} ms   latency p99 {lat['p99_ms'] or 0:4.2f} ms"
 
 
 def overlay_subset(skeleton, pairs, mode: str):
@@ -160,10 +154,11 @@ def run(args) -> int:
     tel = loop.schedule.telemetry
 
     def draw():
+        text = telemetry_text(tel, loop.clock.time) if args.overlay else None
         t0 = time.perf_counter()
         img = renderer.render(skin.vertices, skin.normals, skin.triangles, joints.columns["world_pos"][rows][overlay],
                               parents, camera, colors=skin.colors, readback=headless,
-                              overlay_scale=0.45)
+                              overlay_scale=0.45, text=text)
         tel.record("render", time.perf_counter() - t0)
         return img
 
@@ -177,8 +172,7 @@ def run(args) -> int:
             if args.device:  # a live device runs in real time: one GIF frame per 1/fps s
                 time.sleep(max(start + i / args.fps - time.perf_counter(), 0.0))
             loop.frame(0.0 if i == 0 else 1.0 / args.fps)
-            img = draw()
-            frames.append(telemetry_overlay(img, tel, loop.clock.time) if args.overlay else img)
+            frames.append(draw())
             if first_frame_s is None:
                 first_frame_s = _process_age()
         gif = write_gif(os.path.join(args.out, "demo.gif"), frames, fps=args.fps)

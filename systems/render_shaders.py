@@ -10,6 +10,8 @@ Screen coordinates everywhere are pixels, x to the right, y down, pixel (i, j) c
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 # Colours, float RGB in [0, 1].
@@ -20,6 +22,8 @@ BONE_COLOR = (1.00, 0.84, 0.18)
 JOINT_COLOR = (0.96, 0.96, 1.00)
 HIGHLIGHT_COLOR = (0.15, 0.90, 1.00)
 OUTLINE_COLOR = (0.05, 0.05, 0.07)
+TEXT_COLOR = (230, 230, 210)  # uint8: the text box is pasted, not lit
+TEXT_BOX_COLOR = (12, 14, 20)
 SKY = (0.55, 0.60, 0.70)
 GROUND = (0.22, 0.18, 0.17)
 
@@ -28,6 +32,8 @@ BONE_HALF_WIDTH = 1.6
 JOINT_RADIUS = 3.5
 HIGHLIGHT_RADIUS = 5.5
 OUTLINE = 1.4
+TEXT_MARGIN = 4  # text box distance from the frame's left and bottom edges
+TEXT_PAD = 3
 
 # Key light in camera coordinates (right, up, towards the camera).
 KEY_LIGHT_CAMERA = np.array([-0.35, 0.45, 1.0]) / np.linalg.norm([-0.35, 0.45, 1.0])
@@ -309,3 +315,56 @@ def software_frame(width, height, v, n, t, c, camera, prims) -> np.ndarray:
         rasterize(img, np.nan_to_num(screen), np.nan_to_num(depth, nan=2.0), lit, tt)
     draw_overlay(img, prims)
     return (np.clip(img, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+@functools.lru_cache(maxsize=8)
+def _font(px: int):
+    from PIL import ImageFont
+    try:
+        return ImageFont.load_default(size=px)
+    except (TypeError, ValueError, OSError, ImportError):
+        # Pillow without FreeType has only its fixed bitmap font.
+        return ImageFont.load_default()
+
+
+def text_font_px(height: int) -> int:
+    """Font size in pixels for a frame ``height`` pixels tall: readable at 240, not huge at 1080."""
+    return int(np.clip(round(height / 32), 10, 28))
+
+
+def text_patch(text: str, width: int, height: int) -> np.ndarray | None:
+    """The text box for a (height, width) frame: opaque (h, w, 3) uint8, one row of text per
+    line of ``text``, cropped to fit inside the frame's margins; None when there is no text or
+    no room. Both backends paste this same patch, so text looks identical on each."""
+    lines = [ln.replace("\t", "    ").rstrip() for ln in str(text).splitlines()]
+    while lines and not lines[-1]:
+        lines.pop()
+    max_w, max_h = width - 2 * TEXT_MARGIN, height - 2 * TEXT_MARGIN
+    if not lines or max_w < 1 or max_h < 1:
+        return None
+    from PIL import Image, ImageDraw
+    font = _font(text_font_px(height))
+    if not hasattr(font, "getmetrics"):  # the bitmap font encodes text as Latin-1
+        lines = [ln.encode("latin-1", "replace").decode("latin-1") for ln in lines]
+    # Line height from fixed glyphs, so the box does not jump as the digits change.
+    line_h = int(font.getbbox("Ag|")[3]) + 2
+    w = int(np.ceil(max(font.getlength(ln) for ln in lines))) + 2 * TEXT_PAD
+    h = line_h * len(lines) + 2 * TEXT_PAD - 1
+    im = Image.new("RGB", (min(w, max_w), min(h, max_h)), TEXT_BOX_COLOR)
+    draw = ImageDraw.Draw(im)
+    for i, ln in enumerate(lines):
+        draw.text((TEXT_PAD, TEXT_PAD + i * line_h), ln, font=font, fill=TEXT_COLOR)
+    return np.asarray(im)
+
+
+def text_origin(patch: np.ndarray, height: int) -> tuple[int, int]:
+    """Image column and row of the patch's top-left pixel: the bottom-left corner of the frame."""
+    return TEXT_MARGIN, height - TEXT_MARGIN - patch.shape[0]
+
+
+def paste_text(img: np.ndarray, patch: np.ndarray | None) -> np.ndarray:
+    """The software twin of the GL text blit, in place on img (H, W, 3) uint8; returns img."""
+    if patch is not None:
+        x0, y0 = text_origin(patch, img.shape[0])
+        img[y0:y0 + patch.shape[0], x0:x0 + patch.shape[1]] = patch
+    return img

@@ -248,3 +248,108 @@ def test_contact_sheet_layout(tmp_path):
     p = write_png(tmp_path / "s.png", sheet)
     with Image.open(p) as im:
         assert im.size == (68, 26)
+
+
+# ---- text over the frame ---------------------------------------------------------------------
+TEXT_RGB = (230, 230, 210)  # the promised text colour, light on a dark box
+
+
+def _text_diff(r, text):
+    v, n, t = _sphere()
+    jp, par = _skeleton()
+    plain = r.render(v, n, t, jp, par, _camera())
+    lettered = r.render(v, n, t, jp, par, _camera(), text=text)
+    return plain, lettered, np.abs(plain.astype(int) - lettered).max(axis=2) > 0
+
+
+@pytest.mark.parametrize("which", [pytest.param("gl", marks=pytest.mark.gl), "soft"])
+def test_text_changes_only_the_bottom_left_corner(which, request):
+    r = request.getfixturevalue(which)
+    plain, lettered, diff = _text_diff(r, "t 1.25 s  tick 0.61 ms")
+    ys, xs = np.nonzero(diff)
+    assert len(ys) > 500
+    # A short line sits in the bottom-left corner: left 60 %, bottom 20 % of the frame.
+    assert xs.max() < 0.6 * W and ys.min() > 0.8 * H
+    # Light glyphs on a dark box: both colours are there.
+    region = lettered[ys.min():ys.max() + 1, xs.min():xs.max() + 1].reshape(-1, 3).astype(int)
+    light = (np.abs(region - TEXT_RGB).max(axis=1) < 40).sum()
+    dark = (region.max(axis=1) < 30).sum()
+    assert light > 40 and dark > 0.5 * len(region)
+    # Everything else, including the sphere and skeleton, is untouched.
+    assert np.array_equal(plain[~diff], lettered[~diff])
+
+
+@pytest.mark.parametrize("which", [pytest.param("gl", marks=pytest.mark.gl), "soft"])
+def test_more_lines_make_a_taller_box_and_empty_text_draws_nothing(which, request):
+    r = request.getfixturevalue(which)
+    one = np.nonzero(_text_diff(r, "one line")[2])[0]
+    two = np.nonzero(_text_diff(r, "one line\nand another")[2])[0]
+    assert one.max() == two.max()  # both sit on the same bottom margin ...
+    assert (two.max() - two.min()) > 1.6 * (one.max() - one.min())  # ... the second stacks on top
+    assert not _text_diff(r, "")[2].any()
+    assert not _text_diff(r, "\n\n")[2].any()
+
+
+@pytest.mark.gl
+def test_text_looks_the_same_on_gl_and_software(gl, soft):
+    _, a, da = _text_diff(gl, "latency p99 1.20 ms")
+    _, b, db = _text_diff(soft, "latency p99 1.20 ms")
+    assert np.array_equal(da, db)
+    assert np.array_equal(a[da], b[db])
+
+
+def test_text_longer_than_the_frame_is_cropped_and_bad_text_refused():
+    from engine.errors import UserError
+    small = Renderer(64, 48, software=True)
+    v, n, t = _sphere()
+    plain = small.render(v, n, t, camera=_camera())
+    long = small.render(v, n, t, camera=_camera(), text="x" * 400 + "\n" * 30 + "y")
+    diff = np.abs(plain.astype(int) - long).max(axis=2) > 0
+    ys, xs = np.nonzero(diff)
+    # Cropped inside a small margin on every side instead of failing or wrapping the frame.
+    assert diff.any() and xs.min() >= 2 and ys.min() >= 2 and xs.max() <= 61 and ys.max() <= 45
+    tiny = Renderer(8, 8, software=True)
+    assert tiny.render(v, n, t, camera=_camera(), text="no room").shape == (8, 8, 3)
+    with pytest.raises(UserError, match="text"):
+        small.render(v, n, t, camera=_camera(), text=12)
+
+
+# ---- screenshots -----------------------------------------------------------------------------
+@pytest.mark.parametrize("which", [pytest.param("gl", marks=pytest.mark.gl), "soft"])
+def test_screenshot_is_the_last_frame_with_its_text(which, request):
+    r = request.getfixturevalue(which)
+    v, n, t = _sphere()
+    shown = r.render(v, n, t, camera=_camera(), text="shown")
+    assert np.array_equal(r.screenshot(), shown)
+    if r.available:  # GL: also after a frame drawn for a window, without readback
+        assert r.render(v + np.float32([0.5, 0, 0]), n, t, camera=_camera(), readback=False,
+                        text="shown") is None
+        moved = r.screenshot()
+        assert moved.shape == (H, W, 3)
+        ys, xs = np.nonzero(_mask(moved, _background(r)))
+        assert xs.mean() > W / 2 + 15  # the moved sphere, not the earlier frame
+
+
+def test_screenshot_before_any_frame_is_a_clear_error():
+    from engine.errors import UserError
+    with pytest.raises(UserError, match="nothing has been rendered"):
+        Renderer(W, H, software=True).screenshot()
+
+
+@pytest.mark.gl
+def test_demo_frames_carry_the_telemetry_line_unless_told_not_to(tmp_path, run_cli):
+    frames = {}
+    for flag in ("", "--no-overlay"):
+        out = tmp_path / (flag or "overlay")
+        rc, so, se = run_cli("demo", "--headless", "--seconds", "0", "--size", "240x180", "--vertices", "2000",
+                             "--out", out, *([flag] if flag else []), timeout=120)
+        assert rc == 0, se
+        with Image.open(out / "demo.gif") as im:
+            im.seek(5)
+            frames[flag] = np.asarray(im.convert("RGB")).astype(int)
+    light = [(np.abs(frames[f][-24:] - TEXT_RGB).max(axis=2) < 40).sum() for f in ("", "--no-overlay")]
+    assert light[0] > 30 and light[1] == 0
+    # Same engine time, same pose: the frames differ only where the line is (the GIF palettes
+    # differ a little, hence the tolerance).
+    ys, _ = np.nonzero(np.abs(frames[""] - frames["--no-overlay"]).max(axis=2) > 60)
+    assert len(ys) > 30 and ys.min() >= 180 - 24  # a strip along the bottom edge
