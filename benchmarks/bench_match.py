@@ -6,16 +6,7 @@ import time
 
 import numpy as np
 
-
-def random_tree(n: int, seed: int = 0, chain_bias: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
-    """A random tree with both long chains and branchy parts: parent (n,), positions (n, 3)."""
-    rng = np.random.default_rng(seed)
-    parent = np.full(n, -1, np.int64)
-    pos = np.zeros((n, 3))
-    for i in range(1, n):
-        parent[i] = i - 1 if rng.random() < chain_bias else int(rng.integers(0, i))
-        pos[i] = pos[parent[i]] + rng.normal(size=3)
-    return parent, pos
+from benchmarks.trees import random_tree
 
 
 def _stats(samples: list[float]) -> dict:
@@ -34,7 +25,7 @@ def run(quick: bool = False) -> dict:
     source = simplify_source(src_pos, src_parent)
     out: dict = {"match_ms": {}}
     for n in (50, 500, 5000):
-        parent, pos = random_tree(n, seed=n)
+        parent, pos = random_tree(n, seed=n, chain_bias=0.6)
         h = abstract_tree(pos, parent)
         rank(h, source, "front", 10)  # compile / load the kernel, build the tables
         times = []
@@ -44,7 +35,7 @@ def run(quick: bool = False) -> dict:
             times.append(time.perf_counter() - t0)
         out["match_ms"][str(n)] = _stats(times) | {"candidates": len(h.candidates),
                                                    "entries": h.match_count(2), "levels": len(h.levels)}
-    parent, pos = random_tree(500, seed=500)
+    parent, pos = random_tree(500, seed=500, chain_bias=0.6)
     times = []
     for _ in range(max(reps // 4, 20)):
         t0 = time.perf_counter()
@@ -65,7 +56,7 @@ def run(quick: bool = False) -> dict:
         times.append(time.perf_counter() - t0)
     out["live_tick_ms_500"] = _stats(times)
     out["live_tick_ms_squid"] = _squid_tick(reps)
-    parent, pos = random_tree(5000, seed=5000)
+    parent, pos = random_tree(5000, seed=5000, chain_bias=0.6)
     times = []
     for _ in range(3 if quick else 10):
         t0 = time.perf_counter()

@@ -15,6 +15,10 @@ def add_arguments(p) -> None:
                    help="only these source joints take part (comma-separated names)")
     p.add_argument("--view", default="front", metavar="front|side|top|auto|X,Y,Z",
                    help="camera direction for the screen-space comparison (default front)")
+    p.add_argument("--no-mirror", dest="mirror", action="store_false",
+                   help="compare the source as the camera sees it; by default it is seen in a mirror "
+                        "(its screen x negated), so that the performer's left side matches the "
+                        "target's screen left")
     p.add_argument("--top", type=int, default=None, metavar="K",
                    help="how many candidates to list (default: the best 10, and the best of each "
                         "level of detail that has none among them)")
@@ -62,7 +66,7 @@ def run(args) -> int:
     hierarchy = hierarchy_for(tgt_pos, tgt_sk.parent)
     source = simplify_source(src_pos, src_sk.parent, src_sk.names, joints)
     ranking = rank(hierarchy, source, view, 10 if args.top is None else args.top, src_sk.names,
-                   tgt_sk.names, every_level=args.top is None)
+                   tgt_sk.names, every_level=args.top is None, mirror=args.mirror)
     seconds = time.perf_counter() - t0
     used = ranking.source or source
     out = {
@@ -73,6 +77,7 @@ def run(args) -> int:
         "notes": notes + ranking.notes,
         "view": {"direction": [round(float(x), 6) for x in ranking.view.direction],
                  "up": [round(float(x), 6) for x in ranking.view.up]},
+        "mirror": ranking.mirror,
         "levels": len(hierarchy.levels),
         "target_root": tgt_sk.names[hierarchy.root] if hierarchy.root >= 0 else None,
     }

@@ -14,7 +14,10 @@ positions with ``systems.live.source_world_pose``. The tap changes nothing that 
 
 Screen space: the source's positions are taken in its own axes and the target's in the world's,
 both seen with the state's view (default front, as ``animesh match``): a source whose topology
-is not +Y up should be matched with a view that suits both.
+is not +Y up should be matched with a view that suits both. The source is seen in a mirror by
+default (``mirror=True``, see ``systems.matching``): that assumes its performer faces the view's
+camera in the source's axes (a BVH or clip: facing +Z, seen by the front view); a source whose
+positions already show the performer as a mirror would is matched with ``mirror=False``.
 """
 from __future__ import annotations
 
@@ -72,11 +75,13 @@ def tap_source(source) -> _Tap:
 class LiveMatch(MatchState):
     """A MatchState bound to a World: ``source`` (entity id of the source), ``character``
     (entity id of the character), ``active`` (rank every tick while true), ``view`` and ``up``
-    also used for the bindings a selection makes; ``tick_seconds`` the last 4096 ranking times
-    of the match system (seconds)."""
+    also used for the bindings a selection makes; ``mirror`` rank the source as seen in a mirror
+    (default, see ``systems.matching.rank``); ``tick_seconds`` the last 4096 ranking times of the
+    match system (seconds)."""
 
     def __init__(self, world, source: int, character: int, *, view=None, top: int = 8,
-                 source_joints=None, bind_view=DEFAULT_VIEW, bind_up=DEFAULT_UP) -> None:
+                 source_joints=None, bind_view=DEFAULT_VIEW, bind_up=DEFAULT_UP,
+                 mirror: bool = True) -> None:
         world.apply_commands()
         src = world.get("source", source)
         ch = world.get("character", character)
@@ -94,7 +99,7 @@ class LiveMatch(MatchState):
         self._link_chains: list = []
         super().__init__(ch.skeleton.parent, character_positions(ch), sk.parent,
                          target_names=ch.skeleton.names, source_names=sk.names,
-                         source_joints=source_joints, view=view, top=top)
+                         source_joints=source_joints, view=view, top=top, mirror=mirror)
         self._target_key = self._key(ch)
 
     @staticmethod
@@ -132,10 +137,11 @@ class MatchResults:
         return self.matches[self.cursor] if self.matches else None
 
 
-def start_matching(world, source: int, character: int, **kw) -> LiveMatch:
-    """Turn matching on for ``source`` → ``character`` (keyword arguments: see LiveMatch):
-    taps the source and inserts the ``"matching"`` resource; returns it."""
-    state = LiveMatch(world, source, character, **kw)
+def start_matching(world, source: int, character: int, *, mirror: bool = True, **kw) -> LiveMatch:
+    """Turn matching on for ``source`` → ``character``: taps the source and inserts the
+    ``"matching"`` resource; returns it. ``mirror``: rank the source as seen in a mirror (the
+    default, the paper's "looking in a mirror"); other keyword arguments: see LiveMatch."""
+    state = LiveMatch(world, source, character, mirror=mirror, **kw)
     tap_source(world.get("source", source))
     world.insert_resource(RESOURCE, state)
     return state

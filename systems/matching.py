@@ -1,9 +1,10 @@
 """Match ranking (paper §4.2, DESIGN §4 "Match ranking") and the matching state of the live loop.
 
-Both trees are projected to screen space with one camera (orthographic), each is translated so
-its root is at the origin and scaled so its longest projected branch has length 1; a source with
-m branches is scored against every m-subset of every candidate's n ≥ m branches, each subset by
-its best of the m! assignments. All entries of all levels are ranked together: score descending
+Both trees are projected to screen space with one camera (orthographic); the source's screen x
+is then negated (``mirror``, on by default, see below); each is translated so its root is at the
+origin and scaled so its longest projected branch has length 1; a source with m branches is
+scored against every m-subset of every candidate's n ≥ m branches, each subset by its best of the
+m! assignments. All entries of all levels are ranked together: score descending
 (scores within 1e-9 are ties), then the smaller length error, then level, then root joint index,
 then subset in lexicographic order of branch tip indices.
 
@@ -19,6 +20,17 @@ any scale, anywhere) always has the best possible score. Branch lengths still co
 among scores within 1e-9, the entry with the smaller sum of squared differences of the
 normalised branch vectors (``Match.length_error``) ranks first, so the identical shape beats a
 merely parallel one.
+
+The mirror (paper §4.2: "similar to looking in a mirror"). A performer facing the capture device
+watches the screen as a mirror: raising the left hand, they expect the part on the screen's left
+to answer. The camera sees that hand on screen right, so the source's projection is mirrored
+(screen x negated) before normalisation, and the performer's left side is compared with the
+target's screen left. This assumes the source's performer faces the view's camera: a BVH or a
+recording (performer facing +Z, the front view looking along −Z), a live device whose
+positions are given with the performer facing the front camera. With ``mirror=False`` the
+source is compared as the camera sees it (a source that already is a mirror image, or a
+comparison of two skeletons as they stand). The squid's default bindings follow the mirror
+(``scenes.squid``: the performer's LeftArm drives tentacle0 on screen left, −X).
 
 Degenerate cases give notes, not exceptions:
 - a source with more branches than any candidate: its longest (projected) branches are kept, as
@@ -42,128 +54,9 @@ import numpy as np
 from engine.errors import UserError
 from .abstraction import Branch, Candidate, Hierarchy, SourceShape, hierarchy_for, simplify_source
 from .kernels.matching import ENDON_RATIO, TIE, rank_entries
+from .views import VIEWS, View, as_view, mirror_screen, suggest_view
 
 MAX_ENTRIES = 20_000_000
-
-
-# --------------------------------------------------------------------------------------------
-# views
-
-
-@dataclass(frozen=True)
-class View:
-    """An orthographic camera: ``direction`` the camera looks along, ``up`` its up vector."""
-
-    direction: tuple[float, float, float] = (0.0, 0.0, -1.0)
-    up: tuple[float, float, float] = (0.0, 1.0, 0.0)
-
-    def matrix(self) -> np.ndarray:
-        """(2, 3) float64, read-only: rows are the screen's right and up axes in world space."""
-        return _screen_axes(tuple(map(float, self.direction)), tuple(map(float, self.up)))
-
-
-@lru_cache(maxsize=256)
-def _screen_axes(direction, up) -> np.ndarray:
-    # Cached: the live loop asks for the same view every tick.
-    d = np.asarray(direction, np.float64)
-    d = d / np.linalg.norm(d)
-    right = np.cross(d, np.asarray(up, np.float64))
-    nr = np.linalg.norm(right)
-    if nr < 1e-9:
-        raise UserError(f"view up {up} is parallel to the view direction {direction}")
-    right /= nr
-    out = np.stack([right, np.cross(right, d)])
-    out.setflags(write=False)
-    return out
-
-
-VIEWS = {
-    "front": View((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
-    "back": View((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
-    "side": View((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
-    "top": View((0.0, -1.0, 0.0), (0.0, 0.0, -1.0)),
-}
-
-
-def _up_for(d: np.ndarray) -> tuple[float, float, float]:
-    d = d / np.linalg.norm(d)
-    return (0.0, 0.0, -1.0) if abs(d[1]) > 0.99 else (0.0, 1.0, 0.0)
-
-
-def as_view(view) -> View:
-    """A View from: None (front), a name (front/back/side/top), "X,Y,Z", a View, an object with
-    ``.view_direction`` and ``.up`` (the renderer's Camera), a (direction, up) pair or a (3,)
-    direction (up: +Y, or -Z when looking straight up or down)."""
-    if view is None:
-        return VIEWS["front"]
-    if isinstance(view, View):
-        return view
-    if isinstance(view, str):
-        key = view.strip().lower()
-        if key in VIEWS:
-            return VIEWS[key]
-        try:
-            d = np.array([float(x) for x in key.split(",")])
-        except ValueError:
-            d = np.zeros(0)
-        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-12:
-            raise UserError(f"view {view!r}: use front, back, side, top, auto or X,Y,Z")
-        return View(tuple((d / np.linalg.norm(d)).tolist()), _up_for(d))
-    if hasattr(view, "view_direction") and hasattr(view, "up"):
-        return View(tuple(np.asarray(view.view_direction, float).tolist()), tuple(np.asarray(view.up, float).tolist()))
-    arr = np.asarray(view, dtype=object)
-    if arr.shape == (2,) or (arr.ndim == 2 and arr.shape[0] == 2):
-        d, u = (np.asarray(x, float).reshape(3) for x in view)
-        return View(tuple(d.tolist()), tuple(u.tolist()))
-    d = np.asarray(view, float).reshape(3)
-    return View(tuple(d.tolist()), _up_for(d))
-
-
-def _fibonacci_sphere(k: int) -> np.ndarray:
-    i = np.arange(k) + 0.5
-    z = 1.0 - 2.0 * i / k
-    r = np.sqrt(1.0 - z * z)
-    phi = i * np.pi * (3.0 - np.sqrt(5.0))
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-
-
-def suggest_view(positions, parent, samples: int = 512) -> tuple[View, float]:
-    """The view direction maximising the sum of projected bone lengths of a tree.
-
-    positions (N, 3), parent (N,). Searches a Fibonacci sphere of ``samples`` directions, then
-    refines around the best in shrinking caps. Returns the View (facing the front: the direction
-    has a non-positive z) and the score = projected / total bone length in [0, 1]."""
-    positions = np.asarray(positions, np.float64)
-    parent = np.asarray(parent, np.int64)
-    c = np.nonzero(parent >= 0)[0]
-    bones = positions[c] - positions[parent[c]]
-    total = float(np.linalg.norm(bones, axis=1).sum())
-    if total <= 0:
-        return VIEWS["front"], 0.0
-    sq = (bones * bones).sum(1)
-
-    def score(dirs: np.ndarray) -> np.ndarray:
-        along = bones @ dirs.T
-        return np.sqrt(np.maximum(sq[:, None] - along * along, 0.0)).sum(0)
-
-    dirs = _fibonacci_sphere(samples)
-    s = score(dirs)
-    best = dirs[int(np.argmax(s))]
-    best_s = float(s.max())
-    ring = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-    for radius in (0.15, 0.05, 0.015, 0.005, 0.0015):
-        a = np.cross(best, [1.0, 0, 0] if abs(best[0]) < 0.9 else [0, 1.0, 0])
-        a /= np.linalg.norm(a)
-        b = np.cross(best, a)
-        cand = best + radius * (np.cos(ring)[:, None] * a + np.sin(ring)[:, None] * b)
-        cand /= np.linalg.norm(cand, axis=1, keepdims=True)
-        cs = score(cand)
-        if cs.max() > best_s:
-            best, best_s = cand[int(np.argmax(cs))], float(cs.max())
-    # d and -d see the same lengths: look from the front (-z), then from the right.
-    if best[2] > 1e-12 or (abs(best[2]) <= 1e-12 and best[0] > 0):
-        best = -best
-    return View(tuple(best.tolist()), _up_for(best)), best_s / total
 
 
 # --------------------------------------------------------------------------------------------
@@ -204,6 +97,7 @@ class Ranking:
     source: SourceShape | None
     view: View
     scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    mirror: bool = True
 
 
 @lru_cache(maxsize=64)
@@ -252,11 +146,16 @@ def source_units(v: np.ndarray, l2: np.ndarray, l3: np.ndarray) -> np.ndarray:
     return out
 
 
-def source_vectors(source: SourceShape, proj: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(m, 2) normalised screen vectors of a source, with (m,) projected and 3D lengths."""
+def source_vectors(source: SourceShape, proj: np.ndarray, mirror: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(m, 2) normalised screen vectors of a source, with (m,) projected and 3D lengths.
+
+    proj (2, 3) screen rows; mirror: negate the screen x (see the module docstring), before the
+    scaling so that the longest branch still has length 1."""
     root = np.asarray(source.root_position)
     d3 = np.array([b.end for b in source.branches], np.float64).reshape(-1, 3) - root
     v = d3 @ proj.T
+    if mirror:
+        v = mirror_screen(v)
     l2 = np.linalg.norm(v, axis=1)
     l3 = np.linalg.norm(d3, axis=1)
     longest = l2.max() if len(l2) else 0.0
@@ -265,10 +164,12 @@ def source_vectors(source: SourceShape, proj: np.ndarray) -> tuple[np.ndarray, n
 
 def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None = 10,
          names_source=None, names_target=None, use_reference: bool = False,
-         every_level: bool = False) -> Ranking:
+         every_level: bool = False, mirror: bool = True) -> Ranking:
     """Rank every (candidate, m-subset) entry of every level of ``hierarchy`` for ``source``.
 
     view : anything :func:`as_view` accepts; top : how many matches to materialise (None: all);
+    mirror : compare the source as seen in a mirror (its screen x negated; default, see the
+    module docstring), False: as the camera sees it;
     names_* : joint names, only for readable notes; use_reference : score with the numpy twin;
     every_level : after the top entries, also the best entry of each level that has none among
     them (each keeps its global ``rank``), so that every level of detail shows."""
@@ -276,7 +177,7 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
     v = as_view(view)
     proj = v.matrix()
     notes = list(hierarchy.notes) + list(source.notes)
-    src, l2, l3 = source_vectors(source, proj)
+    src, l2, l3 = source_vectors(source, proj, mirror)
     sname = (lambda i: repr(names_source[i])) if names_source is not None else (lambda i: f"joint {i}")
     tname = (lambda i: repr(names_target[i])) if names_target is not None else (lambda i: f"joint {i}")
     for i, b in enumerate(source.branches):
@@ -285,10 +186,10 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
     max_n = hierarchy.max_branches
     if source.m == 0 or max_n == 0:
         notes.append("nothing to match: " + ("the source has no branch" if source.m == 0 else "the target has no candidate"))
-        return Ranking([], 0, notes, time.perf_counter() - t0, source, v)
+        return Ranking([], 0, notes, time.perf_counter() - t0, source, v, mirror=mirror)
     if not np.any(src) or not np.any(l2 > ENDON_RATIO * l3):
         notes.append("the source is seen entirely end-on: choose another view")
-        return Ranking([], 0, notes, time.perf_counter() - t0, source, v)
+        return Ranking([], 0, notes, time.perf_counter() - t0, source, v, mirror=mirror)
     if source.m > max_n:
         order = sorted(range(source.m), key=lambda i: (-l2[i], i))
         keep = sorted(order[:max_n])
@@ -297,7 +198,7 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
                      f"matching its {max_n} longest, without the branches ending at {', '.join(dropped)}")
         source = SourceShape(source.root, source.root_position, tuple(source.branches[i] for i in keep),
                              source.joints, source.notes)
-        src, l2, l3 = source_vectors(source, proj)
+        src, l2, l3 = source_vectors(source, proj, mirror)
     m = source.m
     table, comb_off, perms, entry_off, entry_cand = _tables(hierarchy, m)
     unit = source_units(src, l2, l3)
@@ -338,7 +239,7 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
         for (_, t), flag in zip(pairs, eo):
             if flag:
                 notes.append(f"match {r}: target branch ending at {tname(cand.branches[t].tip)} is seen end-on")
-    return Ranking(matches, len(scores), notes, time.perf_counter() - t0, source, v, scores[order])
+    return Ranking(matches, len(scores), notes, time.perf_counter() - t0, source, v, scores[order], mirror)
 
 
 # --------------------------------------------------------------------------------------------
@@ -411,10 +312,13 @@ class MatchState:
     """Matching while it is on: the cached target hierarchy, the current top k, a cursor.
 
     target_parent (N,), target_positions (N, 3); source_parent (J,); names for readable output;
-    source_joints restricts the source (names or indices); view as :func:`as_view` accepts."""
+    source_joints restricts the source (names or indices); view as :func:`as_view` accepts;
+    mirror : rank the source as seen in a mirror (default; see :func:`rank`)."""
 
     def __init__(self, target_parent, target_positions, source_parent, *, target_names=None,
-                 source_names=None, source_joints=None, view=None, top: int = 8) -> None:
+                 source_names=None, source_joints=None, view=None, top: int = 8,
+                 mirror: bool = True) -> None:
+        self.mirror = bool(mirror)
         self.source_parent = np.asarray(source_parent, np.int64)
         self.source_names = list(source_names) if source_names is not None else None
         self.source_joints = source_joints
@@ -451,10 +355,11 @@ class MatchState:
             source = simplify_source(source_positions, self.source_parent, self.source_names, self.source_joints)
         except UserError as e:
             # A frame with too few tracked joints must not stop the loop: publish why instead.
-            self.ranking = Ranking([], 0, [str(e)], 0.0, None, self.view)
+            self.ranking = Ranking([], 0, [str(e)], 0.0, None, self.view, mirror=self.mirror)
             self.cursor = 0
             return self.ranking
-        self.ranking = rank(self.hierarchy, source, self.view, self.top, self.source_names, self.target_names)
+        self.ranking = rank(self.hierarchy, source, self.view, self.top, self.source_names, self.target_names,
+                            mirror=self.mirror)
         keys = [mt.key() for mt in self.ranking.matches]
         if keep in keys:
             self.cursor = keys.index(keep)
@@ -497,7 +402,7 @@ def match_to_json(match: Match, source: SourceShape, source_names, target_names)
     }
 
 
-__all__ = ["View", "VIEWS", "as_view", "suggest_view", "Match", "Ranking", "rank", "MatchState",
+__all__ = ["View", "VIEWS", "as_view", "suggest_view", "mirror_screen", "Match", "Ranking", "rank", "MatchState",
            "chains_for", "extend_to_leaf", "match_to_json", "source_vectors", "source_units", "Branch", "Candidate",
            "Hierarchy", "SourceShape", "hierarchy_for", "simplify_source", "frame_positions",
            "character_positions", "match_pairs_for_replay", "bindable_pairs"]
@@ -522,14 +427,14 @@ def character_positions(character) -> np.ndarray:
 
 
 def match_pairs_for_replay(clip, character, k: int, strategy: str = "stop", frame: int = 0,
-                           view=None, source_joints=None) -> list[tuple[list[str], list[str]]]:
+                           view=None, source_joints=None, mirror: bool = True) -> list[tuple[list[str], list[str]]]:
     """The chain pairs of the k-th match of a clip frame on a character (``animesh replay
-    --match K``). Every chain must run parent→child in its skeleton to be bound; a match whose
+    --match K``; ``mirror`` as in :func:`rank`). Every chain must run parent→child in its skeleton to be bound; a match whose
     chain runs up the hierarchy is refused with the reason."""
     src_sk, tgt_sk = clip.skeleton, character.skeleton
     state = MatchState(tgt_sk.parent, character_positions(character), src_sk.parent,
                        target_names=tgt_sk.names, source_names=src_sk.names,
-                       source_joints=source_joints, view=view, top=max(int(k) + 1, 1))
+                       source_joints=source_joints, view=view, top=max(int(k) + 1, 1), mirror=mirror)
     state.rank_frame(frame_positions(clip, frame))
     if not 0 <= k < len(state.matches):
         raise UserError(f"--match {k}: there are only {len(state.matches)} candidates")

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from benchmarks.trees import random_tree
 from engine import jit
 from systems._ref_matching import rank_entries as reference
 from systems.abstraction import abstract_tree
@@ -13,16 +14,6 @@ from systems.kernels.matching import rank_entries
 from systems.matching import _tables, as_view
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-
-
-def random_tree(n, seed, chain_bias=0.5):
-    rng = np.random.default_rng(seed)
-    parent = np.full(n, -1, np.int64)
-    pos = np.zeros((n, 3))
-    for i in range(1, n):
-        parent[i] = i - 1 if rng.random() < chain_bias else int(rng.integers(0, i))
-        pos[i] = pos[parent[i]] + rng.normal(size=3)
-    return parent, pos
 
 
 def unit_source(m, rng):

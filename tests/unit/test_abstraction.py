@@ -7,39 +7,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from benchmarks.trees import bone_length, random_tree, tree_from_paths
 from engine.errors import UserError
 from systems.abstraction import (abstract_tree, clear_cache, content_key, hierarchy_for,
                                  simplify_source)
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-
-
-def random_tree(n, seed, chain_bias=0.5):
-    rng = np.random.default_rng(seed)
-    parent = np.full(n, -1, np.int64)
-    pos = np.zeros((n, 3))
-    for i in range(1, n):
-        parent[i] = i - 1 if rng.random() < chain_bias else int(rng.integers(0, i))
-        pos[i] = pos[parent[i]] + rng.normal(size=3)
-    return parent, pos
-
-
-def bone_length(parent, pos):
-    c = np.nonzero(parent >= 0)[0]
-    return float(np.linalg.norm(pos[c] - pos[parent[c]], axis=1).sum())
-
-
-def tree_from_paths(paths, points):
-    """parent array from root→tip paths of named points (dict name → xyz); names in order."""
-    names = []
-    parent = []
-    for path in paths:
-        for a, b in zip([None] + path[:-1], path):
-            if b in names:
-                continue
-            names.append(b)
-            parent.append(-1 if a is None else names.index(a))
-    return names, np.array(parent), np.array([points[n] for n in names], float)
 
 
 def cmu_rest():

@@ -10,22 +10,13 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
+from benchmarks.trees import mirror_across_screen, random_tree
 from engine.errors import UserError
 from systems.abstraction import abstract_tree, simplify_source
 from systems.matching import (MatchState, View, as_view, chains_for, frame_positions, rank,
                               suggest_view)
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-
-
-def random_tree(n, seed, chain_bias=0.5):
-    rng = np.random.default_rng(seed)
-    parent = np.full(n, -1, np.int64)
-    pos = np.zeros((n, 3))
-    for i in range(1, n):
-        parent[i] = i - 1 if rng.random() < chain_bias else int(rng.integers(0, i))
-        pos[i] = pos[parent[i]] + rng.normal(size=3)
-    return parent, pos
 
 
 def v_source():
@@ -64,11 +55,13 @@ def test_ranking_invariant_to_translating_and_scaling_the_target(n, seed, shift,
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(5, 200), st.integers(0, 10_000), st.integers(2, 4),
-       st.floats(1e-2, 1e2), st.integers(0, 10_000), st.booleans())
-def test_target_containing_the_source_shape_ranks_it_first(n, seed, m, scale, where, equal):
+       st.floats(1e-2, 1e2), st.integers(0, 10_000), st.booleans(), st.booleans())
+def test_target_containing_the_source_shape_ranks_it_first(n, seed, m, scale, where, equal, mirror):
     # A star source with m one-bone arms in random screen directions, of equal or of random
     # unequal lengths (for m = 2 a chain, rooted at its middle when the arms are equal); a
-    # scaled copy of it hangs off a random joint of a random tree.
+    # scaled copy of it hangs off a random joint of a random tree. Seen in a mirror (mirror on)
+    # the source's own shape is its mirror image, so that is the copy grafted then; without
+    # the mirror, the shape itself.
     rng = np.random.default_rng(seed + 1)
     ang = np.sort(rng.uniform(0, 2 * np.pi, m))
     lengths = np.ones(m) if equal else rng.uniform(0.3, 1.0, m)
@@ -88,10 +81,11 @@ def test_target_containing_the_source_shape_ranks_it_first(n, seed, m, scale, wh
     deg = np.bincount(np.concatenate([parent[1:], np.arange(1, n)]), minlength=n)
     assume(deg.max() >= 3 or deg[at] == 2)
     base = len(pos)
-    copy = pos[at] + np.array([0.0, 0.0, 3.0]) + spos * scale
+    shape = mirror_across_screen(spos, as_view("front").matrix()[0]) if mirror else spos
+    copy = pos[at] + np.array([0.0, 0.0, 3.0]) + shape * scale
     tparent = np.concatenate([parent, [at], np.where(sparent[1:] >= 0, sparent[1:] + base, -1)])
     tpos = np.concatenate([pos, copy])
-    r = rank(abstract_tree(tpos, tparent), src, "front", top=3)
+    r = rank(abstract_tree(tpos, tparent), src, "front", top=3, mirror=mirror)
     top = r.matches[0]
     assert top.root == base
     assert top.score == pytest.approx(m, abs=1e-9)       # the best a score can be
@@ -108,14 +102,17 @@ REAL = ["pybvh_cmu_12_01_walk.bvh", "dme_xia_neutral_01_000.bvh", "bvhpython_tes
 CASES = [(n, v) for n in REAL for v in ("front", "side", "top")]
 
 
-def test_copy_scores_exactly_its_self_score():
-    # Every pair of the copy is parallel: its score is the number of source branches that are
-    # not seen end-on (those contribute 0), with no length error.
+@pytest.mark.parametrize("mirror", [False, True])
+def test_copy_scores_exactly_its_self_score(mirror):
+    # Every pair of the copy (its mirror image when the source is seen in a mirror) is parallel:
+    # its score is the number of source branches that are not seen end-on (those contribute 0),
+    # with no length error.
     clip = bvh("bvhpython_test_mocapbank.bvh")
     sk = clip.skeleton
     pos = frame_positions(clip, clip.frame_count // 2)
     src = simplify_source(pos, sk.parent, sk.names)
-    r = rank(abstract_tree(pos * 7 - 3, sk.parent), src, "front", top=None)
+    copy = mirror_across_screen(pos, View().matrix()[0]) if mirror else pos
+    r = rank(abstract_tree(copy * 7 - 3, sk.parent), src, "front", top=None, mirror=mirror)
     own = [m for m in r.matches if m.root == src.root]
     from systems.matching import source_vectors
     _, l2, l3 = source_vectors(src, View().matrix())
@@ -126,19 +123,24 @@ def test_copy_scores_exactly_its_self_score():
     assert r.matches[0].root == src.root
 
 
+@pytest.mark.parametrize("mirror", [False, True])
 @pytest.mark.parametrize("name, view", CASES)
-def test_real_skeleton_finds_its_own_pose_first_anywhere_at_any_scale(name, view):
+def test_real_skeleton_finds_its_own_pose_first_anywhere_at_any_scale(name, view, mirror):
     clip = bvh(name)
     sk = clip.skeleton
     frame = clip.frame_count // 2
     pos = frame_positions(clip, frame)
     src = simplify_source(pos, sk.parent, sk.names)
-    # The same pose, shrunk and moved, grafted onto the end of a random tree.
+    # The same pose (seen in a mirror: its mirror image in this view), shrunk and moved,
+    # grafted onto the end of a random tree.
+    shape = pos - pos[0]
+    if mirror:
+        shape = mirror_across_screen(shape, as_view(view).matrix()[0])
     parent, tree = random_tree(120, 5)
     base = len(tree)
     tparent = np.concatenate([parent, np.where(sk.parent >= 0, sk.parent + base, 7)])
-    tpos = np.concatenate([tree, (pos - pos[0]) * 0.01 + tree[7] + 0.2])
-    r = rank(abstract_tree(tpos, tparent), src, view, top=2)
+    tpos = np.concatenate([tree, shape * 0.01 + tree[7] + 0.2])
+    r = rank(abstract_tree(tpos, tparent), src, view, top=2, mirror=mirror)
     top = r.matches[0]
     assert top.root == src.root + base
     assert [top.candidate.branches[t].tip - base for _, t in top.pairs] == [b.tip for b in src.branches]
@@ -146,12 +148,13 @@ def test_real_skeleton_finds_its_own_pose_first_anywhere_at_any_scale(name, view
 
 def test_mixamo_hand_ranks_itself_before_its_mirror_hand():
     # Under DESIGN's literal dot-product metric the mirror hand, whose longer fingers line up
-    # with the shorter ones, outscored the hand itself; with cosines the hand comes first.
+    # with the shorter ones, outscored the hand itself; with cosines the hand comes first. (The
+    # metric, not the mirror, is under test: the source is compared as the camera sees it.)
     clip = bvh("bvhpython_test_freebvh.bvh")
     sk = clip.skeleton
     pos = frame_positions(clip, 0)
     src = simplify_source(pos, sk.parent, sk.names)
-    r = rank(abstract_tree(pos, sk.parent), src, "front", top=2)
+    r = rank(abstract_tree(pos, sk.parent), src, "front", top=2, mirror=False)
     assert sk.names[src.root] == "mixamorig:LeftHand"
     assert sk.names[r.matches[0].root] == "mixamorig:LeftHand"
     assert r.matches[0].score == pytest.approx(src.m, abs=1e-9)
@@ -179,15 +182,16 @@ def test_number_of_scored_matches_is_sum_of_binomials(m):
 
 
 def test_ties_break_by_level_root_then_subset():
-    # A star of 4 identical arms at 90°: many entries tie; the order must be lexicographic.
+    # A star of 4 identical arms at 90°: many entries tie; the order must be lexicographic. (The
+    # sources are compared as the camera sees them: the order, not the mirror, is under test.)
     arms = np.array([[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
     pos = np.concatenate([[np.zeros(3)], arms])
     h = abstract_tree(pos, np.array([-1, 0, 0, 0, 0]))
     src = simplify_source(np.array([[0, 0, 0], [0, 0, 1.0], [0, 0, -1.0]]), np.array([-1, 0, 0]))
-    r = rank(h, src, "front", top=None)  # source seen end-on: every subset scores 0
+    r = rank(h, src, "front", top=None, mirror=False)  # source seen end-on: every subset scores 0
     assert r.count == 0 and any("end-on" in n for n in r.notes)
     src = simplify_source(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]]), np.array([-1, 0, 0]))
-    r = rank(h, src, "front", top=None)
+    r = rank(h, src, "front", top=None, mirror=False)
     assert r.matches[0].subset == (0, 1) and r.matches[0].score == pytest.approx(2.0)
     tied = [m.subset for m in r.matches if abs(m.score - r.matches[1].score) < 1e-9]
     assert tied == sorted(tied) and len(tied) >= 2
@@ -195,11 +199,12 @@ def test_ties_break_by_level_root_then_subset():
 
 def test_equal_cosines_rank_the_shape_whose_lengths_agree_first():
     # Two forks, both parallel to the source; the one at the higher root index has the
-    # source's length ratio and must rank first, ahead of the level/root order.
+    # source's length ratio and must rank first, ahead of the level/root order (as the camera
+    # sees it: the mirror would turn the source's +x arm to -x).
     pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-5, 0, 0], [-4, 0, 0], [-5, 0.5, 0]], float)
     h = abstract_tree(pos, np.array([-1, 0, 0, 0, 3, 3]))
     src = simplify_source(np.array([[0, 0, 0], [2, 0, 0], [0, 1.0, 0]]), np.array([-1, 0, 0]))
-    r = rank(h, src, "front", top=None)
+    r = rank(h, src, "front", top=None, mirror=False)
     assert [m.root for m in r.matches[:2]] == [3, 0]
     assert r.matches[0].score == pytest.approx(r.matches[1].score, abs=1e-12) == pytest.approx(2.0)
     assert r.matches[0].length_error == pytest.approx(0.0, abs=1e-12)
@@ -328,13 +333,25 @@ def test_selection_chains_on_the_real_squidless_cmu_pose():
     clip = bvh("pybvh_cmu_12_01_walk.bvh")
     sk = clip.skeleton
     pos = frame_positions(clip, 0)
-    st_ = MatchState(sk.parent, pos, sk.parent, target_names=sk.names, source_names=sk.names, top=3)
+    st_ = MatchState(sk.parent, pos, sk.parent, target_names=sk.names, source_names=sk.names, top=3,
+                     mirror=False)
     st_.rank_frame(pos)
     pairs = st_.selection_chains()
     assert sorted(p[0][-1] for p in pairs) == ["LeftToeBase_end", "RightToeBase_end"]
-    assert all(s == t for s, t in pairs)  # itself: each leg onto itself
+    assert all(s == t for s, t in pairs)  # itself, as the camera sees it: each leg onto itself
     src = st_.ranking.source
     assert chains_for(st_.current, src, sk.parent, pos, "extend") == chains_for(st_.current, src, sk.parent, pos, "stop")
+    # In the mirror, each leg goes to the other one, the one on its own side of the screen.
+    mirrored = MatchState(sk.parent, pos, sk.parent, target_names=sk.names, source_names=sk.names, top=3)
+    mirrored.rank_frame(pos)
+    swap = {"Left": "Right", "Right": "Left", "LHip": "RHip", "RHip": "LHip"}
+
+    def other(name):
+        for a, b in swap.items():
+            if name.startswith(a):
+                return b + name[len(a):]
+        return name
+    assert all(t == [other(n) for n in s] for s, t in mirrored.selection_chains())
 
 
 # --- the command -----------------------------------------------------------------------------
