@@ -5,6 +5,7 @@ import json
 import time
 
 from engine.errors import UserError
+from systems.views import needs_mirror
 
 
 def add_arguments(p) -> None:
@@ -15,7 +16,7 @@ def add_arguments(p) -> None:
                    help="only these source joints take part (comma-separated names)")
     p.add_argument("--view", default="front", metavar="front|side|top|auto|X,Y,Z",
                    help="camera direction for the screen-space comparison (default front)")
-    p.add_argument("--no-mirror", dest="mirror", action="store_false",
+    p.add_argument("--no-mirror", dest="mirror", action="store_false", default=None,
                    help="compare the source as the camera sees it; by default it is seen in a mirror "
                         "(its screen x negated), so that the performer's left side matches the "
                         "target's screen left")
@@ -65,8 +66,9 @@ def run(args) -> int:
                      f"{fraction:.1%} of the target's bone length")
     hierarchy = hierarchy_for(tgt_pos, tgt_sk.parent)
     source = simplify_source(src_pos, src_sk.parent, src_sk.names, joints)
+    mirror = needs_mirror(clip.meta.get("forward"), view) if args.mirror is None else args.mirror
     ranking = rank(hierarchy, source, view, 10 if args.top is None else args.top, src_sk.names,
-                   tgt_sk.names, every_level=args.top is None, mirror=args.mirror)
+                   tgt_sk.names, every_level=args.top is None, mirror=mirror)
     seconds = time.perf_counter() - t0
     used = ranking.source or source
     out = {

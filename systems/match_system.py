@@ -137,10 +137,16 @@ class MatchResults:
         return self.matches[self.cursor] if self.matches else None
 
 
-def start_matching(world, source: int, character: int, *, mirror: bool = True, **kw) -> LiveMatch:
+def start_matching(world, source: int, character: int, *, mirror: bool | None = None, **kw) -> LiveMatch:
     """Turn matching on for ``source`` → ``character``: taps the source and inserts the
     ``"matching"`` resource; returns it. ``mirror``: rank the source as seen in a mirror (the
-    default, the paper's "looking in a mirror"); other keyword arguments: see LiveMatch."""
+    paper's "looking in a mirror"); None decides from the device's forward axis and the view
+    (:func:`systems.views.needs_mirror`: a Kinect already shows its performer mirrored); other
+    keyword arguments: see LiveMatch."""
+    if mirror is None:
+        from .views import needs_mirror
+        src = world.get("source", source)
+        mirror = needs_mirror(src.topology.forward if src is not None else None, kw.get("view"))
     state = LiveMatch(world, source, character, mirror=mirror, **kw)
     tap_source(world.get("source", source))
     world.insert_resource(RESOURCE, state)

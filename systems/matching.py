@@ -54,7 +54,7 @@ import numpy as np
 from engine.errors import UserError
 from .abstraction import Branch, Candidate, Hierarchy, SourceShape, hierarchy_for, simplify_source
 from .kernels.matching import ENDON_RATIO, TIE, rank_entries
-from .views import VIEWS, View, as_view, mirror_screen, suggest_view
+from .views import VIEWS, View, as_view, mirror_screen, needs_mirror, suggest_view
 
 MAX_ENTRIES = 20_000_000
 
@@ -427,10 +427,13 @@ def character_positions(character) -> np.ndarray:
 
 
 def match_pairs_for_replay(clip, character, k: int, strategy: str = "stop", frame: int = 0,
-                           view=None, source_joints=None, mirror: bool = True) -> list[tuple[list[str], list[str]]]:
+                           view=None, source_joints=None, mirror: bool | None = None) -> list[tuple[list[str], list[str]]]:
     """The chain pairs of the k-th match of a clip frame on a character (``animesh replay
-    --match K``; ``mirror`` as in :func:`rank`). Every chain must run parent→child in its skeleton to be bound; a match whose
-    chain runs up the hierarchy is refused with the reason."""
+    --match K``; ``mirror`` as in :func:`rank`, None: from the clip's device forward axis, see
+    :func:`systems.views.needs_mirror`). Every chain must run parent→child in its skeleton to be
+    bound; a match whose chain runs up the hierarchy is refused with the reason."""
+    if mirror is None:
+        mirror = needs_mirror(clip.meta.get("forward"), view)
     src_sk, tgt_sk = clip.skeleton, character.skeleton
     state = MatchState(tgt_sk.parent, character_positions(character), src_sk.parent,
                        target_names=tgt_sk.names, source_names=src_sk.names,

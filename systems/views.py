@@ -141,3 +141,17 @@ def suggest_view(positions, parent, samples: int = 512) -> tuple[View, float]:
     if best[2] > 1e-12 or (abs(best[2]) <= 1e-12 and best[0] > 0):
         best = -best
     return View(tuple(best.tolist()), _up_for(best)), best_s / total
+
+
+DEVICE_FORWARD = np.array([0.0, 0.0, -1.0])  # a BVH performer faces +Z, seen by a device looking along -Z
+
+
+def needs_mirror(device_forward, view) -> bool:
+    """Whether a source must be mirrored to be seen "as in a mirror" from ``view``.
+
+    A device that looks the way the view looks (a BVH's, or a camera in front of the performer)
+    sees the performer's front, left hand on screen right: mirror it. A device that looks
+    against the view (a Kinect looking along +Z at a performer who faces -Z, seen by the default
+    camera from behind) already shows the left hand on screen left: leave it."""
+    f = np.asarray(DEVICE_FORWARD if device_forward is None else device_forward, np.float64)
+    return float(np.dot(f, as_view(view).direction)) > 0.0

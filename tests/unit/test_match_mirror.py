@@ -79,3 +79,14 @@ def test_cli_match_mirror_flag(capsys, walk_path):
         got[bool(flag)] = {p["source"][-1]: p["target"][-1] for p in d["candidates"][0]["pairs"]}
     assert got[False] == {"LeftHand": "RightHand", "RightHand": "LeftHand"}   # in the mirror
     assert got[True] == {"LeftHand": "LeftHand", "RightHand": "RightHand"}    # as the camera sees it
+
+
+def test_the_mirror_follows_which_way_the_device_looks():
+    """A device looking the way the camera looks sees the performer's front (mirror it); a
+    Kinect looking along +Z at a performer seen from behind by the front camera already shows
+    the left hand on screen left (leave it)."""
+    from systems.views import needs_mirror
+    assert needs_mirror(None, "front")                   # BVH: performer faces the camera
+    assert needs_mirror([0.0, 0.0, -1.0], "front")
+    assert not needs_mirror([0.0, 0.0, 1.0], "front")    # Kinect camera space
+    assert needs_mirror([0.0, 0.0, 1.0], "back")
