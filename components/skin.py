@@ -12,7 +12,8 @@ class Skin:
     triangles : (T, 3) int32; joints : (V, 4) uint16; weights : (V, 4) float32 summing to 1;
     inverse_bind : (J, 4, 4) float64 (inverse of each joint's world matrix at bind time);
     vertices, normals : (V, 3) float32 outputs of skinning;
-    colors : (V, 3) float32 in [0, 1] or None."""
+    colors : (V, 3) float32 in [0, 1] or None.
+    ``joints`` is read-only: a changed binding is a new Skin (skinning checks indices once)."""
 
     rest_vertices: np.ndarray
     rest_normals: np.ndarray
@@ -43,6 +44,11 @@ class Skin:
                 raise ValueError(f"skin {nm} has shape {a.shape}, expected {shape}")
         if self.triangles.size and (self.triangles.min() < 0 or self.triangles.max() >= v):
             raise ValueError("skin triangle index out of range")
+        # The binding never changes in place (edits make a new Skin), so skinning checks the
+        # joint indices once per skin instead of every tick.
+        if self.joints.flags.writeable:
+            self.joints = self.joints.copy()  # never freeze an array the caller still holds
+            self.joints.setflags(write=False)
 
     @property
     def vertex_count(self) -> int:

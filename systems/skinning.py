@@ -1,11 +1,29 @@
 """Linear blend skinning (four influences) of a Skin by a world pose."""
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from engine.jit import use_parallel
 from .fk import skin_matrices
 from .kernels.skinning import _lbs4, _lbs4_parallel
+
+
+_last_checked: tuple = (None, -1)
+
+
+def _max_joint(joints) -> int:
+    """Largest joint index of a skin, remembered for the array last seen: a skin's joints do
+    not change from tick to tick, and the scan costs a third of the skinning itself."""
+    global _last_checked
+    ref, top = _last_checked
+    if ref is not None and ref() is joints and not joints.flags.writeable:
+        return top
+    top = int(joints.max()) if joints.size else -1
+    if not joints.flags.writeable:
+        _last_checked = (weakref.ref(joints), top)
+    return top
 
 
 def lbs4(rest_v, rest_n, joints, weights, mats, out_v=None, out_n=None):
@@ -16,8 +34,9 @@ def lbs4(rest_v, rest_n, joints, weights, mats, out_v=None, out_n=None):
         out_v = np.empty_like(rest_v)
     if out_n is None:
         out_n = np.empty_like(rest_n)
-    if joints.size and int(joints.max()) >= len(mats):
-        raise ValueError(f"skin references joint {int(joints.max())} but the pose has {len(mats)}")
+    top = _max_joint(joints)
+    if top >= len(mats):
+        raise ValueError(f"skin references joint {top} but the pose has {len(mats)}")
     fn = _lbs4_parallel if use_parallel(len(rest_v)) else _lbs4
     fn(rest_v, rest_n, joints, weights, mats, out_v, out_n)
     return out_v, out_n

@@ -100,6 +100,7 @@ def test_the_loop_keeps_its_tick_rate_through_a_10x_flood(small_squid):
     assert sent_frames > 0.5 * FLOOD_HZ * seconds  # it was a flood
     assert st.dropped > 0  # the bounded queue dropped the oldest, and counted
     # Every frame the peer sent was either ingested or counted as dropped (the last one may
-    # still be assembling; the kernel may lose a few under load).
-    assert 0.9 * sent_frames <= st.frames + st.dropped <= sent_frames
+    # still be assembling; the kernel may lose a few datagrams under load, and a lost or late
+    # datagram can split one OSCeleton frame in two, since only a repeated joint ends a frame).
+    assert 0.9 * sent_frames <= st.frames + st.dropped <= sent_frames + 2
     assert st.faults == 0

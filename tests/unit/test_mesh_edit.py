@@ -7,12 +7,16 @@ from components.skin import Skin
 from systems import mesh_edit
 
 
-def _skin(mesh, joint_of_vertex, joints=3):
+def _skin(mesh, joint_of_vertex, joints=3, second=None):
+    """A skin on ``joint_of_vertex``; ``second=(joint, w0)`` adds a second influence with the
+    first weighted w0 (a Skin's joint indices are read-only once made)."""
     v = np.asarray(mesh.vertices, np.float32)
     j = np.zeros((len(v), 4), np.uint16)
     w = np.zeros((len(v), 4), np.float32)
     j[:, 0] = joint_of_vertex
     w[:, 0] = 1.0
+    if second is not None:
+        j[:, 1], w[:, 0], w[:, 1] = second[0], second[1], 1.0 - second[1]
     return Skin(v, np.asarray(mesh.vertex_normals, np.float32), np.asarray(mesh.faces, np.int32), j, w,
                 np.tile(np.eye(4), (joints, 1, 1)))
 
@@ -55,10 +59,7 @@ def test_cut_is_local_other_limbs_crossing_the_plane_are_untouched():
 def test_cut_skin_remaps_each_piece_and_keeps_far_weights():
     m = trimesh.creation.capsule(height=2.0, radius=0.4, count=[32, 32])
     v = np.asarray(m.vertices)
-    sk = _skin(m, np.where(v[:, 2] > 0, 1, 0))
-    sk.weights[:, 0] = 0.7
-    sk.weights[:, 1] = 0.3
-    sk.joints[:, 1] = 2
+    sk = _skin(m, np.where(v[:, 2] > 0, 1, 0), second=(2, 0.7))
     part = np.array([False, True, False])
     out, piece = mesh_edit.cut_skin(sk, [0, 0, 0.0], [0, 0, 1], part, pos_map=np.array([5, 1, 5]),
                                     neg_map=np.array([0, 0, 2]), inverse_bind=np.tile(np.eye(4), (6, 1, 1)))
@@ -73,11 +74,8 @@ def test_union_keeps_far_weights_bit_for_bit_and_is_watertight():
     a = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
     b = trimesh.creation.capsule(height=1.5, radius=0.25, count=[24, 24])
     b.apply_translation([0, 0, 1.4])
-    sa = _skin(a, 0)
+    sa = _skin(a, 0, second=(2, 0.6))
     sb = _skin(b, 1)
-    sa.weights[:, 0] = 0.6
-    sa.weights[:, 1] = 0.4
-    sa.joints[:, 1] = 2
     out, seam = mesh_edit.union_skins(sa, sb, np.tile(np.eye(4), (3, 1, 1)), seam_radius=0.2)
     ok, mm = _closed(out.rest_vertices, out.triangles)
     assert ok and mm.body_count == 1
