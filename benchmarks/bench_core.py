@@ -28,6 +28,7 @@ def bench_lbs(quick: bool) -> dict:
     rest = rng.normal(size=(v, 3)).astype(np.float32)
     nrm = rest / np.linalg.norm(rest, axis=1, keepdims=True)
     joints = rng.integers(0, j, size=(v, 4)).astype(np.uint16)
+    joints.setflags(write=False)  # as in a Skin: its indices are checked once, not every call
     w = rng.random((v, 4)).astype(np.float32)
     w /= w.sum(1, keepdims=True)
     mats = np.tile(np.eye(4, dtype=np.float32)[:3], (j, 1, 1)) + rng.normal(scale=0.01, size=(j, 3, 4)).astype(np.float32)
