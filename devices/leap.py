@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from components.capture import Frame
+from components.motion import Clip
 from devices import joint_sets
 from devices.live import LiveSource
 from devices.source import CONNECTING, LIVE, LOST, SourceStatus, Topology
@@ -247,3 +248,33 @@ class LeapPlaybackSource:
         else:
             self.status.state, self.status.reason = LIVE, ""
         return out
+
+
+def leap_playback_clip(path: str) -> Clip:
+    """A leapjs-playback recording as a positions Clip (millimetres → the topology's units are
+    kept as the file has them; times from 0). Frames that fail to decode are left out and
+    counted in ``clip.warnings``."""
+    src = LeapPlaybackSource(path)
+    frames = src.frames()
+    sk = src.topology.skeleton
+    times = np.array([f.t_engine for f in frames])
+    keep = np.concatenate([[True], np.diff(times) > 0])  # a clip's times rise strictly
+    frames = [f for f, k in zip(frames, keep) if k]
+    pos = np.stack([f.positions for f in frames])
+    conf = np.stack([f.confidence for f in frames]) if frames[0].confidence is not None else None
+    # Joints never seen (an absent hand) hold the rest pose of the topology, not NaN.
+    rest, _ = sk.rest_world()
+    missing = ~np.isfinite(pos).all(axis=2)
+    if conf is not None:
+        missing |= conf <= 0.0
+    pos = np.where(missing[..., None], rest[None], pos)
+    f, j = pos.shape[:2]
+    ident = np.zeros((f, j, 4))
+    ident[..., 3] = 1.0
+    clip = Clip(sk, times[keep], ident, np.broadcast_to(sk.offset, (f, j, 3)).copy(), name=path,
+                world_positions=pos, meta={"forward": src.topology.forward.copy(), "units": src.topology.units,
+                                           "kind": "positions", "confidence": conf})
+    if src.status.faults:
+        clip.warnings.append(f"{src.status.faults} frames could not be decoded ({src.status.last_fault})")
+    return clip
+

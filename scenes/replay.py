@@ -25,6 +25,13 @@ def resolve_pairs(character, clip, binds):
     pairs = list(binds) if binds else list(character.default_binds)
     if not pairs and character.chains and not binds:
         return []
+    if not binds and pairs and not all(_has_chain(clip.skeleton, src) for src, _ in pairs):
+        guessed = _arm_pairs(clip, pairs)
+        if guessed:
+            pairs = guessed
+            character.meta.setdefault("warnings", []).append(
+                "the stream lacks the scene's default source joints: its arm-like chains "
+                + " and ".join(f"{s[0]}..{s[-1]}" for s, _ in pairs) + " drive the default targets (give --bind to choose)")
     if not pairs:
         raise UserError(f"target {character.name!r} has no default bindings: give --bind SRC=TGT")
     for src, tgt in pairs:
@@ -37,6 +44,26 @@ def resolve_pairs(character, clip, binds):
                             "give --bind SRC=TGT; `animesh inspect STREAM` lists them)") from None
         check_chain(character.skeleton, tgt, "target")
     return pairs
+
+
+def _has_chain(skeleton, names) -> bool:
+    try:
+        skeleton.chain(names)
+        return True
+    except (KeyError, ValueError):
+        return False
+
+
+def _arm_pairs(clip, pairs):
+    """The scene's default target chains driven by the stream's own arm chains (Kinect, Leap,
+    VMC, a rig...), for a stream whose joints are not those the defaults name."""
+    from devices.joint_sets import arm_chains
+    found = arm_chains(clip.skeleton)
+    if not found:
+        return None
+    left, right = found[0]
+    sources = [left, right] + [left] * max(len(pairs) - 2, 0)
+    return [(src, tgt) for src, (_, tgt) in zip(sources, pairs)]
 
 
 def motion_duration(character, clip=None) -> float:
