@@ -8,8 +8,22 @@ import numpy as np
 from .skeleton import Skeleton
 
 
+class _Timed:
+    """Frame count and duration of anything with ``times (F,)``."""
+
+    times: np.ndarray
+
+    @property
+    def frame_count(self) -> int:
+        return len(self.times)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1] - self.times[0]) if len(self.times) else 0.0
+
+
 @dataclass
-class Clip:
+class Clip(_Timed):
     """Motion of a whole source skeleton, as read from a file or a recording.
 
     times : (F,) float64 seconds, 0 at the first frame, increasing;
@@ -38,17 +52,9 @@ class Clip:
         if self.world_positions is not None:
             self.world_positions = np.asarray(self.world_positions, dtype=np.float64).reshape(f, j, 3)
 
-    @property
-    def frame_count(self) -> int:
-        return len(self.times)
-
-    @property
-    def duration(self) -> float:
-        return float(self.times[-1] - self.times[0]) if len(self.times) else 0.0
-
 
 @dataclass
-class MotionTrack:
+class MotionTrack(_Timed):
     """One source chain's motion (paper §5.1, DESIGN §3).
 
     times : (F,) float64 seconds;
@@ -76,11 +82,3 @@ class MotionTrack:
             raise ValueError(f"MotionTrack rotations {self.rotations.shape} do not fit {f} frames × {k1} nodes")
         if k1 < 2 or abs(self.params[0]) > 1e-12 or abs(self.params[-1] - 1.0) > 1e-12 or np.any(np.diff(self.params) <= 0):
             raise ValueError("MotionTrack params must rise strictly from 0 to 1")
-
-    @property
-    def frame_count(self) -> int:
-        return len(self.times)
-
-    @property
-    def duration(self) -> float:
-        return float(self.times[-1] - self.times[0]) if len(self.times) else 0.0

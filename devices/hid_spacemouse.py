@@ -23,7 +23,6 @@ device, :func:`availability` says why.
 """
 from __future__ import annotations
 
-import json
 import struct
 import threading
 import time
@@ -36,6 +35,7 @@ from components.skeleton import Skeleton
 from devices.live import LiveSource
 from devices.source import CONNECTING, LOST, Topology
 from engine.errors import FormatError
+from engine.fileio import read_json
 
 VENDORS = (0x046D, 0x256F)  # Logitech (older 3Dconnexion devices), 3Dconnexion
 SPACEMOUSE_PRODUCTS_046D = {0xC603, 0xC605, 0xC606, 0xC621, 0xC623, 0xC625, 0xC626, 0xC627, 0xC628, 0xC629,
@@ -77,14 +77,7 @@ class HidMapping:
 
     @classmethod
     def load(cls, path: str) -> "HidMapping":
-        try:
-            with open(path, encoding="utf-8") as fh:
-                doc = json.load(fh)
-        except OSError as err:
-            raise FormatError(f"{path}: cannot read: {err.strerror or err}") from None
-        except ValueError as err:
-            raise FormatError(f"{path}: not JSON: {err}") from None
-        return cls.from_json(doc, path)
+        return cls.from_json(read_json(path), path)
 
     def decode(self, report: bytes, axes: np.ndarray) -> int | None:
         """Update ``axes`` (6,) from one report (report id first); the button mask if the

@@ -31,6 +31,7 @@ from devices import joint_sets
 from devices.live import LiveSource
 from devices.source import CONNECTING, LIVE, LOST, SourceStatus, Topology
 from engine.errors import FormatError
+from engine.fileio import read_json
 
 DEFAULT_URL = "ws://127.0.0.1:6437/v6.json"
 _SKELETON = joint_sets.skeleton(joint_sets.LEAP_HANDS)
@@ -157,13 +158,7 @@ class LeapSource(LiveSource):
 
 def load_playback(path: str) -> list[dict]:
     """The frames of a leapjs-playback JSON recording; FormatError if it is not one."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except OSError as err:
-        raise FormatError(f"{path}: cannot read: {err.strerror or err}") from None
-    except ValueError as err:
-        raise FormatError(f"{path}: not JSON ({err}); .lz recordings must be decompressed first") from None
+    doc = read_json(path, ".lz recordings must be decompressed first")
     if not isinstance(doc, dict) or not isinstance(doc.get("frames"), list):
         raise FormatError(f"{path}: no 'frames' list: not a leapjs-playback recording")
     meta = doc.get("metadata") or {}

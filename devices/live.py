@@ -296,3 +296,51 @@ def wait_for_topology(source, timeout: float = 3.0, step: float = 0.02) -> bool:
     while source.topology.skeleton.joint_count == 0 and time.monotonic() < end:
         time.sleep(step)
     return source.topology.skeleton.joint_count > 0
+
+
+class OscUdpSource(LiveSource):
+    """A LiveSource fed by OSC datagrams on UDP (the Kinect bridges, VMC). Subclasses set
+    ``listen``, ``port`` and ``_rx_lock`` (held while a datagram's messages are applied; the
+    LiveSource's own ``_lock`` guards its queue) and implement ``_message(message, arrival)``; they may
+    override ``_after_datagram(messages, data, arrival)`` (called under the lock)."""
+
+    _rx = None
+
+    def _start(self) -> None:
+        from devices import oscwire
+        try:
+            self._rx = oscwire.UdpReceiver(self.handle_datagram, self.listen, self.port, self.name)
+        except OSError as err:
+            self.link(False, LOST, f"cannot listen on {self.listen}:{self.port}: {err.strerror or err}")
+            return
+        self.port = self._rx.port
+        self._rx.start()
+        self.link(True)
+
+    def _stop(self) -> None:
+        if self._rx is not None:
+            self._rx.stop()
+            self._rx = None
+
+    def handle_datagram(self, data: bytes, arrival: float) -> None:
+        """Decode one datagram (called by the listener thread; public for tests and benchmarks):
+        a bad datagram or message is a counted fault, never an exception."""
+        from devices import oscwire
+        try:
+            messages = oscwire.decode(data)
+        except oscwire.OscError as err:
+            self.fault(f"bad datagram: {err}")
+            return
+        with self._rx_lock:
+            for m in messages:
+                try:
+                    self._message(m, arrival)
+                except (TypeError, ValueError, IndexError) as err:
+                    self.fault(f"{m.address}: {err}")
+            self._after_datagram(messages, data, arrival)
+
+    def _after_datagram(self, messages, data: bytes, arrival: float) -> None:
+        pass
+
+    def _message(self, m, arrival: float) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError

@@ -33,7 +33,7 @@ import threading
 import numpy as np
 
 from devices import joint_sets, oscwire
-from devices.live import LiveSource
+from devices.live import LiveSource, OscUdpSource
 from devices.source import LOST, Topology
 
 NTP_EPOCH_OFFSET = 2208988800  # seconds from 1900 (NTP) to 1970 (Unix)
@@ -71,7 +71,7 @@ class _Assembly:
         self.t_device: float | None = None
 
 
-class OscKinectBridge(LiveSource):
+class OscKinectBridge(OscUdpSource):
     """Listener for one bridge ``kind`` ("osceleton", "kinectv2-osc", "nimate").
 
     port None → the bridge's usual port; 0 → a free port (``self.port`` after ``open``);
@@ -98,7 +98,7 @@ class OscKinectBridge(LiveSource):
         self._asm: dict[object, _Assembly] = {}
         self._expected = 0
         self._primary = None
-        self._plock = threading.RLock()
+        self._rx_lock = self._plock = threading.RLock()
         self._rx: oscwire.UdpReceiver | None = None
 
     def _topology(self, units: float) -> Topology:
@@ -136,37 +136,10 @@ class OscKinectBridge(LiveSource):
         key = key.replace("left_", "l_").replace("right_", "r_")
         return self._lookup.get(key)
 
-    # -- listener ------------------------------------------------------------------------
-    def _start(self) -> None:
-        try:
-            self._rx = oscwire.UdpReceiver(self.handle_datagram, self.listen, self.port, self.kind)
-        except OSError as err:
-            self.link(False, LOST, f"cannot listen on {self.listen}:{self.port}: {err.strerror or err}")
-            return
-        self.port = self._rx.port
-        self._rx.start()
-        self.link(True)
-
-    def _stop(self) -> None:
-        if self._rx is not None:
-            self._rx.stop()
-            self._rx = None
-
-    def handle_datagram(self, data: bytes, arrival: float) -> None:
-        """Decode one datagram (called by the listener thread; public for tests and benchmarks)."""
-        try:
-            messages = oscwire.decode(data)
-        except oscwire.OscError as err:
-            self.fault(f"bad datagram: {err}")
-            return
-        with self._plock:
-            for m in messages:
-                try:
-                    self._message(m, arrival)
-                except (TypeError, ValueError, IndexError) as err:
-                    self.fault(f"{m.address}: {err}")
-            if len(messages) > 1 or data.startswith(oscwire.BUNDLE_TAG):
-                self._flush_all(arrival)
+    # -- listener (devices.live.OscUdpSource) -------------------------------------------
+    def _after_datagram(self, messages, data: bytes, arrival: float) -> None:
+        if len(messages) > 1 or data.startswith(oscwire.BUNDLE_TAG):
+            self._flush_all(arrival)
 
     def _message(self, m: oscwire.Message, arrival: float) -> None:
         addr, args = m.address, m.args

@@ -30,8 +30,8 @@ import numpy as np
 
 from components import quat
 from devices import joint_sets, oscwire
-from devices.live import LiveSource
-from devices.source import LOST, Topology
+from devices.live import OscUdpSource
+from devices.source import Topology
 
 DEFAULT_PORT = 39539
 _SKELETON = joint_sets.skeleton(joint_sets.UNITY_HUMANOID)
@@ -56,7 +56,7 @@ def vmc_topology() -> Topology:
     return Topology(_SKELETON, units=1.0, forward=np.array([0.0, 0.0, 1.0]), kind="rotations")
 
 
-class VmcSource(LiveSource):
+class VmcSource(OscUdpSource):
     """A VMC receiver (the "Performer" → this "Marionette")."""
 
     lost_after = 5.0
@@ -74,38 +74,11 @@ class VmcSource(LiveSource):
         self._pending: set[int] = set()
         self._t_sender: float | None = None
         self._last_arrival_msg = 0.0
-        self._mlock = threading.Lock()
-        self._rx: oscwire.UdpReceiver | None = None
+        self._rx_lock = self._mlock = threading.Lock()
 
-    def _start(self) -> None:
-        try:
-            self._rx = oscwire.UdpReceiver(self.handle_datagram, self.listen, self.port, "vmc")
-        except OSError as err:
-            self.link(False, LOST, f"cannot listen on {self.listen}:{self.port}: {err.strerror or err}")
-            return
-        self.port = self._rx.port
-        self._rx.start()
-        self.link(True)
-
-    def _stop(self) -> None:
-        if self._rx is not None:
-            self._rx.stop()
-            self._rx = None
-
-    def handle_datagram(self, data: bytes, arrival: float) -> None:
-        try:
-            messages = oscwire.decode(data)
-        except oscwire.OscError as err:
-            self.fault(f"bad datagram: {err}")
-            return
-        with self._mlock:
-            for m in messages:
-                try:
-                    self._message(m, arrival)
-                except (TypeError, ValueError) as err:
-                    self.fault(f"{m.address}: {err}")
-            if data.startswith(oscwire.BUNDLE_TAG):
-                self._flush(arrival)
+    def _after_datagram(self, messages, data: bytes, arrival: float) -> None:
+        if data.startswith(oscwire.BUNDLE_TAG):
+            self._flush(arrival)
 
     def _pose(self, i: int, args: tuple) -> None:
         v = np.array([float(a) for a in args[1:8]])
