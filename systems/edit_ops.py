@@ -30,6 +30,16 @@ def _ib_for(ch, names, extra):
     return np.stack([extra[nm] if nm in extra else ch.skin.inverse_bind[idx[nm]] for nm in names])
 
 
+
+def _bone_in_chain(chain, parent: str, child: str, at: float):
+    """(k, u): the index of bone parent→child in a chain's joints and the track parameter at
+    fraction ``at`` along it; (None, None) when the chain does not run through that bone."""
+    tj = chain.target_joints
+    k = next((i for i in range(len(tj) - 1) if tj[i] == parent and tj[i + 1] == child), None)
+    if k is None:
+        return None, None
+    return k, chain.params[k] + at * (chain.params[k + 1] - chain.params[k])
+
 class PoseBone(Op):
     """Set the modeling rotation of the joint that orients ``bone`` (its parent) to ``quat``."""
     name, keys = "pose", ("bone", "quat")
@@ -69,11 +79,10 @@ class InsertNode(Op):
         chains = []
         for c in ch.chains:
             tj = c.target_joints
-            k = next((i for i in range(len(tj) - 1) if tj[i] == pb and tj[i + 1] == bb), None)
+            k, u = _bone_in_chain(c, pb, bb, at)
             if k is None:
                 chains.append(c)
                 continue
-            u = c.params[k] + at * (c.params[k + 1] - c.params[k])
             chains.append(chain_copy(c, target_joints=tj[:k + 1] + [nm] + tj[k + 1:],
                                      params=np.insert(c.params, k + 1, u),
                                      frames=np.insert(c.frames, k + 1, c.frames[k], axis=0)))
@@ -152,11 +161,10 @@ def _cut_chains(ch, pn, bn, at, tip, root):
     nid = next_chain_id(ch.chains)
     for c in ch.chains:
         tj = c.target_joints
-        k = next((i for i in range(len(tj) - 1) if tj[i] == pn and tj[i + 1] == bn), None)
+        k, u = _bone_in_chain(c, pn, bn, at)
         if k is None:
             chains.append(c)
             continue
-        u = c.params[k] + at * (c.params[k + 1] - c.params[k])
         chains.append(chain_copy(c, target_joints=tj[:k + 1] + [tip], params=np.append(c.params[:k + 1], u),
                                  frames=c.frames[:k + 1].copy()))
         chains.append(chain_copy(c, chain_id=nid, target_joints=[root] + tj[k + 1:],
