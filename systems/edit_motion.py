@@ -88,8 +88,9 @@ class RecordLayer(Op):
 
 
 class TimeShift(Op):
-    """Shift the motion of every bone inside ``part`` by ``seconds`` (chains crossing the
-    part's boundary are split there; the bones outside keep their timing)."""
+    """Shift the motion of every bone inside ``part`` by ``seconds``: positive seconds delay it
+    (what the part did at t it now does at t + seconds). Chains crossing the part's boundary
+    are split there; the bones outside keep their timing."""
     name, keys = "time_shift", ("part", "seconds")
 
     def _apply(self, ch):
@@ -104,14 +105,14 @@ class TimeShift(Op):
                 out.append(c)
                 continue
             if all(inside):
-                out.append(chain_copy(c, time_offset=c.time_offset + s))
+                out.append(chain_copy(c, time_offset=c.time_offset - s))
                 continue
             runs = [(a, b, True) for a, b in split_chain(c, lambda k: inside[k])]
             runs += [(a, b, False) for a, b in split_chain(c, lambda k: not inside[k])]
             for i, (a, b, ins) in enumerate(sorted(runs)):
                 cid = c.chain_id if i == 0 else nid
                 nid += i > 0
-                out.append(sub_chain(c, a, b, chain_id=cid, time_offset=c.time_offset + (s if ins else 0.0)))
+                out.append(sub_chain(c, a, b, chain_id=cid, time_offset=c.time_offset - (s if ins else 0.0)))
         from .retarget import rebuild_rows
         new = clone(ch, chains=out)
         rebuild_rows(new)

@@ -359,9 +359,34 @@ class CopyPart(Op):
         return rebuild(ch, names, parents, off, rest, mod, chains=chains, skin=skin)
 
 
+def _reroute(ch, p: int, r: int, part) -> list:
+    """The chains, with each bone p→r (about to be deleted) ending at a surviving child of p
+    instead: the bone's row sets p's rotation, which p's other children still follow, and a
+    row depends only on p, its parameters and its frame, so the motion they see is unchanged."""
+    sk = ch.skeleton
+    if p < 0:
+        return list(ch.chains)
+    others = [c for c in sk.children(p) if not part[c]]
+    if not others:
+        return list(ch.chains)
+    sib, rn = sk.names[others[0]], sk.names[r]
+    out = []
+    for c in ch.chains:
+        tj = c.target_joints
+        k = next((i for i in range(len(tj) - 1) if tj[i + 1] == rn), None)
+        if k is None:
+            out.append(c)
+            continue
+        out.append(chain_copy(c, target_joints=tj[:k + 1] + [sib], params=c.params[:k + 2].copy(),
+                              frames=c.frames[:k + 1].copy()))
+    return out
+
+
 class DeletePart(Op):
     """Delete the part rooted at ``part`` with the bone leading to it (a whole shape when it is
-    a root), its motion and its skin; the skin left behind is capped where the part was."""
+    a root), its motion and its skin; the skin left behind is capped where the part was. Every
+    joint left keeps its motion, except that a parent left without children loses the rotation
+    the deleted bone's motion gave it (it no longer orients a bone)."""
     name, keys = "delete", ("part",)
 
     def _apply(self, ch):
@@ -374,7 +399,7 @@ class DeletePart(Op):
         names, parents, off, rest, mod = skeleton_arrays(ch)
         keep = ~part
         new_index = np.cumsum(keep) - 1
-        chains = filter_chains(ch.chains, lambda c, k: not part[sk.index(c.target_joints[k + 1])])
+        chains = filter_chains(_reroute(ch, p, r, part), lambda c, k: not part[sk.index(c.target_joints[k + 1])])
         skin = "keep"
         if ch.skin is not None:
             fallback = p if p >= 0 else int(np.nonzero(keep)[0][0])
