@@ -72,3 +72,26 @@ def test_a_recorded_layer_composes_on_top_of_the_motion_below(seed, t):
     op = E.RecordLayer(track=0, dst=dst, layer=None)
     op.apply(ch)
     assert np.array_equal(animation_at(op.undo(), t), animation_at(ch, t))
+
+
+@SETTINGS
+@given(seeds, st.lists(times, min_size=2, max_size=2))
+def test_paste_motion_onto_an_identical_chain_reproduces_it(seed, ts):
+    """Pasting a chain's motion onto an identical copy of the chain gives the copy the source's
+    motion relative to the copy's root (the copy carried that motion already, so any change
+    would be the paste's error: wrong parameters, frames or direction)."""
+    ch = make_character(np.random.default_rng(seed))
+    src = ch.chains[0].target_joints
+    root = src[0]
+    cp = E.CopyPart(part=root, prefix="k_").apply(ch)
+    dst = ["k_" + n for n in src]
+    pasted = E.PasteMotion(src=src, dst=dst).apply(cp)
+    for t in ts:
+        p0, r0 = pose_at(cp, t)
+        p1, r1 = pose_at(pasted, t)
+        names = cp.skeleton.names
+        qa, qb = r0[names.index(root)], r1[pasted.skeleton.names.index("k_" + root)]
+        for n in src:
+            ra = quat.multiply(quat.conjugate(qa), r0[names.index(n)])
+            rb = quat.multiply(quat.conjugate(qb), r1[pasted.skeleton.names.index("k_" + n)])
+            assert _same_rotation(ra, rb, 1e-9)
