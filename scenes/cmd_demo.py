@@ -16,7 +16,8 @@ from .replay import build_world
 
 def add_arguments(p) -> None:
     p.add_argument("--headless", action="store_true", help="render offscreen and write DIR/demo.gif")
-    p.add_argument("--seconds", type=float, default=4.0, help="how long to run (default 4; window: until closed if 0)")
+    p.add_argument("--seconds", type=float, default=None,
+                   help="how long to run (default 4, with --matching 5; window: until closed if 0)")
     p.add_argument("--out", default="out", metavar="DIR", help="where the GIF and telemetry go (default ./out)")
     p.add_argument("--fps", type=float, default=30.0, help="frames per second of the GIF (default 30)")
     p.add_argument("--size", default="480x360", help="image size WxH (default 480x360)")
@@ -35,6 +36,12 @@ def add_arguments(p) -> None:
     p.add_argument("--match", type=int, default=None, metavar="K",
                    help="bind the K-th match candidate of the stream's frame 1 (frame 0 of a CMU walk is "
                         "its T-pose) instead of the default bindings")
+    p.add_argument("--matching", action="store_true",
+                   help="pose to choose (issue 3): match the performer's pose live, highlight the candidate part, "
+                        "cycle (N / P), select (Enter) to drive it, M to match again; headless, a scripted performer "
+                        "does it and DIR/matching.gif is written")
+    p.add_argument("--script", action="store_true",
+                   help="with --matching in a window: the scripted performer presses the keys")
 
 
 def _process_age() -> float:
@@ -120,14 +127,26 @@ def _device_pairs(character, args, source):
     return [(left, targets[0]), (right, targets[1])][:len(targets)]
 
 
+def _run_matching(args) -> int:
+    from . import demo_matching
+    if args.match is not None:
+        raise UserError("--matching chooses the part live; it cannot be used with --match")
+    clip = None if args.device else demo_matching.trimmed_clip(load_stream(args.stream))
+    return demo_matching.run(args, _source(args, clip), args.seconds)
+
+
 def run(args) -> int:
     from scenes.squid import build_squid
     from systems.render import Camera, Renderer, display_available
     from .gif import contact_sheet, write_gif, write_png
 
     width, height = _size(args.size)
+    if args.seconds is None:
+        args.seconds = 5.0 if args.matching else 4.0
     if args.seconds < 0 or args.fps <= 0:
         raise UserError("--seconds must be ≥ 0 and --fps > 0")
+    if args.matching:
+        return _run_matching(args)
     warm = warm_up()
     character = build_squid(args.vertices)
     clip = None if args.device else load_stream(args.stream)

@@ -36,8 +36,8 @@ DEFAULT_SECONDS = 5.0
 SCRIPT = ((0.6, "next"), (1.2, "next"), (1.8, "next"), (2.4, "select"))
 KEY_HELP = "keys: N next candidate, P previous, Enter select (live transfer), M match again, Esc quit"
 # Where the performer's stick figure stands (world units of the squid's scene), and how tall.
-FIGURE_ANCHOR = np.array([-1.12, -0.52, 0.0])
-FIGURE_HEIGHT = 0.75
+FIGURE_ANCHOR = np.array([-0.95, 0.0, 0.0])
+FIGURE_HEIGHT = 0.5
 
 
 def trimmed_clip(clip, first: int = 1):
@@ -97,8 +97,10 @@ class MatchingSession:
         rest, _ = forward_kinematics(sk)
         span = float(np.ptp(rest[:, 1])) or float(sk.size())
         self._fig_scale = FIGURE_HEIGHT / max(span, 1e-9)
-        self._fig_floor = float(rest[:, 1].min())
         self._fig_root = int(sk.roots()[0])
+        # The rest pose's feet below its root: the figure stands on FIGURE_ANCHOR with its root
+        # that high above it (a BVH root's OFFSET is often 0 while its frames carry the height).
+        self._fig_drop = float(rest[self._fig_root, 1] - rest[:, 1].min())
 
     @property
     def telemetry(self):
@@ -183,16 +185,17 @@ class MatchingSession:
             self._last_key = cur.key()
 
     def text(self) -> str:
-        """The frame's text line: the candidate under the cursor and what the performer does."""
+        """The frame's text line: the candidate under the cursor and what the performer does
+        (ASCII only: the frame font may lack a dash)."""
         if self.state.active:
             cur = self.state.current
             if cur is None:
                 notes = self.results.notes if self.results is not None else []
                 return "matching: " + (notes[-1] if notes else "waiting for the performer's first frame")
-            return f"{self.describe(cur)} — cycling"
+            return f"{self.describe(cur)} - cycling"
         if self.selected is not None:
             s = self.selected
-            return f"selected: match {s['rank'] + 1} score {s['score']:.2f} level {s['level']}: {s['label']} — live transfer"
+            return f"selected: match {s['rank'] + 1} score {s['score']:.2f} level {s['level']}: {s['label']} - live transfer"
         return "matching is off"
 
     def highlight_targets(self) -> list[int]:
@@ -233,7 +236,7 @@ class MatchingSession:
         if not np.all(np.isfinite(wp)):
             return None
         root = wp[self._fig_root]
-        local = wp - np.array([root[0], self._fig_floor, root[2]])
+        local = wp - root + np.array([0.0, self._fig_drop, 0.0])
         if self.state.mirror:
             local[:, 0] = -local[:, 0]
         local[:, 2] = 0.0  # a flat figure: depth would only move it in and out of focus
@@ -393,20 +396,16 @@ def run(args, source, seconds: float) -> int:
         json.dump(out, f, indent=1)
     os.replace(tpath + ".tmp", tpath)
     if headless:
-        print(f"wrote {gif} ({len(frames)} frames, {width}x{height}, {renderer_backend(out)} rendering)")
+        print(f"wrote {gif} ({len(frames)} frames, {width}x{height}, {out['backend']} rendering)")
         print(f"wrote {still} (a contact sheet of the GIF)")
     else:
-        print(f"showed {out['frames_rendered']} frames in a window ({renderer_backend(out)} rendering)")
+        print(f"showed {out['frames_rendered']} frames in a window ({out['backend']} rendering)")
     print(f"wrote {tpath}")
     m = out["matching"]["match_ms"]
     if m.get("n"):
         print(f"match system: ranking p50 {m['p50_ms']:.3f} ms, p99 {m['p99_ms']:.3f} ms over {m['n']} ticks "
               f"({out['matching']['count']} candidate matches per frame)")
     return 0
-
-
-def renderer_backend(out: dict) -> str:
-    return out["backend"]
 
 
 def _sheet_frames(frames: list, session: MatchingSession) -> list:
