@@ -126,13 +126,35 @@ class VmcSource(OscUdpSource):
                   confidence=self._conf.copy())
 
 
+# Common mocap joint names (CMU BVH, Mixamo without its "mixamorig:" prefix) → HumanBodyBones.
+HUMANOID_ALIASES = {
+    "Hips": "Hips", "Spine": "Spine", "Spine1": "Chest", "Spine2": "UpperChest", "Neck": "Neck", "Head": "Head",
+    "LeftShoulder": "LeftShoulder", "LeftArm": "LeftUpperArm", "LeftForeArm": "LeftLowerArm", "LeftHand": "LeftHand",
+    "RightShoulder": "RightShoulder", "RightArm": "RightUpperArm", "RightForeArm": "RightLowerArm",
+    "RightHand": "RightHand", "LeftUpLeg": "LeftUpperLeg", "LeftLeg": "LeftLowerLeg", "LeftFoot": "LeftFoot",
+    "LeftToeBase": "LeftToes", "RightUpLeg": "RightUpperLeg", "RightLeg": "RightLowerLeg", "RightFoot": "RightFoot",
+    "RightToeBase": "RightToes",
+}
+
+
+def humanoid_name(name: str) -> str | None:
+    """The HumanBodyBones name of a joint (its own, or an alias), or None."""
+    base = name.split(":", 1)[-1]
+    if base in _INDEX:
+        return base
+    return HUMANOID_ALIASES.get(base)
+
+
 class VmcSender:
     """Send a pose as VMC (we are the "Performer"): one bundle per :meth:`send`.
 
-    names : the joint names of the pose; bones whose name is a HumanBodyBones name are sent,
-    others are skipped (map a puppet's joints onto humanoid names first)."""
+    names : the joint names of the pose. Bones with a HumanBodyBones name (their own, or a
+    CMU/Mixamo alias, :data:`HUMANOID_ALIASES`) are sent under that name; with
+    ``all_bones=True`` every other bone is sent under its own name too (a non-humanoid puppet:
+    VMC receivers that know only humanoids ignore those)."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT) -> None:
+    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT, all_bones: bool = False) -> None:
+        self.all_bones = bool(all_bones)
         self.address = (host, int(port))
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._t0 = time.monotonic()
@@ -151,12 +173,16 @@ class VmcSender:
         rp, rq = ours_to_unity(np.asarray(root_position, float), np.asarray(root_rotation, float))
         parts.append(oscwire.encode_message("/VMC/Ext/Root/Pos", "root", *map(float, rp), *map(float, rq)))
         for j, name in enumerate(names):
-            i = _INDEX.get(name)
-            if i is None or i == 0:
+            hb = humanoid_name(name)
+            i = _INDEX.get(hb) if hb is not None else None
+            if i == 0 or (i is None and not self.all_bones):
                 continue
-            local = _SKELETON.offset[i] if translations is None else np.asarray(translations[j], float)
+            if translations is not None:
+                local = np.asarray(translations[j], float)
+            else:
+                local = _SKELETON.offset[i] if i is not None else np.zeros(3)
             p, q = ours_to_unity(local, rotations[j])
-            parts.append(oscwire.encode_message("/VMC/Ext/Bone/Pos", name, *map(float, p), *map(float, q)))
+            parts.append(oscwire.encode_message("/VMC/Ext/Bone/Pos", hb or name, *map(float, p), *map(float, q)))
         return oscwire.encode_bundle(parts)
 
     def send(self, names, rotations, translations=None, root_position=(0.0, 0.0, 0.0),

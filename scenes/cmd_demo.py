@@ -29,6 +29,8 @@ def add_arguments(p) -> None:
     p.add_argument("--vertices", type=int, default=24000, help="squid mesh resolution (default 24000)")
     p.add_argument("--skeleton", choices=("bound", "all", "none"), default="bound",
                    help="skeleton drawn over the mesh: the driven chains (default), every bone, or none")
+    p.add_argument("--vmc-out", metavar="HOST:PORT", default=None,
+                   help="also send the puppet's pose as VMC (OSC over UDP) to HOST:PORT every frame")
     p.add_argument("--no-overlay", dest="overlay", action="store_false",
                    help="leave the telemetry line off the frames (GIF and window)")
     p.add_argument("--rest", choices=("zero", "first"), default="zero",
@@ -147,6 +149,8 @@ def run(args) -> int:
         raise UserError("--seconds must be ≥ 0 and --fps > 0")
     if args.matching:
         return _run_matching(args)
+    from .vmc_out import VmcOut, parse_address
+    vmc_address = parse_address(args.vmc_out) if args.vmc_out else None
     warm = warm_up()
     character = build_squid(args.vertices)
     clip = None if args.device else load_stream(args.stream)
@@ -160,6 +164,10 @@ def run(args) -> int:
         pairs = match_pairs_for_replay(clip, character, args.match, frame=min(1, clip.frame_count - 1))
         print(f"--match {args.match} chose: " + "; ".join(f"{s[0]}..{s[-1]} -> {t[0]}..{t[-1]}" for s, t in pairs))
     world, loop, ce = build_world(character, source, pairs, rest="first" if args.rest == "first" else "auto")
+    vmc = None
+    if vmc_address is not None:
+        vmc = VmcOut(world, ce, *vmc_address)
+        loop.schedule.add(vmc, "render", name="vmc_out")
     cam = character.meta.get("camera", {})
     camera = Camera(eye=cam.get("eye", (0, 0.2, 4.5)), target=cam.get("target", (0, 0.2, 0)),
                     up=cam.get("up", (0, 1, 0)), aspect=width / height)
@@ -213,6 +221,8 @@ def run(args) -> int:
         gif = still = None
     st = dataclasses.replace(source.status)  # as the show ended, not "closed"
     source.close()
+    if vmc is not None:
+        vmc.close()
     summary = tel.summary()
     out = {"backend": renderer.backend, "gl": renderer.gl_info(), "frames_rendered": tel.summary()["systems"].get("render", {}).get("n"),
            "first_frame_s": round(first_frame_s or 0.0, 3), "jit_warmup_s": {k: round(v, 4) for k, v in warm.items()},
@@ -220,6 +230,9 @@ def run(args) -> int:
            "bindings": [{"source": s, "target": t} for s, t in pairs], "telemetry": summary,
            "source": {"name": getattr(source, "name", ""), "state": st.state, "frames": st.frames, "dropped": st.dropped,
                       "faults": st.faults, "reason": st.reason, "last_fault": st.last_fault}}
+    if vmc is not None:
+        out["vmc_out"] = {"address": list(vmc.sender.address), "bundles": vmc.sender.sent, "errors": vmc.errors,
+                          "last_error": vmc.last_error, "all_bones": vmc.sender.all_bones}
     os.makedirs(args.out, exist_ok=True)
     tpath = os.path.join(args.out, "telemetry.json")
     with open(tpath + ".tmp", "w") as f:
