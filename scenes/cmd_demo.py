@@ -29,6 +29,8 @@ def add_arguments(p) -> None:
     p.add_argument("--vertices", type=int, default=24000, help="squid mesh resolution (default 24000)")
     p.add_argument("--skeleton", choices=("bound", "all", "none"), default="bound",
                    help="skeleton drawn over the mesh: the driven chains (default), every bone, or none")
+    p.add_argument("--camera-device", metavar="ROUTE", default=None,
+                   help="orbit and zoom the camera with a six-axis controller (spacemouse, hid:MAPPING.json)")
     p.add_argument("--vmc-out", metavar="HOST:PORT", default=None,
                    help="also send the puppet's pose as VMC (OSC over UDP) to HOST:PORT every frame")
     p.add_argument("--no-overlay", dest="overlay", action="store_false",
@@ -171,6 +173,11 @@ def run(args) -> int:
     cam = character.meta.get("camera", {})
     camera = Camera(eye=cam.get("eye", (0, 0.2, 4.5)), target=cam.get("target", (0, 0.2, 0)),
                     up=cam.get("up", (0, 1, 0)), aspect=width / height)
+    camera_control = None
+    if args.camera_device:
+        from devices.routes import open_route
+        from .camera_control import CameraControl
+        camera_control = CameraControl(open_route(args.camera_device))
     has_display, _ = display_available()
     headless = args.headless or not has_display
     renderer = Renderer(width, height, headless=True if headless else None)
@@ -181,6 +188,9 @@ def run(args) -> int:
     tel = loop.schedule.telemetry
 
     def draw():
+        nonlocal camera
+        if camera_control is not None:
+            camera = camera_control.update(camera, 1.0 / args.fps)
         text = telemetry_text(tel, loop.clock.time) if args.overlay else None
         t0 = time.perf_counter()
         img = renderer.render(skin.vertices, skin.normals, skin.triangles, joints.columns["world_pos"][rows][overlay],
@@ -221,6 +231,11 @@ def run(args) -> int:
         gif = still = None
     st = dataclasses.replace(source.status)  # as the show ended, not "closed"
     source.close()
+    if camera_control is not None:
+        cs = camera_control.source.status
+        if cs.state != "live":
+            print(f"camera device {args.camera_device}: {cs.state} ({cs.reason or 'no data'}); the camera stayed put")
+        camera_control.source.close()
     if vmc is not None:
         vmc.close()
     summary = tel.summary()
