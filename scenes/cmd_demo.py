@@ -2,13 +2,13 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import time
 
 import numpy as np
 
 from engine.errors import UserError
+from engine.fileio import write_json
 from engine.jit import warm_up
 from .loaders import load_stream
 from .replay import build_world
@@ -250,9 +250,7 @@ def run(args) -> int:
                           "last_error": vmc.last_error, "all_bones": vmc.sender.all_bones}
     os.makedirs(args.out, exist_ok=True)
     tpath = os.path.join(args.out, "telemetry.json")
-    with open(tpath + ".tmp", "w") as f:
-        json.dump(out, f, indent=1)
-    os.replace(tpath + ".tmp", tpath)
+    write_json(tpath, out)
     tick = summary["systems"]
     if headless:
         print(f"wrote {gif} ({len(frames)} frames, {width}x{height}, {renderer.backend} rendering)")

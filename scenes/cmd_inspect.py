@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -33,13 +32,8 @@ def _write_poses(path, clip) -> None:
         wr = np.broadcast_to(np.array([0.0, 0, 0, 1]), wp.shape[:2] + (4,)).copy()
     else:
         wp, wr = forward_kinematics(clip.skeleton, None, clip.local_rotations, clip.local_translations)
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise UserError(f"--poses {path}: folder {d} does not exist")
-    tmp = path + ".tmp.npz"
-    np.savez(tmp, times=clip.times - clip.times[0], joint_names=np.array(clip.skeleton.names, dtype=str),
-             world_positions=wp, world_rotations=wr)
-    os.replace(tmp, path)
+    from .replay import save_poses
+    save_poses(path, clip.times - clip.times[0], clip.skeleton.names, wp, wr, option="--poses")
 
 
 def run(args) -> int:

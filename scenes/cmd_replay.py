@@ -2,14 +2,13 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 
 import numpy as np
 
 from engine.errors import UserError
 from .loaders import load_stream, load_target, parse_bind
-from .replay import poses_digest, replay_batch, replay_loop, resolve_pairs
+from .replay import poses_digest, replay_batch, replay_loop, resolve_pairs, save_poses
 
 
 def add_arguments(p) -> None:
@@ -68,13 +67,7 @@ def run(args) -> int:
     names = [str(n) for n in res["joint_names"]]
     digest = poses_digest(res["times"], names, res["world_positions"], res["world_rotations"])
     if args.out:
-        d = os.path.dirname(os.path.abspath(args.out))
-        if not os.path.isdir(d):
-            raise UserError(f"--out {args.out}: folder {d} does not exist")
-        tmp = args.out + ".tmp.npz"
-        np.savez(tmp, times=res["times"], joint_names=np.array(names, dtype=str),
-                 world_positions=res["world_positions"], world_rotations=res["world_rotations"])
-        os.replace(tmp, args.out)
+        save_poses(args.out, res["times"], names, res["world_positions"], res["world_rotations"])
     duration = float(res["times"][-1]) if len(res["times"]) else 0.0
     secs = max(res["loop_seconds"], 1e-9)
     out = {"frames": int(clip.frame_count) if clip is not None else int(sum(t.frame_count for t in character.tracks)), "ticks": int(len(res["times"])), "seconds": round(duration, 6),

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import os
 import re
 import time
@@ -24,6 +23,7 @@ import numpy as np
 
 from engine.clock import DEFAULT_DT, FixedClock, Loop
 from engine.errors import UserError
+from engine.fileio import write_json
 from engine.telemetry import Telemetry
 from engine.world import World
 from systems import match_system as ms
@@ -318,19 +318,25 @@ def run(args, source, seconds: float) -> int:
         tel.record("render", time.perf_counter() - t0)
         return img
 
-    printed = 0
+    printed = selections_printed = 0
+    first_frame_s = None
 
-    def report_changes():
-        nonlocal printed
+    def after_frame():
+        """What every shown frame is followed by: the first-frame time, and a line for each
+        candidate shown and each selection made since the last frame."""
+        nonlocal printed, selections_printed, first_frame_s
+        if first_frame_s is None:
+            first_frame_s = _process_age()
         for e in session.shown[printed:]:
             print(f"  t {e['t']:5.2f} s  showing match {e['rank'] + 1}: {e['label']} (score {e['score']:.2f}, "
                   f"level {e['level']})")
         printed = len(session.shown)
+        if len(session.selections) > selections_printed:
+            print(f"  t {session.time:5.2f} s  {session.text()}")
+            selections_printed = len(session.selections)
 
-    first_frame_s = None
     frames: list = []
     gif = still = None
-    selections_printed = 0
     if headless:
         os.makedirs(args.out, exist_ok=True)
         n = max(int(round(seconds * args.fps)), 30)
@@ -340,12 +346,7 @@ def run(args, source, seconds: float) -> int:
                 time.sleep(max(start + i / args.fps - time.perf_counter(), 0.0))
             session.frame(0.0 if i == 0 else 1.0 / args.fps)
             frames.append(draw())
-            if first_frame_s is None:
-                first_frame_s = _process_age()
-            report_changes()
-            if len(session.selections) > selections_printed:
-                print(f"  t {session.time:5.2f} s  {session.text()}")
-                selections_printed = len(session.selections)
+            after_frame()
         gif = write_gif(os.path.join(args.out, "matching.gif"), frames, fps=args.fps)
         still = write_png(os.path.join(args.out, "matching.png"), contact_sheet(_sheet_frames(frames, session), cols=4))
     else:
@@ -364,19 +365,13 @@ def run(args, source, seconds: float) -> int:
         driver = RealtimeDriver(session.loop, fps=args.fps)
 
         def on_frame(w):
-            nonlocal first_frame_s, selections_printed
             while script and script[0][0] <= session.time + 1e-9:
                 win.dispatch_event("on_key_press", keys[script.pop(0)[1]], 0)
             session._note_shown()
             session.frames += 1
             draw()
             renderer.present()
-            if first_frame_s is None:
-                first_frame_s = _process_age()
-            report_changes()
-            if len(session.selections) > selections_printed:
-                print(f"  t {session.time:5.2f} s  {session.text()}")
-                selections_printed = len(session.selections)
+            after_frame()
             return not renderer.has_exit
         driver.run(seconds=seconds or None, on_frame=on_frame)
     st = dataclasses.replace(source.status)
@@ -392,9 +387,7 @@ def run(args, source, seconds: float) -> int:
     renderer.close()
     tpath = os.path.join(args.out, "telemetry.json")
     os.makedirs(args.out, exist_ok=True)
-    with open(tpath + ".tmp", "w") as f:
-        json.dump(out, f, indent=1)
-    os.replace(tpath + ".tmp", tpath)
+    write_json(tpath, out)
     if headless:
         print(f"wrote {gif} ({len(frames)} frames, {width}x{height}, {out['backend']} rendering)")
         print(f"wrote {still} (a contact sheet of the GIF)")

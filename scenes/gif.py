@@ -5,17 +5,14 @@ reader never sees half a GIF and an interrupted run leaves the old file in place
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
 from engine.errors import UserError
+from engine.fileio import atomic_write
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 def _check_frames(frames) -> list[np.ndarray]:
@@ -29,28 +26,6 @@ def _check_frames(frames) -> list[np.ndarray]:
         if f.shape != shape:
             raise UserError(f"frame {i} is {f.shape[1]}x{f.shape[0]}, frame 0 is {shape[1]}x{shape[0]}")
     return frames
-
-
-def _atomic_save(path, save) -> Path:
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=folder)
-    except OSError as e:
-        raise UserError(f"cannot write {path}: {e.strerror or e}") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            save(fh)
-        # mkstemp makes the file private; give it the mode a plain open() would have.
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
-    except OSError as e:
-        raise UserError(f"cannot write {path}: {e.strerror or e}") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
 
 
 def frame_durations_ms(count: int, fps: float) -> list[int]:
@@ -91,7 +66,7 @@ def write_gif(path, frames, fps: float = 30, colors: int = 256, dither: bool = F
         images[0].save(fh, format="GIF", save_all=True, append_images=images[1:], loop=0,
                        duration=durations if len(images) > 1 else durations[0],
                        optimize=False, disposal=1)
-    return _atomic_save(path, save)
+    return atomic_write(path, save)
 
 
 def contact_sheet(frames, cols: int = 4, pad: int = 4, background=(16, 18, 24)) -> np.ndarray:
@@ -113,4 +88,4 @@ def contact_sheet(frames, cols: int = 4, pad: int = 4, background=(16, 18, 24)) 
 def write_png(path, image) -> Path:
     """Write one (H, W, 3) uint8 image as PNG, atomically."""
     (img,) = _check_frames([image])
-    return _atomic_save(path, lambda fh: Image.fromarray(img).save(fh, format="PNG"))
+    return atomic_write(path, lambda fh: Image.fromarray(img).save(fh, format="PNG"))

@@ -7,12 +7,14 @@ live devices do. A test holds them equal."""
 from __future__ import annotations
 
 import hashlib
+import os
 import time
 
 import numpy as np
 
 from engine.clock import DEFAULT_DT, FixedClock, Loop
 from engine.errors import UserError
+from engine.fileio import atomic_write
 from engine.telemetry import Telemetry
 from engine.world import World
 from systems import puppet, retarget
@@ -79,6 +81,16 @@ def tick_times(clip, dt: float, duration: float | None = None) -> np.ndarray:
     d = clip.duration if duration is None else duration
     n = int(np.floor(d / dt + 1e-9)) + 1
     return np.arange(n) * dt
+
+
+def save_poses(path: str, times, names, positions, rotations, option: str = "--out") -> None:
+    """The npz layout of `animesh replay --out`: times (T,), joint_names (J,), world_positions
+    (T, J, 3), world_rotations (T, J, 4) (x, y, z, w), written atomically."""
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise UserError(f"{option} {path}: folder {d} does not exist")
+    atomic_write(path, lambda fh: np.savez(fh, times=np.asarray(times), joint_names=np.array(list(names), dtype=str),
+                                           world_positions=positions, world_rotations=rotations))
 
 
 def poses_digest(times, names, positions, rotations) -> str:

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import copy
 import os
+import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -64,3 +66,27 @@ def run_cli():
     """``run_cli(*args, timeout=120, cwd=None) -> (rc, stdout, stderr)`` of
     ``python -m scenes.cli ARGS`` run with this interpreter in the repository root."""
     return _cli
+
+
+@pytest.fixture
+def xvfb():
+    """A virtual X display (Xvfb) for window tests; yields its DISPLAY name."""
+    exe = shutil.which("Xvfb")
+    if exe is None:
+        pytest.fail("Xvfb is not installed: `bash setup.sh --test` installs it")
+    n = 90 + os.getpid() % 800
+    while os.path.exists(f"/tmp/.X{n}-lock"):  # a display another test (or a stale server) holds
+        n += 1
+    display, lock = f":{n}", f"/tmp/.X{n}-lock"
+    proc = subprocess.Popen([exe, display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    for _ in range(200):
+        if os.path.exists(lock) or proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    if proc.poll() is not None:
+        pytest.fail(f"Xvfb {display} did not start (exit {proc.returncode})")
+    time.sleep(0.2)
+    yield display
+    proc.terminate()
+    proc.wait(5)

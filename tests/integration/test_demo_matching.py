@@ -6,10 +6,8 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -157,25 +155,6 @@ def test_helpers_name_branches_and_drop_the_t_pose(walk_clip):
 def test_matching_with_match_is_refused_in_one_line(run_cli, tmp_path):
     rc, so, se = run_cli("demo", "--matching", "--match", "0", "--headless", "--out", tmp_path)
     assert rc == 2 and "--matching" in se and "Traceback" not in se and len(se.strip().splitlines()) == 1
-
-
-@pytest.fixture
-def xvfb():
-    exe = shutil.which("Xvfb")
-    if exe is None:
-        pytest.fail("Xvfb is not installed: `bash setup.sh --test` installs it")
-    display = f":{600 + os.getpid() % 300}"
-    proc = subprocess.Popen([exe, display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    lock = f"/tmp/.X{display[1:]}-lock"
-    for _ in range(100):
-        if os.path.exists(lock) or proc.poll() is not None:
-            break
-        time.sleep(0.05)
-    time.sleep(0.2)
-    yield display
-    proc.terminate()
-    proc.wait(5)
 
 
 @pytest.mark.gl
