@@ -44,6 +44,15 @@ class Clip(_Timed):
     warnings: list[str] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
 
+    def from_frame(self, first: int) -> "Clip":
+        """The clip from frame ``first`` on, its times starting at 0 (the same arrays, sliced)."""
+        if not 0 <= first < self.frame_count:
+            raise ValueError(f"frame {first} is outside the clip's {self.frame_count} frames")
+        return Clip(self.skeleton, self.times[first:] - self.times[first], self.local_rotations[first:],
+                    self.local_translations[first:], self.name,
+                    None if self.world_positions is None else self.world_positions[first:],
+                    list(self.warnings), dict(self.meta))
+
     def __post_init__(self) -> None:
         self.times = np.asarray(self.times, dtype=np.float64)
         f, j = len(self.times), self.skeleton.joint_count

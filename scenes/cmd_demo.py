@@ -156,6 +156,10 @@ def run(args) -> int:
     warm = warm_up()
     character = build_squid(args.vertices)
     clip = None if args.device else load_stream(args.stream)
+    if clip is not None and args.stream == "walk" and clip.frame_count > 1:
+        # The built-in CMU take opens on its T-pose calibration frame: looping the demo would
+        # flash it every 4.4 s. The rest pose stays the BVH's zero pose.
+        clip = clip.from_frame(1)
     source = _source(args, clip)
     pairs = _device_pairs(character, args, source) if args.device else character.default_binds
     if args.match is not None:
@@ -163,7 +167,7 @@ def run(args) -> int:
             source.close()
             raise UserError("--match ranks a recorded --stream; it cannot be used with --device")
         from systems.matching import match_pairs_for_replay
-        pairs = match_pairs_for_replay(clip, character, args.match, frame=min(1, clip.frame_count - 1))
+        pairs = match_pairs_for_replay(clip, character, args.match, frame=0)
         print(f"--match {args.match} chose: " + "; ".join(f"{s[0]}..{s[-1]} -> {t[0]}..{t[-1]}" for s, t in pairs))
     world, loop, ce = build_world(character, source, pairs, rest="first" if args.rest == "first" else "auto")
     vmc = None

@@ -13,7 +13,6 @@ highlighted too.
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 import os
 import re
@@ -43,15 +42,7 @@ FIGURE_HEIGHT = 0.5
 def trimmed_clip(clip, first: int = 1):
     """The clip from frame ``first`` on, its times starting at 0 (frame 0 of a CMU take is its
     T-pose: a performer does not stand like that while choosing)."""
-    if clip.frame_count <= first:
-        return clip
-    c = copy.copy(clip)
-    c.times = clip.times[first:] - clip.times[first]
-    c.local_rotations = clip.local_rotations[first:]
-    c.local_translations = clip.local_translations[first:]
-    if clip.world_positions is not None:
-        c.world_positions = clip.world_positions[first:]
-    return c
+    return clip if clip.frame_count <= first else clip.from_frame(first)
 
 
 def branch_label(names: list[str]) -> str:
