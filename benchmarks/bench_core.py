@@ -81,6 +81,16 @@ def _fresh(base):
     return Character(base.name, base.skeleton, base.skin, base.modeling.copy(), default_binds=base.default_binds)
 
 
+def bench_bvh_read(quick: bool) -> dict:
+    from devices.bvh import read_bvh
+    from scenes.loaders import builtin_walk_path
+    path = builtin_walk_path()
+    read_bvh(path)
+    t = _timeit(lambda: read_bvh(path), 5 if quick else 20)
+    return {"bvh_read_ms": {"p50": round(float(np.median(t)) * 1e3, 3), "p99": round(float(np.percentile(t, 99)) * 1e3, 3),
+                            "frames": 524, "joints": 31}}
+
+
 def bench_first_frame() -> dict:
     with tempfile.TemporaryDirectory() as d:
         cmd = [sys.executable, "-m", "scenes.cli", "demo", "--headless", "--seconds", "1", "--out", d]
@@ -98,5 +108,6 @@ def run(quick: bool = False) -> dict:
     out.update(bench_lbs(quick))
     out.update(bench_tick(quick))
     out.update(bench_replay(quick))
+    out.update(bench_bvh_read(quick))
     out.update(bench_first_frame())
     return out

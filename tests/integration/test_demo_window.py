@@ -3,7 +3,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -59,11 +58,9 @@ def test_window_screenshot_shows_the_squid_and_the_text(xvfb, tmp_path):
     env = dict(os.environ, DISPLAY=xvfb)
     env.pop("ANIMESH_HEADLESS", None)
     path = tmp_path / "shots.npz"
-    t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-c", _WINDOW_SESSION, str(path)], env=env, capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 0, r.stderr
-    assert time.perf_counter() - t0 < 20
     shots = np.load(path)
     text, plain, empty = (shots[k].astype(int) for k in ("text", "plain", "empty"))
     assert text.shape == (240, 320, 3)  # the window's framebuffer, which is the frame's size

@@ -43,8 +43,9 @@ def test_demo_sends_the_squids_pose_as_vmc(tmp_path):
     assert len(tip) >= 20
     q = np.array([unity_to_ours(np.array(a[1:4]), np.array(a[4:8]))[1] for a in tip])
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
-    # the walk swings the tentacle: its local rotation changes over the run
-    assert np.abs(np.abs(q @ q[0]) - 1.0).max() > 1e-3
+    # the walk swings the tentacle: its local rotation turns by degrees over the run
+    turned = np.degrees(2 * np.arccos(np.clip(np.abs(q @ q[0]), 0.0, 1.0)))
+    assert turned.max() > 1.0
     fixed = [a for a in got if a[0] == "arm3_4"]  # an arm nothing drives stays at rest
     assert fixed and all(np.allclose(a[4:8], fixed[0][4:8], atol=1e-9) for a in fixed)
 

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import re
-import time
 from pathlib import Path
 
 import numpy as np
@@ -249,11 +248,6 @@ def test_missing_file_is_format_error(tmp_path):
         read_bvh(tmp_path / "nope.bvh")
 
 
-def test_read_speed_cmu_walk():
-    read_bvh(DATA / "pybvh_cmu_12_01_walk.bvh")
-    t0 = time.perf_counter()
-    read_bvh(DATA / "pybvh_cmu_12_01_walk.bvh")
-    assert time.perf_counter() - t0 < 0.2
 
 
 @pytest.mark.parametrize("name", ["pybvh_cmu_12_01_walk.bvh", "pybvh_bvh_test3.bvh",
