@@ -29,6 +29,8 @@ def add_arguments(p) -> None:
     p.add_argument("--vertices", type=int, default=24000, help="squid mesh resolution (default 24000)")
     p.add_argument("--skeleton", choices=("bound", "all", "none"), default="bound",
                    help="skeleton drawn over the mesh: the driven chains (default), every bone, or none")
+    p.add_argument("--no-mirror", dest="mirror", action="store_false", default=None,
+                   help="with --match/--matching: compare the source as the camera sees it, not as in a mirror")
     p.add_argument("--camera-device", metavar="ROUTE", default=None,
                    help="orbit and zoom the camera with a six-axis controller (spacemouse, hid:MAPPING.json)")
     p.add_argument("--vmc-out", metavar="HOST:PORT", default=None,
@@ -167,7 +169,7 @@ def run(args) -> int:
             source.close()
             raise UserError("--match ranks a recorded --stream; it cannot be used with --device")
         from systems.matching import match_pairs_for_replay
-        pairs = match_pairs_for_replay(clip, character, args.match, frame=0)
+        pairs = match_pairs_for_replay(clip, character, args.match, frame=0, mirror=args.mirror)
         print(f"--match {args.match} chose: " + "; ".join(f"{s[0]}..{s[-1]} -> {t[0]}..{t[-1]}" for s, t in pairs))
     world, loop, ce = build_world(character, source, pairs, rest="first" if args.rest == "first" else "auto")
     vmc = None

@@ -20,6 +20,8 @@ def add_arguments(p) -> None:
     p.add_argument("--match", type=int, default=None, metavar="K",
                    help="bind the K-th match candidate of the stream's first frame instead of --bind")
     p.add_argument("--extend", action="store_true", help="with --match: extend chains along the sub-tree to a leaf")
+    p.add_argument("--no-mirror", dest="mirror", action="store_false", default=None,
+                   help="with --match: compare the source as the camera sees it, not as in a mirror")
     p.add_argument("--out", help="write the poses to this .npz")
     p.add_argument("--json", action="store_true", help="print one JSON object of figures")
     p.add_argument("--dt", type=float, default=1.0 / 120.0, help="tick length in seconds (default 1/120)")
@@ -28,12 +30,9 @@ def add_arguments(p) -> None:
     p.add_argument("--loop", action="store_true", help="tick by tick through the engine loop instead of one batch")
 
 
-def match_pairs(clip, character, k: int, extend: bool):
-    try:
-        from systems.matching import match_pairs_for_replay
-    except ImportError as e:
-        raise UserError(f"--match needs the matching system ({e})") from None
-    return match_pairs_for_replay(clip, character, k, "extend" if extend else "stop")
+def match_pairs(clip, character, k: int, extend: bool, mirror=None):
+    from systems.matching import match_pairs_for_replay
+    return match_pairs_for_replay(clip, character, k, "extend" if extend else "stop", mirror=mirror)
 
 
 def run(args) -> int:
@@ -54,7 +53,7 @@ def run(args) -> int:
     elif args.match is not None:
         if args.bind:
             raise UserError("give either --bind or --match, not both")
-        pairs = match_pairs(clip, character, args.match, args.extend)
+        pairs = match_pairs(clip, character, args.match, args.extend, args.mirror)
     else:
         pairs = resolve_pairs(character, clip, [parse_bind(b) for b in args.bind])
     character.tracks = list(character.tracks)

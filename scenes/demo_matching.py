@@ -61,7 +61,7 @@ class MatchingSession:
     in order, ``selected`` the last selection (dicts, for telemetry.json)."""
 
     def __init__(self, character, source, *, top: int = 8, strategy: str = "stop", script: bool = True,
-                 with_skin: bool = True, dt: float = DEFAULT_DT) -> None:
+                 with_skin: bool = True, dt: float = DEFAULT_DT, mirror: bool | None = None) -> None:
         self.character = character
         self.source = source
         self.strategy = strategy
@@ -77,7 +77,7 @@ class MatchingSession:
         self.se = self.world.spawn(objects={"source": source})
         self.world.apply_commands()
         source.open()
-        self.state = ms.start_matching(self.world, self.se, self.ce, top=top)
+        self.state = ms.start_matching(self.world, self.se, self.ce, top=top, mirror=mirror)
         self.tap = ms.tap_source(source)
         self.shown: list[dict] = []
         self.selected: dict | None = None
@@ -286,7 +286,7 @@ def run(args, source, seconds: float) -> int:
     character = build_squid(args.vertices)
     has_display, _ = display_available()
     headless = args.headless or not has_display
-    session = MatchingSession(character, source, script=headless or args.script)
+    session = MatchingSession(character, source, script=headless or args.script, mirror=getattr(args, "mirror", None))
     cam = character.meta.get("camera", {})
     camera = Camera(eye=cam.get("eye", (0, 0.2, 4.5)), target=cam.get("target", (0, 0.2, 0)),
                     up=cam.get("up", (0, 1, 0)), aspect=width / height)

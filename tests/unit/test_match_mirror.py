@@ -90,3 +90,17 @@ def test_the_mirror_follows_which_way_the_device_looks():
     assert needs_mirror([0.0, 0.0, -1.0], "front")
     assert not needs_mirror([0.0, 0.0, 1.0], "front")    # Kinect camera space
     assert needs_mirror([0.0, 0.0, 1.0], "back")
+
+
+def test_replay_match_with_and_without_the_mirror_binds_opposite_sides(capsys):
+    """`replay --match 0` on the walk (its legs, the largest sub-tree): the part the performer's
+    left side drives swaps sides between the mirrored and the unmirrored comparison."""
+    import json
+    from scenes import cli
+    sides = {}
+    for flag in ([], ["--no-mirror"]):
+        assert cli.main(["replay", "--stream", "walk", "--target", "squid", "--match", "0", "--json"] + flag) == 0
+        info = json.loads(capsys.readouterr().out)
+        left = next(b for b in info["bindings"] if any(n.startswith("Left") for n in b["source"]))
+        sides[bool(flag)] = left["target"][-1]
+    assert sides[False] != sides[True]
