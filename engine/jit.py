@@ -45,7 +45,7 @@ def warm_up() -> dict[str, float]:
     """Compile (or load from cache) every registered kernel; returns seconds per kernel."""
     import importlib
     for mod in ("systems.kernels.skinning", "systems.kernels.fk", "systems.kernels.sampling",
-                "systems.kernels.matching"):
+                "systems.kernels.resampled", "systems.kernels.matching"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError:

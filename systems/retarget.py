@@ -13,6 +13,7 @@ from components import quat
 from components.binding import ChainBinding, empty_bindings
 from components.motion import Clip, MotionTrack
 from .fk import forward_kinematics
+from .kernels.resampled import _resample_nodes, _sample_nodes
 from .kernels.sampling import _sample_bindings
 
 DEFAULT_VIEW = np.array([0.0, 0.0, -1.0])
@@ -223,14 +224,54 @@ def bind_chain(character, target_names, track_index: int, params=None, view=DEFA
     return chain
 
 
+class NodePack:
+    """A character's bindings with their tracks resampled at the bound nodes' parameters: one
+    spatial slerp per node and frame, done once, so sampling a tick slerps each node in time
+    only (the same values as sampling the tracks directly, bit for bit)."""
+
+    def __init__(self, rows, tracks):
+        self.tracks = TrackPack(tracks)
+        times, t_start, t_end, params, p_start, p_end, rots, r_start = self.tracks.arrays
+        nodes: dict[tuple[int, float], int] = {}
+        node0 = np.empty(len(rows), np.int64)
+        node1 = np.empty(len(rows), np.int64)
+        for i, r in enumerate(rows):
+            for arr, u in ((node0, r["u0"]), (node1, r["u1"])):
+                arr[i] = nodes.setdefault((int(r["track"]), float(u)), len(nodes))
+        keys = list(nodes)
+        node_track = np.array([k for k, _ in keys], np.int64)
+        node_u = np.array([u for _, u in keys], np.float64)
+        counts = (t_end - t_start)[node_track] if len(keys) else np.zeros(0, np.int64)
+        node_start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64) if len(keys) else counts
+        self.node_q = np.zeros((int(counts.sum()), 4))
+        if len(keys):
+            _resample_nodes(params, p_start, p_end, rots, r_start, (t_end - t_start).astype(np.int64),
+                            node_track, node_u, node_start, self.node_q)
+        self.node0, self.node1, self.node_start = node0, node1, node_start
+        self.rows = rows
+
+    def sample(self, clock, joint_count: int) -> np.ndarray:
+        out = np.zeros((len(clock), joint_count, 4))
+        out[..., 3] = 1.0
+        r = self.rows
+        if len(r):
+            times, t_start, t_end = self.tracks.arrays[:3]
+            _sample_nodes(clock, np.ascontiguousarray(r["joint"]), self.node0, self.node1,
+                          np.ascontiguousarray(r["track"]), np.ascontiguousarray(r["frame"]),
+                          np.ascontiguousarray(r["time_offset"]), times, t_start, t_end, self.node_start,
+                          self.node_q, out)
+        return out
+
+
 def animation_at(character, t) -> np.ndarray:
     """Animation rotations (J, 4) at time t, or (T, J, 4) for an array of times."""
-    clock = np.atleast_1d(np.asarray(t, np.float64))
+    clock = np.ascontiguousarray(np.atleast_1d(np.asarray(t, np.float64)))
     pack = character.meta.get("_pack")
-    if pack is None or pack[0] is not character.tracks or pack[1] != len(character.tracks):
-        pack = (character.tracks, len(character.tracks), TrackPack(character.tracks))
+    if (pack is None or pack[0] is not character.tracks or pack[1] != len(character.tracks)
+            or pack[2].rows is not character.bindings):
+        pack = (character.tracks, len(character.tracks), NodePack(character.bindings, character.tracks))
         character.meta["_pack"] = pack
-    out = _run_sampling(clock, character.bindings, character.tracks, character.skeleton.joint_count, pack[2])
+    out = pack[2].sample(clock, character.skeleton.joint_count)
     return out if np.ndim(t) else out[0]
 
 
