@@ -4,6 +4,7 @@ from __future__ import annotations
 import copy
 import os
 import shutil
+import socket
 import subprocess
 import sys
 import time
@@ -75,18 +76,28 @@ def xvfb():
     if exe is None:
         pytest.fail("Xvfb is not installed: `bash setup.sh --test` installs it")
     n = 90 + os.getpid() % 800
-    while os.path.exists(f"/tmp/.X{n}-lock"):  # a display another test (or a stale server) holds
+    while os.path.exists(f"/tmp/.X{n}-lock") or os.path.exists(f"/tmp/.X11-unix/X{n}"):  # held by another
         n += 1
-    display, lock = f":{n}", f"/tmp/.X{n}-lock"
+    display = f":{n}"
     proc = subprocess.Popen([exe, display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    for _ in range(200):
-        if os.path.exists(lock) or proc.poll() is not None:
-            break
+    # Ready when its socket accepts a connection (the lock file appears before that).
+    sock_path = f"/tmp/.X11-unix/X{n}"
+    deadline = time.monotonic() + 20.0
+    while True:
+        if proc.poll() is not None:
+            pytest.fail(f"Xvfb {display} did not start (exit {proc.returncode})")
+        if os.path.exists(sock_path):
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as probe:
+                try:
+                    probe.connect(sock_path)
+                    break
+                except OSError:
+                    pass
+        if time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail(f"Xvfb {display} did not accept connections within 20 s")
         time.sleep(0.05)
-    if proc.poll() is not None:
-        pytest.fail(f"Xvfb {display} did not start (exit {proc.returncode})")
-    time.sleep(0.2)
     yield display
     proc.terminate()
     proc.wait(5)
