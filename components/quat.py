@@ -106,24 +106,36 @@ def from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.concatenate([axis * np.sin(angle / 2), np.cos(angle / 2)], axis=-1)
 
 
+def _between_regular(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Shortest arc from unit a to unit b; well conditioned unless b is near -a."""
+    d = np.sum(a * b, axis=-1, keepdims=True)
+    return normalize(np.concatenate([np.cross(a, b), 1.0 + d], axis=-1))
+
+
 def between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Shortest-arc rotation taking direction ``a`` to direction ``b`` (both ``(..., 3)``)."""
+    """Shortest-arc rotation taking direction ``a`` to direction ``b`` (both ``(..., 3)``).
+
+    Near-opposite directions are done as a half turn about the common perpendicular followed
+    by the small turn from -a to b (same axis, so still the shortest arc): the direct formula
+    loses about half the digits there."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-300)
-    b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-300)
-    d = np.sum(a * b, axis=-1, keepdims=True)
-    c = np.cross(a, b)
-    q = np.concatenate([c, 1.0 + d], axis=-1)
-    # Opposite directions: any axis perpendicular to a.
-    opp = (1.0 + d[..., 0]) < 1e-12
-    if np.any(opp):
-        aa = np.broadcast_to(a, q.shape[:-1] + (3,))[opp]
-        perp = np.cross(aa, np.array([1.0, 0.0, 0.0]))
-        small = np.linalg.norm(perp, axis=-1) < 1e-6
-        perp[small] = np.cross(aa[small], np.array([0.0, 1.0, 0.0]))
-        q[opp] = np.concatenate([perp, np.zeros(perp.shape[:-1] + (1,))], axis=-1)
-    return normalize(q)
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    a = np.broadcast_to(a, shape) / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-300)
+    b = np.broadcast_to(b, shape) / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-300)
+    q = _between_regular(a, b)
+    near = (1.0 + np.sum(a * b, axis=-1)) < 1e-2
+    if np.any(near):
+        an, bn = a[near], b[near]
+        p = np.cross(an, bn)
+        small = np.linalg.norm(p, axis=-1) < 1e-12
+        if np.any(small):  # exactly opposite: any axis perpendicular to a
+            alt = np.where(np.abs(an[small][:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+            p[small] = np.cross(an[small], alt)
+        p = p / np.linalg.norm(p, axis=-1, keepdims=True)
+        half = np.concatenate([p, np.zeros(p.shape[:-1] + (1,))], axis=-1)
+        q[near] = normalize(multiply(_between_regular(-an, bn), half))
+    return q
 
 
 def slerp(a: np.ndarray, b: np.ndarray, t) -> np.ndarray:
