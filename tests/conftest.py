@@ -11,11 +11,19 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 TESTS_DIR = Path(__file__).resolve().parent
 REPO_ROOT = TESTS_DIR.parent
 DATA_DIR = TESTS_DIR / "data"
 WALK_BVH = DATA_DIR / "pybvh_cmu_12_01_walk.bvh"
+
+
+# CI runs the properties on a fixed sequence of examples (a landing must not hinge on which
+# random examples a run draws); everywhere else each run draws new ones.
+settings.register_profile("ci", derandomize=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 @pytest.fixture(scope="session")
