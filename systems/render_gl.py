@@ -9,6 +9,7 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
+import time
 
 import numpy as np
 
@@ -27,14 +28,18 @@ def display_available() -> tuple[bool, str]:
         x11 = ctypes.CDLL("libX11.so.6")
         x11.XOpenDisplay.restype = ctypes.c_void_p
         x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
-        h = x11.XOpenDisplay(None)
-        if not h:
-            return False, f"cannot open X display {os.environ['DISPLAY']!r}"
         x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
-        x11.XCloseDisplay(h)
     except OSError as e:
         return False, f"libX11 not loadable ({e})"
-    return True, ""
+    # A busy X server (another client creating a GL context on a software rasterizer) can
+    # refuse a connection for a moment: try for about a second before calling it absent.
+    for attempt in range(8):
+        h = x11.XOpenDisplay(None)
+        if h:
+            x11.XCloseDisplay(h)
+            return True, ""
+        time.sleep(0.02 * 2 ** min(attempt, 4))
+    return False, f"cannot open X display {os.environ['DISPLAY']!r}"
 
 
 class NoGL(RuntimeError):

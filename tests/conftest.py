@@ -4,7 +4,6 @@ from __future__ import annotations
 import copy
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -89,22 +88,27 @@ def xvfb():
     display = f":{n}"
     proc = subprocess.Popen([exe, display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    # Ready when its socket accepts a connection (the lock file appears before that).
-    sock_path = f"/tmp/.X11-unix/X{n}"
+    # Ready when a client can open it, as the renderer will (the lock file and the socket
+    # appear before the server answers).
+    from systems.render_gl import display_available
     deadline = time.monotonic() + 20.0
     while True:
         if proc.poll() is not None:
             pytest.fail(f"Xvfb {display} did not start (exit {proc.returncode})")
-        if os.path.exists(sock_path):
-            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as probe:
-                try:
-                    probe.connect(sock_path)
-                    break
-                except OSError:
-                    pass
+        saved = os.environ.get("DISPLAY")
+        os.environ["DISPLAY"] = display
+        try:
+            ok, why = display_available()
+        finally:
+            if saved is None:
+                os.environ.pop("DISPLAY", None)
+            else:
+                os.environ["DISPLAY"] = saved
+        if ok:
+            break
         if time.monotonic() > deadline:
             proc.kill()
-            pytest.fail(f"Xvfb {display} did not accept connections within 20 s")
+            pytest.fail(f"Xvfb {display} could not be opened within 20 s: {why}")
         time.sleep(0.05)
     yield display
     proc.terminate()
