@@ -10,7 +10,7 @@ import numpy as np
 
 from engine.jit import njit, register_warmup
 from .qmath import qmul, qslerp
-from .sampling import _find
+from .sampling import _frame, _segment
 
 
 @njit
@@ -23,14 +23,7 @@ def _resample_nodes(params, param_start, param_end, rots, rot_start, frame_count
         p0, p1 = param_start[k], param_end[k]
         nk = p1 - p0
         u = node_u[n]
-        j = _find(params, p0, p1, u) - p0
-        s0 = params[p0 + j]
-        s1 = params[p0 + j + 1]
-        beta = 0.0 if s1 <= s0 else (u - s0) / (s1 - s0)
-        if beta < 0.0:
-            beta = 0.0
-        elif beta > 1.0:
-            beta = 1.0
+        j, beta = _segment(params, p0, p1, u)
         for f in range(frame_count[k]):
             a = rot_start[k] + f * nk + j
             x, y, z, w = qslerp(rots[a, 0], rots[a, 1], rots[a, 2], rots[a, 3],
@@ -43,16 +36,7 @@ def _resample_nodes(params, param_start, param_end, rots, rot_start, frame_count
 def _node_at(times, t0, t1, node_q, ns, t):
     """A resampled node's rotation at time t (its track's frames times[t0:t1])."""
     nf = t1 - t0
-    if nf == 1 or t <= times[t0]:
-        f = 0
-        alpha = 0.0
-    elif t >= times[t1 - 1]:
-        f = nf - 2
-        alpha = 1.0
-    else:
-        f = _find(times, t0, t1, t) - t0
-        dt = times[t0 + f + 1] - times[t0 + f]
-        alpha = 0.0 if dt <= 0.0 else (t - times[t0 + f]) / dt
+    f, alpha = _frame(times, t0, t1, t)
     a = ns + f
     if nf == 1:
         return node_q[a, 0], node_q[a, 1], node_q[a, 2], node_q[a, 3]

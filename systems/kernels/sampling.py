@@ -27,10 +27,9 @@ def _find(xs, lo, hi, x):
 
 
 @njit
-def _q_at(times, t0, t1, params, p0, p1, rots, r0, u, t):
-    """q(u, t) of one track: slerp along the chain at both bracketing frames, then in time."""
-    nf = t1 - t0
-    nk = p1 - p0
+def _segment(params, p0, p1, u):
+    """(j, β): u's segment [s_j, s_{j+1}] of a track's parameters params[p0:p1], and where u
+    lies on it (clamped to [0, 1])."""
     j = _find(params, p0, p1, u) - p0
     s0 = params[p0 + j]
     s1 = params[p0 + j + 1]
@@ -39,16 +38,30 @@ def _q_at(times, t0, t1, params, p0, p1, rots, r0, u, t):
         beta = 0.0
     elif beta > 1.0:
         beta = 1.0
+    return j, beta
+
+
+@njit
+def _frame(times, t0, t1, t):
+    """(f, α): the frames f, f+1 of times[t0:t1] that bracket t, and where t lies between
+    them; held at the ends (and (0, 0) for a single frame)."""
+    nf = t1 - t0
     if nf == 1 or t <= times[t0]:
-        f = 0
-        alpha = 0.0
-    elif t >= times[t1 - 1]:
-        f = nf - 2
-        alpha = 1.0
-    else:
-        f = _find(times, t0, t1, t) - t0
-        dt = times[t0 + f + 1] - times[t0 + f]
-        alpha = 0.0 if dt <= 0.0 else (t - times[t0 + f]) / dt
+        return 0, 0.0
+    if t >= times[t1 - 1]:
+        return nf - 2, 1.0
+    f = _find(times, t0, t1, t) - t0
+    dt = times[t0 + f + 1] - times[t0 + f]
+    return f, (0.0 if dt <= 0.0 else (t - times[t0 + f]) / dt)
+
+
+@njit
+def _q_at(times, t0, t1, params, p0, p1, rots, r0, u, t):
+    """q(u, t) of one track: slerp along the chain at both bracketing frames, then in time."""
+    nf = t1 - t0
+    nk = p1 - p0
+    j, beta = _segment(params, p0, p1, u)
+    f, alpha = _frame(times, t0, t1, t)
     a = r0 + f * nk + j
     ax, ay, az, aw = qslerp(rots[a, 0], rots[a, 1], rots[a, 2], rots[a, 3],
                             rots[a + 1, 0], rots[a + 1, 1], rots[a + 1, 2], rots[a + 1, 3], beta)
