@@ -72,6 +72,18 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def write_outputs(out_dir: str, telemetry: dict, gif, still, n_frames: int, width: int, height: int) -> None:
+    """Write DIR/telemetry.json and say what was written (or shown, when ``gif`` is None)."""
+    tpath = os.path.join(out_dir, "telemetry.json")
+    write_json(tpath, telemetry)
+    if gif is not None:
+        print(f"wrote {gif} ({n_frames} frames, {width}x{height}, {telemetry['backend']} rendering)")
+        print(f"wrote {still} (a contact sheet of the GIF)")
+    else:
+        print(f"showed {telemetry['frames_rendered']} frames in a window ({telemetry['backend']} rendering)")
+    print(f"wrote {tpath}")
+
+
 def telemetry_text(tel, t: float) -> str:
     """A line of live figures for the frame's corner: engine time, tick cost, latency."""
     frame = tel.series("frame")
@@ -254,16 +266,8 @@ def run(args) -> int:
     if vmc is not None:
         out["vmc_out"] = {"address": list(vmc.sender.address), "bundles": vmc.sender.sent, "errors": vmc.errors,
                           "last_error": vmc.last_error, "all_bones": vmc.sender.all_bones}
-    os.makedirs(args.out, exist_ok=True)
-    tpath = os.path.join(args.out, "telemetry.json")
-    write_json(tpath, out)
+    write_outputs(args.out, out, gif, still, len(frames) if headless else 0, width, height)
     tick = summary["systems"]
-    if headless:
-        print(f"wrote {gif} ({len(frames)} frames, {width}x{height}, {renderer.backend} rendering)")
-        print(f"wrote {still} (a contact sheet of the GIF)")
-    else:
-        print(f"showed {out['frames_rendered']} frames in a window ({renderer.backend} rendering)")
-    print(f"wrote {tpath}")
     print(f"first frame after {out['first_frame_s']:.2f} s; render p50 {tick.get('render', {}).get('p50_ms')} ms; "
           f"skin p50 {tick.get('skin', {}).get('p50_ms')} ms")
     return 0

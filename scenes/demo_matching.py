@@ -22,7 +22,6 @@ import numpy as np
 
 from engine.clock import DEFAULT_DT, FixedClock, Loop
 from engine.errors import UserError
-from engine.fileio import write_json
 from engine.telemetry import Telemetry
 from engine.world import World
 from systems import match_system as ms
@@ -376,15 +375,8 @@ def run(args, source, seconds: float) -> int:
            "source": {"name": getattr(source, "name", ""), "state": st.state, "frames": st.frames,
                       "dropped": st.dropped, "faults": st.faults, "reason": st.reason}}
     renderer.close()
-    tpath = os.path.join(args.out, "telemetry.json")
-    os.makedirs(args.out, exist_ok=True)
-    write_json(tpath, out)
-    if headless:
-        print(f"wrote {gif} ({len(frames)} frames, {width}x{height}, {out['backend']} rendering)")
-        print(f"wrote {still} (a contact sheet of the GIF)")
-    else:
-        print(f"showed {out['frames_rendered']} frames in a window ({out['backend']} rendering)")
-    print(f"wrote {tpath}")
+    from .cmd_demo import write_outputs
+    write_outputs(args.out, out, gif, still, len(frames), width, height)
     m = out["matching"]["match_ms"]
     if m.get("n"):
         print(f"match system: ranking p50 {m['p50_ms']:.3f} ms, p99 {m['p99_ms']:.3f} ms over {m['n']} ticks "
