@@ -161,8 +161,8 @@ def test_bad_key_chords(text):
         parse_chord(text)
 
 
-def test_the_readme_example_config_is_a_valid_config(tmp_path):
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+def test_the_documented_example_config_is_a_valid_config(tmp_path):
+    readme = (Path(__file__).resolve().parents[2] / "docs" / "kiosk.md").read_text()
     block = readme.split("```toml\n", 1)[1].split("```", 1)[0]
     raw = tomllib.loads(block)
     raw["kiosk"]["state_dir"] = str(tmp_path)
