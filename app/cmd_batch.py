@@ -2,7 +2,7 @@
 
     animesh batch --motions GLOB_OR_DIR --targets T1,T2 [--bind-file map.json | --match K]
                   --out DIR [--format npz,glb,bvh] [--scheduler tcp://HOST:8786] [--workers N]
-                  [--write-golden golden.json | --check golden.json [--tolerance METRES]]
+                  [--write-golden golden.json | --check golden.json [--tolerance FRACTION]]
 
 Each (motion, target) pair is one task; outputs go to ``DIR/<target>/<motion>.<ext>``, the
 report to ``DIR/report.json`` and ``DIR/report.csv``. Exit status: 0 when every pair is ok (with
@@ -17,7 +17,7 @@ import tempfile
 
 from animesh.app import argtypes
 from animesh.app.batch.plan import expand_motions, load_bind_map, parse_formats, parse_targets, plan_pairs
-from animesh.app.batch.report import check_golden, read_golden, write_golden, write_report
+from animesh.app.batch.report import GoldenCheck, GoldenWriter, check_golden, read_golden, write_report
 from animesh.app.batch.runner import Progress, run_batch, scheduler_unreachable
 from animesh.engine.errors import UserError
 
@@ -45,12 +45,16 @@ def add_arguments(p) -> None:
                    help=f"worker processes of the local cluster (default: one per core, {os.cpu_count()})")
     gold = p.add_mutually_exclusive_group()
     gold.add_argument("--write-golden", metavar="GOLDEN.json", type=argtypes.output_file(".json"),
-                      help="write every pair's poses_sha256 and sampled joint positions")
+                      help="write every pair's poses: GOLDEN.json and, beside it, GOLDEN.npz (every tick of "
+                           "every joint, compressed)")
     gold.add_argument("--check", metavar="GOLDEN.json", type=argtypes.input_spec("golden"),
-                      help="compare every pair with a golden file; print what changed; exit 1 on a difference")
-    p.add_argument("--tolerance", type=argtypes.finite_float(0, 1000), default=0.0, metavar="METRES",
-                   help="with --check: a changed poses_sha256 passes when no sampled joint moved further "
-                        "(default 0: exact)")
+                      help="compare every tick of every joint with a golden file (positions, and rotations by "
+                           "angle); print the largest move with its joint and tick; exit 1 on a difference")
+    p.add_argument("--tolerance", type=argtypes.finite_float(0, 1), default=0.0, metavar="FRACTION",
+                   help="with --check: changed poses pass when no joint moved further than FRACTION of the "
+                        "target's size (the diagonal of its rest pose's box, about its height for a standing "
+                        "figure) and none turned more than FRACTION radians: 1e-4 is 0.01 %% of the size "
+                        "(default 0: bit for bit)")
     p.add_argument("--dt", type=argtypes.finite_float(1e-4, 1.0), default=1.0 / 120.0,
                    help="tick length in seconds, 0.0001 to 1 (default 1/120)")
     p.add_argument("--fps", type=argtypes.finite_float(0.01, 1000), default=30.0,
@@ -69,7 +73,7 @@ def _check_args(args) -> None:
     if args.workers is not None and args.scheduler:
         raise UserError("--workers sizes the local cluster; an existing cluster (--scheduler) has its own workers")
     if args.tolerance < 0 or args.tolerance != args.tolerance:
-        raise UserError(f"--tolerance {args.tolerance}: must be zero or a positive number of metres")
+        raise UserError(f"--tolerance {args.tolerance}: must be zero or a positive fraction of the target's size")
     if args.tolerance and not args.check:
         raise UserError("--tolerance applies to --check")
     if args.match is not None and args.match < 0:
@@ -100,8 +104,16 @@ def run(args) -> int:
         progress = Progress(len(pairs), enabled=not args.quiet)
         progress.write(f"{_n(len(pairs), 'pair')}: {_n(len(motions), 'motion')} × {_n(len(targets), 'target')}"
                        f" → {out_dir}")
-        result = run_batch(pairs, out_dir, scheduler=args.scheduler, workers=args.workers,
-                           force=args.force, progress=progress)
+        settings = {"dt": args.dt, "fps": args.fps, "match": args.match}
+        keeper = (GoldenWriter(args.write_golden, settings) if args.write_golden
+                  else GoldenCheck(args.check, golden) if golden is not None else None)
+        try:
+            result = run_batch(pairs, out_dir, scheduler=args.scheduler, workers=args.workers, force=args.force,
+                               progress=progress, on_poses=keeper.add if keeper is not None else None)
+        except BaseException:
+            if isinstance(keeper, GoldenWriter):
+                keeper.abort()
+            raise
         rows, meta = result["rows"], result["meta"]
         doc = write_report(out_dir, rows, meta)
         where = f"{out_dir}/report.json" if args.out is not None else "(temporary folder, removed)"
@@ -109,18 +121,24 @@ def run(args) -> int:
               + (f", {doc['not_run']} not run" if doc["not_run"] else "")
               + f" in {meta['seconds']:.1f} s on {_n(meta['workers'], 'worker')}; report {where}")
         if meta["interrupted"]:
-            print("interrupted: the report lists what ran; run the same command again to resume", file=sys.stderr)
+            if isinstance(keeper, GoldenWriter):
+                keeper.abort()
+            stopped = (f"; {_n(meta['cancelled'], 'task')} cancelled" if meta["cancelled"] else "") + (
+                f", {meta['abandoned']} still running on the cluster were abandoned (they write nothing)"
+                if meta["abandoned"] else "")
+            print(f"interrupted{stopped}: the report lists what was written; run the same command again to resume",
+                  file=sys.stderr)
             return 130
-        settings = {"dt": args.dt, "fps": args.fps, "match": args.match}
-        if args.write_golden:
-            write_golden(args.write_golden, rows, result["samples"], settings)
-            print(f"golden file written: {args.write_golden} ({_n(doc['pairs'], 'pair')})")
-        if golden is not None:
-            diffs, notes = check_golden(golden, rows, result["samples"], args.tolerance)
+        if isinstance(keeper, GoldenWriter):
+            keeper.finish(rows)
+            print(f"golden file written: {args.write_golden} and {keeper.arrays.name} ({_n(doc['pairs'], 'pair')})")
+        if isinstance(keeper, GoldenCheck):
+            keeper.close()
+            diffs, notes = check_golden(golden, rows, keeper.moves, args.tolerance)
             for line in notes:
                 print(f"within tolerance: {line}")
             for line in diffs:
                 print(f"changed: {line}")
-            print(f"check against {args.check}: " + (f"{_n(len(diffs), 'pair')} differ" if diffs else "no difference"))
+            print(f"check against {args.check}: " + (f"{_n(len(diffs), 'pair')} differ{'s' if len(diffs) == 1 else ''}" if diffs else "no difference"))
             return 1 if diffs else 0
         return 1 if doc["failed"] else 0

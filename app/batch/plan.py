@@ -16,7 +16,7 @@ same pairs run on a local or a remote cluster:
     input_sha256 hash of everything the pair's result depends on (see :func:`input_hash`)
 
 Outputs go to ``out_dir/<target_name>/<motion_name>.<ext>``; the pair's state (its report row,
-written after its outputs) to ``out_dir/.animesh-batch/<target_name>/<motion_name>.json``. A
+written by the client after its outputs) to ``out_dir/.animesh-batch/<target_name>/<motion_name>.json``. A
 resumed batch skips a pair whose state has the same input hash and whose outputs all exist.
 """
 from __future__ import annotations
@@ -308,8 +308,7 @@ def parse_formats(text: str) -> list[str]:
 
 
 def plan_pairs(motions: list[Named], targets: list[Named], out_dir: str, formats: list[str],
-               bind_map=None, match: int | None = None, dt: float = 1.0 / 120.0, fps: float = 30.0,
-               samples: int = 8) -> list[dict]:
+               bind_map=None, match: int | None = None, dt: float = 1.0 / 120.0, fps: float = 30.0) -> list[dict]:
     """Every (motion, target) pair as the plain dict the task takes, targets outermost."""
     out_dir = str(Path(out_dir).resolve())
     pairs = []
@@ -319,7 +318,7 @@ def plan_pairs(motions: list[Named], targets: list[Named], out_dir: str, formats
             pairs.append({"key": f"{t.name}/{m.name}", "motion": m.spec, "motion_name": m.name,
                           "target": t.spec, "target_name": t.name, "out_dir": out_dir,
                           "formats": list(formats), "binds": binds, "match": match, "dt": float(dt),
-                          "fps": float(fps), "samples": int(samples),
+                          "fps": float(fps),
                           "input_sha256": input_hash(m, t, binds, match, dt, fps)})
     return pairs
 

@@ -2,9 +2,13 @@
 existing cluster given by its scheduler address, with the same task.
 
 Faults stay inside the batch: a pair whose file is broken is a failed row (the task catches it);
-a worker that dies mid-pair costs a retry, because the scheduler hands its pairs to another
-worker (a pair that kills ``allowed-failures`` workers in a row becomes a failed row); Ctrl-C
-cancels what has not run, and every pair gets its row ("not-run" for those).
+a worker that dies mid-pair costs that pair a retry and nothing else: each finished pair's future
+is released as soon as its result is written, so the scheduler keeps no result on a worker that
+it would compute again when the worker dies (a pair that kills ``allowed-failures`` workers in a
+row becomes a failed row). Ctrl-C cancels this batch's queued and running tasks on any cluster
+and waits for the running ones to stop (a LocalCluster's workers are stopped; on an existing
+cluster, up to :data:`STOP_WAIT_S`, then they are abandoned: a worker writes nothing, so nothing
+lands after the command exits), and every pair gets its row ("not-run" for those).
 """
 from __future__ import annotations
 
@@ -20,11 +24,13 @@ import urllib.request
 import warnings
 from pathlib import Path
 
+from animesh.app.batch.outputs import stored_poses, write_pair
 from animesh.app.batch.plan import STATE_DIR, completed_state
-from animesh.app.batch.task import LOCAL_WORKER_ENV, run_pair, warm_process
+from animesh.app.batch.task import LOCAL_WORKER_ENV, WarmKernels, run_pair, warm_process
 from animesh.engine.errors import UserError
 
 CONNECT_TIMEOUT_S = 15.0
+STOP_WAIT_S = 10.0  # after Ctrl-C: how long the tasks already running get to stop
 
 
 def sweep_temporaries(out_dir, target_names) -> int:
@@ -120,6 +126,23 @@ def _sigint_deferred():
 
 
 @contextlib.contextmanager
+def _ctrl_c_held():
+    """Hold Ctrl-C back while one pair is written and counted: it is raised as the block ends.
+    (A signal mask would not do here: the client's own threads would take the signal.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pressed = []
+    old = signal.signal(signal.SIGINT, lambda *_: pressed.append(True))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if pressed:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None):
     """A connected ``distributed.Client``: to ``scheduler`` (``tcp://HOST:8786``), or to a new
     LocalCluster on 127.0.0.1 with ``workers`` processes of one thread (default: one per core).
@@ -196,73 +219,139 @@ def _failure_row(pair: dict, exc: BaseException) -> dict:
     return _not_run_row(pair, status="failed", error=why)
 
 
-def _finished_meanwhile(pair: dict, since: float) -> dict | None:
-    """The row of a pair that completed after an interrupt stopped the waiting (its state is
-    written last, so its outputs are whole); "skipped" when an earlier batch did it."""
-    state = completed_state(pair)
-    if state is None:
-        return None
-    return dict(state["row"], status="ok" if state["row"].get("finished_at", 0) >= since else "skipped")
-
-
-def resume(pairs: list[dict], force: bool = False):
-    """Split pairs into (rows and samples of those an earlier run completed with the same
-    inputs, pairs to run)."""
-    done, samples, todo = {}, {}, []
+def resume(pairs: list[dict], force: bool = False, need_poses: bool = False):
+    """Split pairs into (rows and poses of those an earlier run completed with the same inputs,
+    pairs to run). With ``need_poses`` a pair whose poses cannot be read back (no npz output)
+    runs again."""
+    done, poses, todo = {}, {}, []
     for p in pairs:
         state = None if force else completed_state(p)
-        if state is None:
+        kept = stored_poses(p) if state is not None and need_poses else None
+        if state is None or (need_poses and kept is None):
             todo.append(p)
         else:
             done[p["key"]] = {**state["row"], "status": "skipped"}
-            samples[p["key"]] = state.get("samples")
-    return done, samples, todo
+            poses[p["key"]] = kept
+    return done, poses, todo
+
+
+def _running_here(keys: list[str]):
+    """A function for ``client.run``: which of ``keys`` a worker still holds (a cancelled task
+    stays until its thread returns)."""
+    return lambda dask_worker: [k for k in keys if k in dask_worker.state.tasks]
+
+
+def stop_tasks(client, futures: list, local: bool) -> int:
+    """Cancel ``futures`` on the cluster and wait for the running ones to stop; returns how many
+    were still running when the wait ended (abandoned: their results are dropped unwritten).
+    A LocalCluster's workers stop with the cluster, so only the cancel is needed there."""
+    keys = [f.key for f in futures]
+    with contextlib.suppress(Exception):
+        client.cancel(futures, force=True)
+    for f in futures:
+        f.release()
+    if local or not keys:
+        return 0
+    deadline = time.monotonic() + STOP_WAIT_S
+    left = keys
+    try:
+        while True:
+            held = client.run(_running_here(keys), on_error="ignore") or {}
+            left = sorted({k for ks in held.values() if isinstance(ks, list) for k in ks})
+            if not left or time.monotonic() > deadline:
+                return len(left)
+            time.sleep(0.1)  # a poll of the workers' state, not a wait standing in for it
+    except KeyboardInterrupt:  # a second Ctrl-C: leave now
+        return len(left)
+    except Exception:  # noqa: BLE001 (the cluster went away meanwhile: nothing of ours runs there)
+        return 0
 
 
 def run_batch(pairs: list[dict], out_dir, scheduler: str | None = None, workers: int | None = None,
-              force: bool = False, progress: Progress | None = None, on_row=None) -> dict:
-    """Run every pair not already done; returns {"rows" (in the pairs' order), "samples" (per
-    key), "meta" (for the report: seconds, workers, scheduler, dashboard, interrupted, ...)}.
-    ``on_row(row, client)`` is called as each pair finishes (the tests' hook)."""
-    t0, started_at = time.perf_counter(), time.time()
+              force: bool = False, progress: Progress | None = None, on_row=None, on_poses=None,
+              task=run_pair) -> dict:
+    """Run every pair not already done, writing each one's outputs as its result comes back;
+    returns {"rows" (in the pairs' order), "meta" (for the report: seconds, workers, scheduler,
+    dashboard, interrupted, cancelled, abandoned, ...)}. ``on_poses(pair, row, poses)`` is called
+    for every ok or skipped pair with its poses (see :func:`animesh.app.batch.task.run_pair`),
+    for a golden file; ``on_row(row, client)`` as each pair is written (the tests' hook)."""
+    t0 = time.perf_counter()
     targets = sorted({p["target_name"] for p in pairs})
     swept = sweep_temporaries(out_dir, targets)
-    rows, samples, todo = resume(pairs, force)
+    rows, kept, todo = resume(pairs, force, need_poses=on_poses is not None)
     progress = progress or Progress(len(pairs), enabled=False)
-    for key in rows:
-        progress.update(rows[key])
+    for p in pairs:
+        if p["key"] in rows:
+            progress.update(rows[p["key"]])
+            if on_poses is not None:
+                on_poses(p, rows[p["key"]], kept[p["key"]])
     if rows:
         progress.write(f"{len(rows)} pairs done earlier with the same inputs: skipped (--force runs them again)")
-    meta = {"scheduler": None, "dashboard": None, "workers": 0, "interrupted": False,
-            "temporaries_removed": swept}
+    meta = {"scheduler": None, "dashboard": None, "workers": 0, "interrupted": False, "cancelled": 0,
+            "abandoned": 0, "temporaries_removed": swept}
+    if on_poses is not None:
+        todo = [dict(p, keep_poses=True) for p in todo]
     if todo:
         if not scheduler:
             # Compile any kernel missing from numba's cache here, once, before the worker
             # processes start: each of them then loads the cache instead of compiling it again.
             warm_process()
+        pending: dict = {}
         try:
             with dask_client(scheduler, workers) as (client, info):
                 meta.update(scheduler=info["scheduler"], dashboard=info["dashboard"],
                             workers=len(client.scheduler_info().get("workers", {})))
                 if info["dashboard"]:
                     progress.write(f"dask dashboard: {info['dashboard']}")
-                from distributed import as_completed
-                futures = {client.submit(run_pair, p, pure=False): p for p in todo}
-                for fut in as_completed(futures):
-                    pair = futures[fut]
-                    if fut.status == "finished":
-                        out = fut.result()
-                        row, samples[pair["key"]] = out["row"], out["samples"]
-                    else:
-                        row = _failure_row(pair, fut.exception())
-                    rows[pair["key"]] = row
-                    progress.update(row)
-                    if on_row is not None:
-                        on_row(row, client)
+                try:
+                    _run_on(client, info, todo, pending, rows, progress, on_row, on_poses, task)
+                except KeyboardInterrupt:
+                    meta["interrupted"] = True
+                    meta["cancelled"] = len(pending)
+                    futures = [f for f, _ in pending.values()]
+                    pending.clear()
+                    meta["abandoned"] = stop_tasks(client, futures, info["local"])
         except KeyboardInterrupt:
             meta["interrupted"] = True
-    rows_in_order = [rows.get(p["key"]) or _finished_meanwhile(p, started_at) or _not_run_row(p) for p in pairs]
+    rows_in_order = [rows.get(p["key"]) or _not_run_row(p) for p in pairs]
     meta["temporaries_removed"] += sweep_temporaries(out_dir, targets)
     meta["seconds"] = round(time.perf_counter() - t0, 3)
     progress.close()
-    return {"rows": rows_in_order, "samples": samples, "meta": meta}
+    return {"rows": rows_in_order, "meta": meta}
+
+
+def _run_on(client, info, todo, pending, rows, progress, on_row, on_poses, task) -> None:
+    """Submit ``todo`` and take each result as it comes: written (Ctrl-C held back meanwhile, so a
+    pair is written whole and counted, or not at all), then its future released at once."""
+    from distributed import as_completed
+
+    if not info["local"]:  # the workers of an existing cluster warm their kernels now, not in a pair
+        with contextlib.suppress(Exception):
+            client.register_plugin(WarmKernels())
+    for p in todo:
+        fut = client.submit(task, p, pure=False)
+        pending[fut.key] = (fut, p)
+    done = as_completed([f for f, _ in pending.values()])
+    try:
+        for fut in done:
+            key = fut.key
+            if key not in pending:
+                continue
+            with _ctrl_c_held():
+                _, pair = pending.pop(key)
+                if fut.status == "finished":
+                    result = fut.result()
+                else:
+                    result = {"row": _failure_row(pair, fut.exception()), "files": {}, "poses": None}
+                fut.release()  # the scheduler now forgets the result: a dead worker cannot owe it again
+                del fut
+                row = write_pair(pair, result)
+                rows[pair["key"]] = row
+            if on_poses is not None and row["status"] == "ok":
+                on_poses(pair, row, result["poses"])
+            del result
+            progress.update(row)
+            if on_row is not None:
+                on_row(row, client)
+    finally:
+        done.clear()

@@ -1,15 +1,20 @@
-"""One (motion, target) pair, as a worker runs it: load, bind, replay, write the outputs, return
-the report row. The task takes one plain dict (see :mod:`animesh.app.batch.plan`) and imports
-only animesh modules, so it runs the same on a local or a remote Dask worker.
+"""One (motion, target) pair, as a worker runs it: load, bind, replay, and return the report row
+with the outputs' bytes. The task takes one plain dict (see :mod:`animesh.app.batch.plan`) and
+imports only animesh modules, so it runs the same on a local or a remote Dask worker.
 
 A pair never raises: a file that cannot be read or bound is a row with ``status: "failed"`` and
-its one-line reason. Outputs are written atomically, the pair's state last, so a worker killed
-mid-pair leaves either nothing of the pair or all of it (and at most a hidden ``.*.tmp`` file,
-which the runner sweeps).
+its one-line reason. A worker writes nothing into the output folder: the client writes what a
+task returns (:mod:`animesh.app.batch.outputs`), so a task still running when the batch is
+cancelled, or one that a dead worker left half done, cannot leave a file there.
+
+Each worker process keeps the targets and motions it has loaded (by path, size and mtime), so a
+file reaches a worker once however many pairs use it, and warms its kernels when it starts
+(:func:`dask_setup` as a preload, or :class:`WarmKernels` as a worker plugin).
 """
 from __future__ import annotations
 
 import copy
+import io
 import os
 import signal
 import socket
@@ -18,25 +23,28 @@ import tempfile
 import threading
 import time
 from collections import OrderedDict
-from pathlib import Path
 
 import numpy as np
+from distributed import WorkerPlugin
 from numba.core import event as numba_event
 
-from animesh.app.batch.plan import output_path, state_path
-from animesh.app.replay import poses_digest, replay_batch, resolve_pairs, save_poses
+from animesh.app.replay import poses_digest, replay_batch, resolve_pairs
 from animesh.components import quat
 from animesh.engine.errors import UserError
-from animesh.engine.fileio import write_json
 from animesh.engine.jit import warm_up
 from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb
 from animesh.scenes.loaders import load_stream, load_target, parse_bind
 from animesh.systems.matching.ranking import match_pairs_for_replay
 
 TARGET_CACHE_SIZE = 8
+MOTION_CACHE_SIZE = 64  # a motion is used once per target; a clip is a few MB at most
 LOCAL_WORKER_ENV = "ANIMESH_BATCH_LOCAL_WORKER"  # set by the runner for the workers of its own LocalCluster
+# A file a worker appends one line to as each pair starts and ends ("start KEY PID", "end KEY PID"),
+# when set in the workers' environment: how a cluster's operator (or a test) counts executions.
+RUN_LOG_ENV = "ANIMESH_BATCH_RUN_LOG"
 _targets: OrderedDict = OrderedDict()  # (spec, mtime, size) → pristine Character, per process
-_process: dict = {"setup": None, "reported": False}
+_motions: OrderedDict = OrderedDict()  # (spec, mtime, size) → Clip (binding reads a clip, never changes it)
+_process: dict = {"setup": None, "reported": False, "loads": 0, "scratch": None}
 
 
 def warm_process() -> dict:
@@ -79,19 +87,51 @@ def threading_is_main() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
+def _file_key(spec: str) -> tuple:
+    path = spec.partition("#")[0] if "#" in spec and not os.path.exists(spec) else spec
+    try:
+        st = os.stat(path)
+        return (spec, st.st_mtime_ns, st.st_size)
+    except OSError:
+        return (spec, 0, 0)
+
+
+def _cached(cache: OrderedDict, size: int, spec: str, load):
+    key = _file_key(spec)
+    if key not in cache:
+        cache[key] = load(spec)
+        _process["loads"] += 1
+        while len(cache) > size:
+            cache.popitem(last=False)
+    cache.move_to_end(key)
+    return cache[key]
+
+
 def _target(spec: str):
     """A fresh copy of the target (binding mutates it); each worker loads a file once."""
-    try:
-        st = os.stat(spec)
-        key = (spec, st.st_mtime_ns, st.st_size)
-    except OSError:
-        key = (spec, 0, 0)
-    if key not in _targets:
-        _targets[key] = load_target(spec)
-        while len(_targets) > TARGET_CACHE_SIZE:
-            _targets.popitem(last=False)
-    _targets.move_to_end(key)
-    return copy.deepcopy(_targets[key])
+    return copy.deepcopy(_cached(_targets, TARGET_CACHE_SIZE, spec, load_target))
+
+
+def _motion(spec: str):
+    """The motion, loaded once per worker (binding only reads it)."""
+    return _cached(_motions, MOTION_CACHE_SIZE, spec, load_stream)
+
+
+def files_loaded() -> int:
+    """How many target and motion files this process has loaded (each once while cached)."""
+    return _process["loads"]
+
+
+class WarmKernels(WorkerPlugin):
+    """A Dask worker plugin (``client.register_plugin``) that warms the kernels on every worker
+    of a cluster, those that join later included: an existing cluster whose workers were not
+    started with ``--preload animesh.app.batch.task``."""
+
+    name = "animesh-warm-kernels"
+    idempotent = True  # registered again by the next batch: a worker that has it keeps it
+
+    def setup(self, worker=None) -> None:
+        warm_process()
 
 
 def local_rotations(parent: np.ndarray, world_rot: np.ndarray) -> np.ndarray:
@@ -102,20 +142,6 @@ def local_rotations(parent: np.ndarray, world_rot: np.ndarray) -> np.ndarray:
     local[:, child] = quat.multiply(quat.conjugate(world_rot[:, parent[child]]), world_rot[:, child])
     return local
 
-
-def _replace_into(path: Path, write) -> None:
-    """``write(tmp_path)`` into a hidden temporary file beside ``path``, then rename it over
-    ``path``: a reader sees the old file or the whole new one, never half of one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _bindings(pair: dict, character, clip):
@@ -128,97 +154,117 @@ def _bindings(pair: dict, character, clip):
         raise UserError(batch_terms) from None
 
 
-def _write_outputs(pair: dict, character, res: dict, names: list[str]) -> list[str]:
-    written = []
+def _scratch() -> str:
+    """This process's own folder for the exporters' files, never the batch's output folder."""
+    if _process["scratch"] is None or not os.path.isdir(_process["scratch"]):
+        _process["scratch"] = tempfile.mkdtemp(prefix="animesh-batch-worker-")
+    return _process["scratch"]
+
+
+def _exported(write) -> bytes:
+    """The bytes an exporter writes to a path, through a file in :func:`_scratch`."""
+    fd, tmp = tempfile.mkstemp(suffix=".tmp", dir=_scratch())
+    os.close(fd)
+    try:
+        write(tmp)
+        with open(tmp, "rb") as fh:
+            return fh.read()
+    finally:
+        os.unlink(tmp)
+
+
+def _output_bytes(pair: dict, character, res: dict, names: list[str]) -> dict[str, bytes]:
+    """{format: the file's bytes} for every format the pair asks for."""
+    files = {}
     times, wp, wr = res["times"], res["world_positions"], res["world_rotations"]
     poses = None
     for fmt in pair["formats"]:
-        path = output_path(pair, fmt)
-        if fmt == "npz":
-            path.parent.mkdir(parents=True, exist_ok=True)
-            save_poses(str(path), times, names, wp, wr)
+        if fmt == "npz":  # the layout of `animesh replay --out` (app.replay.save_poses)
+            buf = io.BytesIO()
+            np.savez(buf, times=np.asarray(times), joint_names=np.array(names, dtype=str),
+                     world_positions=wp, world_rotations=wr)
+            files[fmt] = buf.getvalue()
+            continue
+        if poses is None:  # what FK composed: local rotations, and the skeleton's offsets
+            sk = character.skeleton
+            poses = SampledPoses(times, local_rotations(sk.parent, wr),
+                                 np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape))
+        if fmt == "glb":
+            files[fmt] = _exported(lambda tmp: export_glb(tmp, character, poses, fps=pair["fps"],
+                                                          name=pair["motion_name"]))
         else:
-            if poses is None:  # what FK composed: local rotations, and the skeleton's offsets
-                sk = character.skeleton
-                poses = SampledPoses(times, local_rotations(sk.parent, wr),
-                                     np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape))
-            if fmt == "glb":
-                _replace_into(path, lambda tmp, poses=poses: export_glb(tmp, character, poses, fps=pair["fps"],
-                                                                        name=pair["motion_name"]))
-            else:
-                _replace_into(path, lambda tmp, poses=poses: export_bvh(tmp, character, poses, fps=pair["fps"]))
-        written.append(str(path.relative_to(pair["out_dir"])))
-    return written
-
-
-def _samples(res: dict, names: list[str], count: int) -> dict:
-    """Joint positions at ``count`` ticks spread over the replay, for a golden file's tolerance
-    check: {"ticks": [i], "joint_names": [...], "positions": (S, J, 3) nested lists, 1 µm}."""
-    n = len(res["times"])
-    ticks = sorted({int(i) for i in np.rint(np.linspace(0, n - 1, min(count, n)))}) if n else []
-    pos = np.round(np.asarray(res["world_positions"])[ticks], 6)
-    return {"ticks": ticks, "joint_names": names, "positions": pos.tolist()}
+            files[fmt] = _exported(lambda tmp: export_bvh(tmp, character, poses, fps=pair["fps"]))
+    return files
 
 
 def _one_line(e: BaseException) -> str:
     return (str(e).splitlines() or [""])[0]
 
 
-def _remove_stale(pair: dict) -> None:
-    """A pair that failed now keeps no outputs of an earlier run: they no longer match its inputs."""
-    for path in [state_path(pair)] + [output_path(pair, f) for f in pair["formats"]]:
-        try:
-            path.unlink()
-        except FileNotFoundError:
-            pass
+def _log_run(what: str, key: str) -> None:
+    path = os.environ.get(RUN_LOG_ENV)
+    if not path:
+        return
+    line = f"{what} {key} {os.getpid()}\n".encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)  # one write per line: lines never interleave
+    try:
+        os.write(fd, line)
+    finally:
+        os.close(fd)
+
+
+def replay_options(pair: dict) -> dict:
+    """The keyword arguments of ``replay_batch`` that come from the pair's settings."""
+    return {"dt": pair["dt"]}
 
 
 def run_pair(pair: dict) -> dict:
-    """Run one pair; returns {"row": the report row, "samples": see :func:`_samples` or None}.
+    """Run one pair; returns {"row", "files": {format: bytes}, "poses": {"world_positions" (T, J, 3)
+    float64, "world_rotations" (T, J, 4) float64 (x, y, z, w)} when ``pair["keep_poses"]``, else
+    None}. Nothing is written: :func:`animesh.app.batch.outputs.write_pair` does that.
 
     row: key, target, motion, motion_file, target_file, status ("ok" / "failed"), error (one
-    line or None), frames, ticks, duration (s), poses_sha256, warnings, bindings, outputs
-    (paths relative to out_dir), seconds (this pair's own wall time; cpu_seconds, its process
-    CPU time: less than seconds when the worker waited for a core or the disk), setup_seconds and
-    kernels_compiled (the process's first pair only: numba's cache loaded, kernels compiled
-    because the cache lacked them), worker (host:pid), input_sha256, finished_at (Unix time,
-    when its outputs were whole; ok rows only)."""
+    line or None), frames, ticks, duration (s), poses_sha256, joint_names, target_size (the
+    diagonal of the target's rest pose box, its units), warnings, bindings, seconds (this pair's
+    own wall time on the worker; cpu_seconds, its process CPU time: less than seconds when the
+    worker waited for a core), setup_seconds and kernels_compiled (the process's first pair only:
+    numba's cache loaded, kernels compiled because the cache lacked them), worker (host:pid),
+    input_sha256. The client adds outputs and finished_at when it has written them."""
     setup = _first_setup()
     t0, c0 = time.perf_counter(), time.process_time()
     row = {"key": pair["key"], "target": pair["target_name"], "motion": pair["motion_name"],
            "motion_file": pair["motion"], "target_file": pair["target"], "status": "failed", "error": None,
-           "frames": None, "ticks": None, "duration": None, "poses_sha256": None, "warnings": [],
-           "bindings": [], "outputs": [], "seconds": None, "cpu_seconds": None,
-           "setup_seconds": setup["setup_seconds"] if setup else 0.0,
+           "frames": None, "ticks": None, "duration": None, "poses_sha256": None, "joint_names": None,
+           "target_size": None, "warnings": [], "bindings": [], "outputs": [], "seconds": None,
+           "cpu_seconds": None, "setup_seconds": setup["setup_seconds"] if setup else 0.0,
            "kernels_compiled": setup["kernels_compiled"] if setup else None,
            "worker": f"{socket.gethostname()}:{os.getpid()}", "input_sha256": pair["input_sha256"]}
-    samples = None
+    files, poses = {}, None
+    _log_run("start", pair["key"])
     try:
         character = _target(pair["target"])
-        clip = load_stream(pair["motion"])
+        clip = _motion(pair["motion"])
         pairs = _bindings(pair, character, clip)
         character.tracks = list(character.tracks)
-        res, _ = replay_batch(character, clip, pairs, dt=pair["dt"])
+        res, _ = replay_batch(character, clip, pairs, **replay_options(pair))
         names = [str(n) for n in res["joint_names"]]
         row.update(status="ok", frames=int(clip.frame_count), ticks=len(res["times"]),
                    duration=round(float(res["times"][-1]) if len(res["times"]) else 0.0, 6),
                    poses_sha256=poses_digest(res["times"], names, res["world_positions"], res["world_rotations"]),
+                   joint_names=names, target_size=character.skeleton.size(),
                    warnings=list(clip.warnings) + list(character.meta.get("warnings", [])),
                    bindings=[f"{','.join(s)}={','.join(t)}" for s, t in pairs])
-        row["outputs"] = _write_outputs(pair, character, res, names)
-        samples = _samples(res, names, int(pair.get("samples", 8)))
-        row["seconds"] = round(time.perf_counter() - t0, 6)
-        row["cpu_seconds"] = round(time.process_time() - c0, 6)
-        row["finished_at"] = round(time.time(), 3)
-        write_json(state_path(pair), {"row": row, "samples": samples}, indent=None)
+        files = _output_bytes(pair, character, res, names)
+        if pair.get("keep_poses"):
+            poses = {"world_positions": np.asarray(res["world_positions"], np.float64),
+                     "world_rotations": np.asarray(res["world_rotations"], np.float64)}
     except UserError as e:
-        row.update(status="failed", error=_one_line(e), outputs=[])
-        samples = None
-        _remove_stale(pair)
+        row.update(status="failed", error=_one_line(e))
+        files, poses = {}, None
     except Exception as e:  # noqa: BLE001 (a bug, or a file our readers do not expect: one row, not a stopped batch)
-        row.update(status="failed", error=f"internal error: {type(e).__name__}: {_one_line(e)}", outputs=[])
-        samples = None
-        _remove_stale(pair)
+        row.update(status="failed", error=f"internal error: {type(e).__name__}: {_one_line(e)}")
+        files, poses = {}, None
     row["seconds"] = round(time.perf_counter() - t0, 6)
     row["cpu_seconds"] = round(time.process_time() - c0, 6)  # below seconds: the worker waited for a core
-    return {"row": row, "samples": samples}
+    _log_run("end", pair["key"])
+    return {"row": row, "files": files, "poses": poses}
