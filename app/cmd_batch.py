@@ -139,6 +139,7 @@ def run(args) -> int:
                 print(f"within tolerance: {line}")
             for line in diffs:
                 print(f"changed: {line}")
-            print(f"check against {args.check}: " + (f"{_n(len(diffs), 'pair')} differ{'s' if len(diffs) == 1 else ''}" if diffs else "no difference"))
+            verdict = f"{_n(len(diffs), 'pair')} differ{'s' if len(diffs) == 1 else ''}" if diffs else "no difference"
+            print(f"check against {args.check}: {verdict}")
             return 1 if diffs else 0
         return 1 if doc["failed"] else 0

@@ -1,5 +1,5 @@
 """``animesh batch`` under faults: one of two LocalCluster workers killed while its pair runs
-costs a retry and nothing else; Ctrl-C leaves whole outputs, a report of what ran, and a batch
+costs that pair a retry and nothing else (no pair already written runs again); Ctrl-C leaves whole outputs, a report of what ran, and a batch
 that the same command resumes."""
 from __future__ import annotations
 
@@ -17,47 +17,74 @@ import pytest
 
 from animesh.app.batch.plan import STATE_DIR, expand_motions, parse_formats, parse_targets, plan_pairs
 from animesh.app.batch.runner import run_batch
+from animesh.app.batch.task import RUN_LOG_ENV
 from support.batch_library import make_library, npz_digest, reference_replay
 from support.paths import WALK
 
 REPO = Path(__file__).resolve().parents[2]
 
 
+def _executions(log: Path) -> list[tuple[str, str, int]]:
+    """(what, pair key, pid) per line of the workers' run log: "start" and "end" of each run."""
+    out = []
+    for line in log.read_text().splitlines():
+        what, key, pid = line.split(" ")
+        out.append((what, key, int(pid)))
+    return out
+
+
 @pytest.mark.slow
-def test_a_worker_killed_mid_batch_costs_only_a_retry(tmp_path):
+def test_a_worker_killed_mid_batch_reruns_only_what_it_was_running(tmp_path):
     from distributed import LocalCluster
 
     lib = make_library(tmp_path / "lib", walk_copies=15, files=("dme_xia_neutral_01_000.bvh",))
     out = tmp_path / "out"
+    log = tmp_path / "runs.log"
     pairs = plan_pairs(expand_motions([str(lib)]), parse_targets("squid"), str(out), parse_formats("npz,glb"))
-    killed, finished = {}, []
+    killed, taken = {}, []
 
     def kill_a_busy_worker(row, client):
-        """As soon as a pair finishes while another runs, SIGKILL the worker process running it."""
-        finished.append(row["key"])
+        """Once a pair has been written while another runs, SIGKILL the worker process running it."""
+        taken.append(row["key"])
         if killed:
             return
         running = {w: keys for w, keys in client.call_stack().items() if keys}  # pairs whose code runs now
         if not running:
-            return  # between two pairs: try again when the next one finishes
+            return  # between two pairs: try again when the next one is written
         addr = min(running)
         pid = client.run(os.getpid, workers=[addr])[addr]
         os.kill(pid, signal.SIGKILL)
-        killed.update(addr=addr, pid=pid, running=len(running[addr]), finished_before=set(finished))
+        killed.update(addr=addr, pid=pid, taken_before=set(taken))
 
-    # The cluster is the test's own, reached by its address as `--scheduler` would reach it.
+    # The cluster is the test's own, reached by its address as `--scheduler` would reach it; its
+    # workers log every run of a pair.
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
-                      dashboard_address=None, silence_logs=logging.CRITICAL) as cluster:
+                      dashboard_address=None, silence_logs=logging.CRITICAL, env={RUN_LOG_ENV: str(log)}) as cluster:
         result = run_batch(pairs, out, scheduler=cluster.scheduler_address, on_row=kill_a_busy_worker)
-    assert killed and killed["running"] >= 1, "no pair was running on the worker when the test killed it"
+    assert killed, "no pair was running when the test tried to kill a worker"
     rows = result["rows"]
     assert [r["key"] for r in rows] == [p["key"] for p in pairs]  # every pair once, in order
     assert all(r["status"] == "ok" for r in rows), [(r["key"], r["error"]) for r in rows if r["status"] != "ok"]
     assert not result["meta"]["interrupted"]
-    # The killed process finished nothing after it died: the pair it had in hand was run again
-    # by another worker process (the restarted one or the other).
-    by_dead = {r["key"] for r in rows if r["worker"].endswith(f":{killed['pid']}")}
-    assert by_dead <= killed["finished_before"]
+
+    runs = _executions(log)
+    starts = {}
+    for what, key, pid in runs:
+        if what == "start":
+            starts.setdefault(key, []).append(pid)
+    ended_by_dead = {key for what, key, pid in runs if what == "end" and pid == killed["pid"]}
+    cut_short = {key for key, pids in starts.items() if killed["pid"] in pids} - ended_by_dead
+    assert cut_short, "the killed worker was running no pair"
+    # No pair whose result the batch had already taken ran again: each ran exactly once.
+    assert killed["taken_before"] and all(len(starts[k]) == 1 for k in killed["taken_before"]), starts
+    # What ran twice is what the dead worker had in hand (running, or finished but not yet
+    # fetched), never more; and every pair ran.
+    again = {k for k, pids in starts.items() if len(pids) > 1}
+    assert again >= cut_short and again <= {k for k, pids in starts.items() if killed["pid"] in pids}
+    assert not again & killed["taken_before"]
+    assert set(starts) == {p["key"] for p in pairs}
+    assert sum(len(p) for p in starts.values()) <= len(pairs) + 2  # one worker thread: its pair and one queued
+
     walk_sha = reference_replay(str(WALK), "squid")["poses_sha256"]
     for r in rows:
         npz = out / "squid" / f"{r['motion']}.npz"
@@ -65,9 +92,12 @@ def test_a_worker_killed_mid_batch_costs_only_a_retry(tmp_path):
         if r["motion"].startswith("cmu/walk"):
             assert r["poses_sha256"] == walk_sha
         assert (out / "squid" / f"{r['motion']}.glb").stat().st_size > 0
+        # The state file a resumed batch trusts says what the report says: same run, same worker.
+        state = json.loads((out / STATE_DIR / "squid" / f"{r['motion']}.json").read_text())["row"]
+        for field in ("worker", "finished_at", "seconds", "poses_sha256", "outputs"):
+            assert state[field] == r[field], (r["key"], field)
+        assert r["worker"].endswith(f":{starts[r['key']][-1]}")  # the process that ran it last
     assert not list(out.rglob(".*.tmp"))
-    state = json.loads((out / STATE_DIR / "squid" / "cmu" / "walk.json").read_text())
-    assert state["row"]["poses_sha256"] == walk_sha
 
 
 def _start_batch(lib, out):
