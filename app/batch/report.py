@@ -155,9 +155,11 @@ class GoldenCheck:
 
 def describe_move(m: dict) -> str:
     """The largest move and turn of a pair, in the target's units and relative to its size."""
-    return (f"largest joint move {m['move']:.4g} units ({100 * m['move'] / m['size']:.3g} % of the target's size "
-            f"{m['size']:.4g}) at {m['move_joint']} tick {m['move_tick']}; largest turn "
-            f"{math.degrees(m['turn']):.3g}° at {m['turn_joint']} tick {m['turn_tick']}")
+    move = (f"largest joint move {m['move']:.4g} units ({100 * m['move'] / m['size']:.3g} % of the target's size "
+            f"{m['size']:.4g}) at {m['move_joint']} tick {m['move_tick']}" if m["move"] > 0 else "no joint moved")
+    turn = (f"largest turn {math.degrees(m['turn']):.3g}° at {m['turn_joint']} tick {m['turn_tick']}"
+            if m["turn"] > 0 else "no joint turned")
+    return f"{move}; {turn}"
 
 
 def within(m: dict, tolerance: float) -> bool:

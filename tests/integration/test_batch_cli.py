@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from animesh.scenes.loaders import load_stream
+from animesh.components import quat
+from animesh.scenes.loaders import load_stream, load_target
 from animesh.systems.fk import forward_kinematics
 from support.batch_library import make_library, npz_digest, reference_replay, truncated_copy
 from support.gltf_validator import errors, require_validator, validate
@@ -147,39 +148,80 @@ def test_a_second_run_skips_what_is_done_and_reruns_what_changed(batch_run, run_
     assert rows[xia]["status"] == "skipped" and rows[xia]["poses_sha256"] == before[xia]["poses_sha256"]
 
 
+def _turn_a_leg(src: Path, dst: Path, joint: str, degrees: float, frames: range) -> float:
+    """A copy of a BVH with ``joint``'s last rotation channel turned by ``degrees`` in ``frames``;
+    returns the file's frame time."""
+    lines = src.read_text().splitlines()
+    column, channels, current = None, 0, None
+    for line in lines:
+        words = line.split()
+        if words[:1] == ["MOTION"]:
+            break
+        if words[:1] in (["ROOT"], ["JOINT"]):
+            current = words[1]
+        if words[:1] == ["CHANNELS"]:
+            if current == joint:
+                column = channels + int(words[1]) - 1
+            channels += int(words[1])
+    first = next(i for i, line in enumerate(lines) if line.startswith("Frame Time")) + 1
+    for f in frames:
+        values = lines[first + f].split()
+        assert len(values) == channels
+        values[column] = f"{float(values[column]) + degrees:.6f}"
+        lines[first + f] = " ".join(values)
+    dst.write_text("\n".join(lines) + "\n")
+    return float(lines[first - 1].split()[-1])
+
+
 @pytest.mark.slow
-def test_check_against_a_golden_file_finds_what_changed(run_cli, tmp_path):
+def test_check_sees_a_leg_turned_for_nine_frames_and_names_the_joint_and_tick(run_cli, tmp_path):
     lib = make_library(tmp_path / "lib", files=("dme_xia_neutral_01_000.bvh", "pybvh_bvh_test2.bvh"))
     golden = tmp_path / "golden.json"
-    base = ["batch", "--motions", lib, "--targets", "squid", "--workers", "2", "--quiet"]
+    base = ["batch", "--motions", lib, "--targets", "squid", "--workers", "1", "--quiet"]
     rc, so, se = run_cli(*base, "--out", tmp_path / "first", "--write-golden", golden, timeout=300)
     assert rc == 0, se
+    assert (tmp_path / "golden.npz").is_file()  # every tick, beside the JSON
     assert set(json.loads(golden.read_text())["pairs"]) == {"squid/cmu/walk", "squid/dme_xia_neutral_01_000",
                                                             "squid/pybvh_bvh_test2"}
     rc, so, se = run_cli(*base, "--check", golden, timeout=300)  # no --out: a temporary folder
     assert rc == 0 and "no difference" in so, so + se
 
-    # The recording changes by a millimetre-scale amount in one frame, and another goes away.
+    # 20° on one leg in frames 17-25 of a 327-frame take, and another take goes away.
     take = lib / "dme_xia_neutral_01_000.bvh"
-    lines = take.read_text().splitlines()
-    values = lines[-100].split()
-    values[3] = f"{float(values[3]) + 2.0:.6f}"  # a rotation channel of the root, 2 degrees
-    lines[-100] = " ".join(values)
-    take.write_text("\n".join(lines) + "\n")
+    original = tmp_path / "original.bvh"
+    shutil.copy(take, original)
+    frame_time = _turn_a_leg(original, take, "LeftUpLeg", 20.0, range(17, 26))
     (lib / "pybvh_bvh_test2.bvh").unlink()
-    rc, so, se = run_cli(*base, "--check", golden, timeout=300)
+    rc, so, se = run_cli(*base, "--check", golden, "--tolerance", "1e-4", timeout=300)
     assert rc == 1, so + se
     changed = [line for line in so.splitlines() if line.startswith("changed: ")]
     assert len(changed) == 2, so
-    assert any(line.startswith("changed: squid/dme_xia_neutral_01_000: poses_sha256 ") and "largest joint move" in line
-               for line in changed)
     assert "changed: squid/pybvh_bvh_test2: in the golden file, not in this run" in changed
     assert "2 pairs differ" in so
+    line = next(x for x in changed if x.startswith("changed: squid/dme_xia_neutral_01_000: "))
 
+    # Where the move really is: both takes replayed here, every tick compared.
+    before, after = reference_replay(str(original), "squid"), reference_replay(str(take), "squid")
+    dist = np.linalg.norm(after["world_positions"] - before["world_positions"], axis=-1)
+    tick, joint = np.unravel_index(int(np.argmax(dist)), dist.shape)
+    size = load_target("squid").skeleton.size()
+    assert dist.max() > 1e-4 * size  # the change is real, and far above the tolerance
+    assert f"at {after['joint_names'][joint]} tick {tick}" in line, line
+    moved = float(line.split("largest joint move ")[1].split(" units")[0])
+    assert moved == pytest.approx(dist.max(), rel=1e-3)
+    percent = float(line.split(" units (")[1].split(" %")[0])
+    assert percent == pytest.approx(100 * dist.max() / size, rel=1e-2)
+    t = after["times"][tick] - after["times"][0]
+    assert 16 * frame_time < t < 26 * frame_time  # inside the frames that changed
+    turn = np.degrees(quat.angle_between(before["world_rotations"], after["world_rotations"]).max())
+    assert float(line.split("largest turn ")[1].split("°")[0]) == pytest.approx(turn, rel=1e-2), line
+
+    # A tolerance above the change passes it, and says by how much it moved.
     shutil.copy(DATA / "pybvh_bvh_test2.bvh", lib / "pybvh_bvh_test2.bvh")
-    rc, so, se = run_cli(*base, "--check", golden, "--tolerance", "10", timeout=300)
+    rc, so, se = run_cli(*base, "--check", golden, "--tolerance", "0.5", timeout=300)
     assert rc == 0, so + se
-    assert any(line.startswith("within tolerance: squid/dme_xia_neutral_01_000") for line in so.splitlines())
+    assert any(x.startswith("within tolerance: squid/dme_xia_neutral_01_000") and "largest joint move" in x
+               for x in so.splitlines()), so
 
 
 @pytest.mark.parametrize("args, says", [
@@ -187,6 +229,7 @@ def test_check_against_a_golden_file_finds_what_changed(run_cli, tmp_path):
     (["--targets", "squid", "--format", "fbx"], "'fbx' is not one of"),
     (["--targets", "squid", "--workers", "0"], "--workers: '0': expected a whole number from 1"),
     (["--targets", "squid", "--tolerance", "0.1"], "--tolerance applies to --check"),
+    (["--targets", "squid", "--tolerance", "5"], "--tolerance: '5': expected a finite number from 0 to 1"),
     (["--targets", "squid", "--scheduler", "tcp://127.0.0.1:9"], "--scheduler tcp://127.0.0.1:9: cannot connect"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(run_cli, tmp_path, args, says):
