@@ -1,21 +1,27 @@
-"""``animesh batch`` on Dask (issue 14): pairs per second with 1 and 2 local workers and their
-ratio, the per-pair overhead of Dask against a plain loop over the same pairs in this process
-(and the round trip of a task that does nothing), and the first pair's cost on a fresh worker
-(imports, numba's cache, the target's first build) with how many pairs amortise it.
+"""``animesh batch`` on Dask: pairs per second of a plain loop in this process, of 1 and of 2
+local workers, and their ratios, all in one run; the per-pair overhead of Dask against the loop
+(and the round trip of a task that does nothing); how many files each worker loaded (each target
+and motion once); the first pair's cost on a fresh worker (imports, numba's cache, the target's
+first build) with how many pairs amortise it. The load average is printed with the figures: on
+a shared machine the 2-worker figure says as much about the neighbours as about Dask.
 
+Every variant does what ``animesh batch`` does for a pair: the task computes it, the client (the
+loop itself, for the plain loop) writes its npz and its state file, and the future is released.
 Throughput is steady state: each worker's first pair (and the loop's) is timed apart. The CPU
-share of a pair (CPU time over wall time) tells whether the workers had their cores: on a busy
-machine the 2-worker figure says more about the neighbours than about Dask.
+share of a pair (CPU time over wall time) tells whether the workers had their cores.
 
-Opt-in (``animesh bench --only batch``): it starts three local clusters, 20-40 s here.
+Opt-in (``animesh bench --only batch``): it starts three local clusters, 30-60 s here.
 Each pair is the built-in CMU walk (a fresh copy of the file per pair) onto the squid, npz out.
+A bigger machine: start a cluster by hand (docs/batch.md) and time ``animesh batch --scheduler``.
 """
 from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import shutil
 import statistics
+from collections import Counter
 import tempfile
 import time
 from pathlib import Path
@@ -23,8 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from animesh.app.batch.plan import expand_motions, parse_targets, plan_pairs
-from animesh.app.batch.runner import dask_client
-from animesh.app.batch.task import run_pair, warm_process
+from animesh.app.batch.outputs import write_pair
+from animesh.app.batch.runner import Progress, dask_client, run_on
+from animesh.app.batch.task import files_loaded, run_pair, warm_process
 from animesh.scenes.loaders import builtin_walk_path
 
 NOOP_TASKS = 200
@@ -46,9 +53,9 @@ def _plain_loop(pairs) -> dict:
     """The same pairs one after the other in this process; the first builds the target, as
     each worker's first does, and is timed apart."""
     warm_process()
-    run_pair(pairs[0])
+    write_pair(pairs[0], run_pair(pairs[0]))
     t0 = time.perf_counter()
-    rows = [run_pair(p)["row"] for p in pairs[1:]]
+    rows = [write_pair(p, run_pair(p)) for p in pairs[1:]]
     secs = [r["seconds"] for r in rows]
     return {"wall": time.perf_counter() - t0, "n": len(rows), "median": statistics.median(secs), "p99": _p99(secs)}
 
@@ -58,7 +65,7 @@ def _on_dask(pairs, workers: int, preload: bool = True) -> dict:
     there), then time the others from the first submit to the last result. Without ``preload``
     the workers start bare, as on a remote cluster started without ``--preload
     animesh.app.batch.task``: the first pair's latency then includes the imports and numba's cache."""
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, LocalCluster
 
     with contextlib.ExitStack() as stack:
         t0 = time.perf_counter()
@@ -73,25 +80,30 @@ def _on_dask(pairs, workers: int, preload: bool = True) -> dict:
         started = time.perf_counter() - t0
         addresses = sorted(client.scheduler_info()["workers"])
         t1 = time.perf_counter()
-        firsts = [f.result()["row"] for f in
-                  [client.submit(run_pair, p, pure=False, workers=[a]) for p, a in zip(pairs, addresses)]]
+        futures = [client.submit(run_pair, p, pure=False, workers=[a]) for p, a in zip(pairs, addresses)]
+        firsts = [write_pair(p, f.result()) for p, f in zip(pairs, futures)]
+        del futures
         first_latency = time.perf_counter() - t1
         rest = pairs[len(addresses):]
+        done: dict = {}
         t2 = time.perf_counter()
-        rows = [f.result()["row"] for f in as_completed([client.submit(run_pair, p, pure=False) for p in rest])]
+        run_on(client, {"local": True}, rest, {}, done, Progress(0, enabled=False))  # as `animesh batch` does
         wall = time.perf_counter() - t2
+        rows = list(done.values())
+        loaded = client.run(files_loaded)
         t3 = time.perf_counter()  # Dask's own cost per task, with a task that does nothing
         client.gather([client.submit(abs, -i, pure=False) for i in range(NOOP_TASKS)])
         noop = (time.perf_counter() - t3) / NOOP_TASKS
     secs = [r["seconds"] for r in rows]
     return {"start": started, "wall": wall, "n": len(rows), "firsts": firsts, "first_latency": first_latency,
-            "noop": noop,
+            "noop": noop, "loaded": sorted(loaded.values()),
             "rows": rows, "task_median": statistics.median(secs), "task_p99": _p99(secs),
             "cpu_share": statistics.median(r["cpu_seconds"] / r["seconds"] for r in rows if r["seconds"])}
 
 
 def run(quick: bool) -> dict:
     n = 12 if quick else 32
+    load_before = os.getloadavg()
     root = Path(tempfile.mkdtemp(prefix="animesh-bench-batch-"))
     try:
         plain = _plain_loop(_pairs(root, n + 1, "plain"))
@@ -106,14 +118,24 @@ def run(quick: bool) -> dict:
     # A fresh worker's first pair, from submit to result: unpickling the task imports animesh,
     # numba's cache is loaded, the squid is built once (each later pair copies it).
     extra = fresh["first_latency"] - steady
+    load = os.getloadavg()
     return {
         "batch_pairs": n,
+        "batch_cores": os.cpu_count(),
+        # The machine's load (1, 5, 15 min) as the run began and as it ended: with more than its
+        # cores' worth of other work, the workers did not have their cores.
+        "batch_load_average_before": [round(x, 2) for x in load_before],
+        "batch_load_average_after": [round(x, 2) for x in load],
         "batch_plain_loop_pairs_per_s": round(pps0, 2),
         "batch_plain_pair_median_ms": round(plain["median"] * 1e3, 1),
         "batch_plain_pair_p99_ms": round(plain["p99"] * 1e3, 1),
         "batch_dask_1w_pairs_per_s": round(pps1, 2),
         "batch_dask_2w_pairs_per_s": round(pps2, 2),
         "batch_dask_2w_over_1w": round(pps2 / pps1, 2),
+        "batch_dask_1w_over_plain": round(pps1 / pps0, 2),
+        # Files each worker loaded (targets and motions) for its pairs: one per distinct file.
+        "batch_dask_2w_files_loaded_per_worker": two["loaded"],
+        "batch_dask_2w_pairs_per_worker": sorted(Counter(r["worker"] for r in two["rows"] + two["firsts"]).values()),
         # CPU time over wall time of a pair on a worker: about 1 (more with numba's threads)
         # when each worker had its cores; well under 1 means other work held them.
         "batch_dask_1w_cpu_share": round(one["cpu_share"], 2),

@@ -304,7 +304,7 @@ def run_batch(pairs: list[dict], out_dir, scheduler: str | None = None, workers:
                 if info["dashboard"]:
                     progress.write(f"dask dashboard: {info['dashboard']}")
                 try:
-                    _run_on(client, info, todo, pending, rows, progress, on_row, on_poses, task)
+                    run_on(client, info, todo, pending, rows, progress, on_row, on_poses, task)
                 except KeyboardInterrupt:
                     meta["interrupted"] = True
                     meta["cancelled"] = len(pending)
@@ -320,9 +320,11 @@ def run_batch(pairs: list[dict], out_dir, scheduler: str | None = None, workers:
     return {"rows": rows_in_order, "meta": meta}
 
 
-def _run_on(client, info, todo, pending, rows, progress, on_row, on_poses, task) -> None:
-    """Submit ``todo`` and take each result as it comes: written (Ctrl-C held back meanwhile, so a
-    pair is written whole and counted, or not at all), then its future released at once."""
+def run_on(client, info, todo, pending, rows, progress, on_row=None, on_poses=None, task=run_pair) -> None:
+    """Submit ``todo`` to ``client`` and take each result as it comes: written (Ctrl-C held back
+    meanwhile, so a pair is written whole and counted, or not at all), its future released at
+    once, its row put in ``rows`` by key. ``pending`` holds {task key: (future, pair)} of what has
+    not come back (what a Ctrl-C cancels). ``info["local"]``: the cluster is the runner's own."""
     from distributed import as_completed
 
     if not info["local"]:  # the workers of an existing cluster warm their kernels now, not in a pair
