@@ -35,6 +35,7 @@ from animesh.app.batch.task import files_loaded, run_pair, warm_process
 from animesh.scenes.loaders import builtin_walk_path
 
 NOOP_TASKS = 200
+ROUNDS = 4
 
 
 def _pairs(root: Path, n: int, tag: str) -> list[dict]:
@@ -49,69 +50,98 @@ def _p99(xs) -> float:
     return float(np.percentile(xs, 99)) if xs else float("nan")
 
 
-def _plain_loop(pairs) -> dict:
-    """The same pairs one after the other in this process; the first builds the target, as
-    each worker's first does, and is timed apart."""
-    warm_process()
-    write_pair(pairs[0], run_pair(pairs[0]))
-    t0 = time.perf_counter()
-    rows = [write_pair(p, run_pair(p)) for p in pairs[1:]]
-    secs = [r["seconds"] for r in rows]
-    return {"wall": time.perf_counter() - t0, "n": len(rows), "median": statistics.median(secs), "p99": _p99(secs)}
-
-
-def _on_dask(pairs, workers: int, preload: bool = True) -> dict:
-    """Start a local cluster; run one pair on each worker (its first: the target is built
-    there), then time the others from the first submit to the last result. Without ``preload``
-    the workers start bare, as on a remote cluster started without ``--preload
-    animesh.app.batch.task``: the first pair's latency then includes the imports and numba's cache."""
+def _start(stack, workers: int, preload: bool = True):
+    """A local cluster of ``workers`` processes, as ``animesh batch`` starts one (``preload``), or
+    bare workers, as on a remote cluster started without ``--preload animesh.app.batch.task``.
+    Returns (client, seconds to start)."""
     from distributed import Client, LocalCluster
 
-    with contextlib.ExitStack() as stack:
-        t0 = time.perf_counter()
-        if preload:
-            client, _ = stack.enter_context(dask_client(None, workers))
-        else:
-            cluster = stack.enter_context(LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
-                dashboard_address=None, silence_logs=logging.CRITICAL))
-            client = stack.enter_context(Client(cluster))
-        client.wait_for_workers(workers)
-        started = time.perf_counter() - t0
-        addresses = sorted(client.scheduler_info()["workers"])
-        t1 = time.perf_counter()
-        futures = [client.submit(run_pair, p, pure=False, workers=[a]) for p, a in zip(pairs, addresses)]
-        firsts = [write_pair(p, f.result()) for p, f in zip(pairs, futures)]
-        del futures
-        first_latency = time.perf_counter() - t1
-        rest = pairs[len(addresses):]
+    t0 = time.perf_counter()
+    if preload:
+        client, _ = stack.enter_context(dask_client(None, workers))
+    else:
+        cluster = stack.enter_context(LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
+            dashboard_address=None, silence_logs=logging.CRITICAL))
+        client = stack.enter_context(Client(cluster))
+    client.wait_for_workers(workers)
+    return client, time.perf_counter() - t0
+
+
+def _firsts(client, pairs) -> tuple[list[dict], float, list[dict]]:
+    """One pair on each worker (its first: the target is built there); returns (their rows,
+    the seconds from submit to the last written, the pairs left)."""
+    addresses = sorted(client.scheduler_info()["workers"])
+    t0 = time.perf_counter()
+    futures = [client.submit(run_pair, p, pure=False, workers=[a]) for p, a in zip(pairs, addresses)]
+    rows = [write_pair(p, f.result()) for p, f in zip(pairs, futures)]
+    return rows, time.perf_counter() - t0, pairs[len(addresses):]
+
+
+def _segment(client, pairs) -> tuple[float, float, list[dict]]:
+    """(wall seconds, this process's CPU seconds, rows) of ``pairs`` run as `animesh batch` runs
+    them: on ``client``'s workers, or (None) one after the other in this process."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    if client is None:
+        rows = [write_pair(p, run_pair(p)) for p in pairs]
+    else:
         done: dict = {}
-        t2 = time.perf_counter()
-        run_on(client, {"local": True}, rest, {}, done, Progress(0, enabled=False))  # as `animesh batch` does
-        wall = time.perf_counter() - t2
+        run_on(client, {"local": True}, pairs, {}, done, Progress(0, enabled=False))
         rows = list(done.values())
-        loaded = client.run(files_loaded)
-        t3 = time.perf_counter()  # Dask's own cost per task, with a task that does nothing
-        client.gather([client.submit(abs, -i, pure=False) for i in range(NOOP_TASKS)])
-        noop = (time.perf_counter() - t3) / NOOP_TASKS
+    return time.perf_counter() - t0, time.process_time() - c0, rows
+
+
+def _chunks(xs: list, k: int) -> list[list]:
+    step = -(-len(xs) // k)
+    return [xs[i:i + step] for i in range(0, len(xs), step)]
+
+
+def _variant(rows: list[dict], wall: float, cpu: float) -> dict:
     secs = [r["seconds"] for r in rows]
-    return {"start": started, "wall": wall, "n": len(rows), "firsts": firsts, "first_latency": first_latency,
-            "noop": noop, "loaded": sorted(loaded.values()),
-            "rows": rows, "task_median": statistics.median(secs), "task_p99": _p99(secs),
+    return {"n": len(rows), "wall": wall, "rows": rows, "median": statistics.median(secs), "p99": _p99(secs),
+            "cpu_median": statistics.median(r["cpu_seconds"] for r in rows), "client_cpu": cpu / len(rows),
             "cpu_share": statistics.median(r["cpu_seconds"] / r["seconds"] for r in rows if r["seconds"])}
 
 
 def run(quick: bool) -> dict:
+    """The plain loop, 1 worker and 2 workers take turns, ROUNDS times (a share of the pairs each
+    turn), so that a change in the machine's load falls on all three alike."""
     n = 12 if quick else 32
     load_before = os.getloadavg()
     root = Path(tempfile.mkdtemp(prefix="animesh-bench-batch-"))
     try:
-        plain = _plain_loop(_pairs(root, n + 1, "plain"))
-        one = _on_dask(_pairs(root, n + 1, "w1"), 1)
-        two = _on_dask(_pairs(root, n + 2, "w2"), 2)
-        fresh = _on_dask(_pairs(root, 4, "fresh"), 1, preload=False)
+        plain_pairs, w1_pairs = _pairs(root, n + 1, "plain"), _pairs(root, n + 1, "w1")
+        w2_pairs = _pairs(root, n + 2, "w2")
+        with contextlib.ExitStack() as stack:
+            c1, start1 = _start(stack, 1)
+            c2, start2 = _start(stack, 2)
+            warm_process()
+            write_pair(plain_pairs[0], run_pair(plain_pairs[0]))  # the loop's first pair, as a worker's
+            firsts1, first_latency, rest1 = _firsts(c1, w1_pairs)
+            firsts2, _, rest2 = _firsts(c2, w2_pairs)
+            totals = {k: [0.0, 0.0, []] for k in ("plain", "w1", "w2")}
+            for chunk in zip(_chunks(plain_pairs[1:], ROUNDS), _chunks(rest1, ROUNDS), _chunks(rest2, ROUNDS)):
+                for name, client, pairs in zip(totals, (None, c1, c2), chunk):
+                    wall, cpu, rows = _segment(client, pairs)
+                    totals[name][0] += wall
+                    totals[name][1] += cpu
+                    totals[name][2] += rows
+            plain, one, two = (_variant(rows, wall, cpu) for wall, cpu, rows in totals.values())
+            loaded = sorted(c2.run(files_loaded).values())
+            t3 = time.perf_counter()  # Dask's own cost per task, with a task that does nothing
+            c1.gather([c1.submit(abs, -i, pure=False) for i in range(NOOP_TASKS)])
+            noop = (time.perf_counter() - t3) / NOOP_TASKS
+        with contextlib.ExitStack() as stack:
+            bare, _ = _start(stack, 1, preload=False)
+            fresh_rows, fresh_latency, fresh_rest = _firsts(bare, _pairs(root, 4, "fresh"))
+            _, _, rows = _segment(bare, fresh_rest)
+            fresh = {"firsts": fresh_rows, "first_latency": fresh_latency,
+                     "task_median": statistics.median(r["seconds"] for r in rows)}
     finally:
         shutil.rmtree(root, ignore_errors=True)
+    one.update(start=start1, first_latency=first_latency, noop=noop, task_median=one["median"],
+               task_p99=one["p99"])
+    two.update(start=start2, loaded=loaded, firsts=firsts2)
     pps0, pps1, pps2 = plain["n"] / plain["wall"], one["n"] / one["wall"], two["n"] / two["wall"]
     first = fresh["firsts"][0]
     steady = fresh["task_median"]
@@ -136,6 +166,13 @@ def run(quick: bool) -> dict:
         # Files each worker loaded (targets and motions) for its pairs: one per distinct file.
         "batch_dask_2w_files_loaded_per_worker": two["loaded"],
         "batch_dask_2w_pairs_per_worker": sorted(Counter(r["worker"] for r in two["rows"] + two["firsts"]).values()),
+        # CPU seconds of one pair (median): the same work in the loop and on a worker; what the
+        # client spends per pair (receiving and writing the files) is the last figure.
+        "batch_plain_pair_cpu_ms": round(plain["cpu_median"] * 1e3, 1),
+        "batch_dask_1w_pair_cpu_ms": round(one["cpu_median"] * 1e3, 1),
+        "batch_dask_2w_pair_cpu_ms": round(two["cpu_median"] * 1e3, 1),
+        "batch_dask_client_cpu_per_pair_ms": round(one["client_cpu"] * 1e3, 1),
+        "batch_plain_cpu_share": round(plain["cpu_share"], 2),
         # CPU time over wall time of a pair on a worker: about 1 (more with numba's threads)
         # when each worker had its cores; well under 1 means other work held them.
         "batch_dask_1w_cpu_share": round(one["cpu_share"], 2),

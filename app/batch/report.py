@@ -201,7 +201,8 @@ def check_golden(golden: dict, rows: list[dict], moves: dict, tolerance: float =
             continue
         m = moves.get(key)
         if m is None:
-            diffs.append(f"{key}: poses_sha256 {g['poses_sha256'][:12]} → {r['poses_sha256'][:12]}; poses not compared")
+            diffs.append(f"{key}: poses_sha256 {g['poses_sha256'][:12]} → {r['poses_sha256'][:12]}; "
+                         "poses not compared")
             continue
         line = f"{key}: poses_sha256 {g['poses_sha256'][:12]} → {r['poses_sha256'][:12]}; {describe_move(m)}"
         if within(m, tolerance):

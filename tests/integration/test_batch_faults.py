@@ -1,6 +1,6 @@
 """``animesh batch`` under faults: one of two LocalCluster workers killed while its pair runs
-costs that pair a retry and nothing else (no pair already written runs again); Ctrl-C leaves whole outputs, a report of what ran, and a batch
-that the same command resumes."""
+costs that pair a retry and nothing else (no pair already written runs again); Ctrl-C leaves
+whole outputs, a report of what ran, and a batch that the same command resumes."""
 from __future__ import annotations
 
 import json
