@@ -20,6 +20,40 @@ import os
 import re
 import tempfile
 
+# Numbers as the help says: ASCII digits only, no spaces, no underscores ("1_0"), no other
+# scripts' digits, which Python's int() and float() would all accept.
+_INT = re.compile(r"[+-]?[0-9]+", re.ASCII)
+_FLOAT = re.compile(r"[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?", re.ASCII)
+MAX_NAME_BYTES = 255               # one file or folder name (ext4, xfs, btrfs, tmpfs)
+MAX_PATH_BYTES = 4095              # a whole path (Linux PATH_MAX less the NUL)
+
+
+def parse_int(text) -> int:
+    """``text`` as a whole number written in ASCII digits; ValueError otherwise (also for more
+    than 30 digits, which no option needs)."""
+    s = str(text)
+    if len(s) > 31 or not _INT.fullmatch(s):
+        raise ValueError(s)
+    return int(s, 10)
+
+
+def parse_float(text) -> float:
+    """``text`` as a decimal number written in ASCII (``inf`` and ``nan`` included, for the range
+    check to refuse by name); ValueError otherwise."""
+    s = str(text)
+    if len(s) > 64 or not (_FLOAT.fullmatch(s) or s.lower().lstrip("+-") in ("inf", "infinity", "nan")):
+        raise ValueError(s)
+    return float(s)
+
+
+def clip(text, limit: int = 60) -> str:
+    """``text`` shortened to about ``limit`` characters for a message: a refusal names the bad
+    value without echoing all of it."""
+    s = str(text)
+    if len(s) <= limit:
+        return s
+    return f"{s[:limit - 12]}…({len(s)} characters)"
+
 from animesh.app.vmc_out import parse_address
 from animesh.devices.routes import split_route
 from animesh.engine.errors import UserError
@@ -63,9 +97,9 @@ class finite_float(_Type):
 
     def __call__(self, text):
         try:
-            v = float(text)
+            v = parse_float(text)
         except (TypeError, ValueError):
-            raise _fail(f"{text!r} is not a number") from None
+            raise _fail(f"{clip(text)!r} is not a number") from None
         if not math.isfinite(v) or v < self.lo or (self.lo_open and v == self.lo) or v > self.hi:
             raise _fail(f"{text!r}: expected a finite number {self.range_text()}")
         return v
@@ -81,9 +115,9 @@ class integer(_Type):
 
     def __call__(self, text):
         try:
-            v = int(str(text).strip(), 10)
+            v = parse_int(text)
         except (TypeError, ValueError):
-            raise _fail(f"{text!r} is not a whole number") from None
+            raise _fail(f"{clip(text)!r} is not a whole number") from None
         if not self.lo <= v <= self.hi:
             raise _fail(f"{text!r}: expected a whole number from {self.lo} to {self.hi}")
         return v
@@ -141,7 +175,7 @@ class image_size(_Type):
     def __call__(self, text):
         parts = str(text).lower().split("x")
         try:
-            w, h = (int(v, 10) for v in parts)
+            w, h = (parse_int(v) for v in parts)
         except ValueError:
             raise _fail(f"{text!r}: expected WIDTHxHEIGHT, e.g. 480x360") from None
         if not (self.lo[0] <= w <= self.hi[0] and self.lo[1] <= h <= self.hi[1]):
@@ -164,9 +198,9 @@ class times_list(_Type):
             raise _fail(f"{len(items)} times: at most {MAX_TIMES} in one call")
         for x in items:
             try:
-                v = float(x)
+                v = parse_float(x.strip())
             except ValueError:
-                raise _fail(f"{x.strip()!r} is not a number") from None
+                raise _fail(f"{clip(x.strip())!r} is not a number") from None
             if not math.isfinite(v) or not self.lo <= v <= self.hi:
                 raise _fail(f"time {x.strip()!r}: expected a finite number of seconds from 0 to {self.hi:g}")
         return str(text)
@@ -182,18 +216,28 @@ class input_spec(_Type):
     def __init__(self, role: str, names: tuple[str, ...] = (), at_frame: bool = False) -> None:
         self.role, self.names, self.at_frame = role, tuple(names), at_frame
 
-    def __call__(self, text):
+    def path_of(self, text) -> str | None:
+        """The file a (checked) value names, or None for a built-in name."""
         t = str(text)
         if t in self.names:
-            return t
+            return None
         path = t
         if self.at_frame and "@" in t and not os.path.exists(t):
             path = t.rpartition("@")[0]
             if path in self.names:
-                return t
-        path = split_fragment(path)[0]
+                return None
+        return split_fragment(path)[0]
+
+    def __call__(self, text):
+        t = str(text)
+        if t in self.names:
+            return t
+        path = self.path_of(t)
+        if path is None:
+            return t
         if not path:
-            raise _fail(f"{text!r}: expected a file name")
+            raise _fail(f"{clip(text)!r}: expected a file name")
+        _check_path_length(path)
         if not os.path.exists(path):
             extra = f" or built-in name ({', '.join(self.names)})" if self.names else ""
             raise _fail(f"{path}: no such file{extra}")
@@ -212,6 +256,17 @@ class input_dir(_Type):
         if not t or not os.path.isdir(t):
             raise _fail(f"{t!r}: no such folder")
         return t
+
+
+def _check_path_length(path: str) -> None:
+    """Names the file system would refuse with ENAMETOOLONG, refused here in one line."""
+    raw = os.fsencode(path)
+    if len(raw) > MAX_PATH_BYTES:
+        raise _fail(f"{clip(path)}: the path is {len(raw)} bytes long, over the limit of {MAX_PATH_BYTES}")
+    longest = max(raw.split(b"/"), key=len, default=b"")
+    if len(longest) > MAX_NAME_BYTES:
+        raise _fail(f"{clip(path)}: a name in the path is {len(longest)} bytes long, "
+                    f"over the limit of {MAX_NAME_BYTES}")
 
 
 def _existing_ancestor(path: str) -> str:
@@ -248,7 +303,8 @@ class output_file(_Type):
     def __call__(self, text):
         t = str(text)
         if not t or t.endswith(os.sep):
-            raise _fail(f"{text!r}: expected a file name")
+            raise _fail(f"{clip(text)!r}: expected a file name")
+        _check_path_length(t)
         if self.suffixes and not t.lower().endswith(self.suffixes):
             raise _fail(f"{t}: the file name must end in {' or '.join(self.suffixes)}")
         if os.path.isdir(t):
@@ -264,14 +320,19 @@ class output_file(_Type):
 
 class output_dir(_Type):
     """A folder to write into: an existing writable folder, or a new one whose nearest
-    existing parent is a writable folder."""
+    existing parent is a writable folder. ``writes``: the names the command writes in it (so an
+    input among them is refused before any work)."""
 
     kind = "output_dir"
+
+    def __init__(self, writes: tuple[str, ...] = ()) -> None:
+        self.writes = tuple(writes)
 
     def __call__(self, text):
         t = str(text)
         if not t:
             raise _fail("expected a folder name")
+        _check_path_length(t)
         if os.path.exists(t):
             if not os.path.isdir(t):
                 raise _fail(f"{t}: is a file, expected a folder")
@@ -363,6 +424,41 @@ class joint_names(_Type):
         if not [x for x in str(text).split(",") if x.strip()]:
             raise _fail(f"{text!r}: expected comma-separated joint names")
         return str(text)
+
+
+def _same_file(a: str, b: str) -> bool:
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_outputs_not_inputs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """UserError when an output the arguments name is one of their inputs (the same path, or the
+    same file through a link): a command never writes over what it reads."""
+    inputs, outputs = [], []
+    for action in parser._actions:
+        value = getattr(args, action.dest, None)
+        if value is None or not isinstance(action.type, (input_spec, output_file, output_dir)):
+            continue
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(action.type, input_spec):
+                path = action.type.path_of(v)
+                if path:
+                    inputs.append((action, path))
+            elif isinstance(action.type, output_file):
+                outputs.append((action, str(v)))
+            else:
+                outputs.extend((action, os.path.join(str(v), name)) for name in action.type.writes)
+    for out_action, out in outputs:
+        for in_action, src in inputs:
+            if _same_file(out, src):
+                where = "/".join(out_action.option_strings) or out_action.dest
+                what = "/".join(in_action.option_strings) or in_action.dest
+                raise UserError(f"{where} {clip(out)}: that is the input {what} {clip(src)}; "
+                                "writing it would destroy the input (choose another name)")
 
 
 def check_budget(count: int, per: int, limit: int, what: str, advice: str) -> None:

@@ -4,13 +4,19 @@ exit status 2, never a traceback."""
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import signal
 import sys
 import threading
+import warnings
 
+from animesh.app.argtypes import check_outputs_not_inputs
 from animesh.engine.errors import UserError
+
+_WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.ENAMETOOLONG, errno.EPIPE)
+MESSAGE_LIMIT = 240  # characters of one refusal line: it names the bad value, never echoes all of it
 
 # command → (module, add_arguments name, run name, help)
 COMMANDS = {
@@ -34,10 +40,31 @@ COMMANDS = {
 }
 
 
+def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
+    """The first line of ``text`` within ``limit`` characters: the longest word (a value the user
+    gave) is shortened first, so the line still says what was wrong with what."""
+    line = (str(text).splitlines() or [""])[0]
+    while len(line) > limit:
+        words = line.split(" ")
+        i = max(range(len(words)), key=lambda k: len(words[k]))
+        if len(words[i]) <= 40:
+            return line[:limit - 1] + "…"
+        over = len(line) - limit
+        keep = max(24, len(words[i]) - over - 24)
+        words[i] = f"{words[i][:keep]}…({len(words[i])} characters)"
+        line = " ".join(words)
+    return line
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *a, **kw):
+        # "--tar" for "--target" would make a misspelt option mean another one.
+        kw.setdefault("allow_abbrev", False)
+        super().__init__(*a, **kw)
+
     def error(self, message):  # one line, exit 2
         sub = self.prog.split()[-1] if " " in self.prog else ""
-        self.exit(2, f"animesh{' ' + sub if sub else ''}: {message}\n")
+        self.exit(2, one_line(f"animesh{' ' + sub if sub else ''}: {message}") + "\n")
 
     def _get_values(self, action, arg_strings):
         # argparse drops "--" from an option's values, so ``--out=--`` would give a list (no
@@ -61,7 +88,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         # A command module that fails to import is our bug: it shows, it is not hidden.
         m = importlib.import_module(mod)
         getattr(m, add)(sp)
-        sp.set_defaults(_run=getattr(m, run))
+        sp.set_defaults(_run=getattr(m, run), _parser=sp)
     return p
 
 
@@ -71,34 +98,77 @@ def _terminated(signum, frame):
     raise SystemExit(128 + signum)
 
 
+def _say(text: str) -> None:
+    try:
+        print(one_line(text), file=sys.stderr)
+    except OSError:
+        pass
+
+
+def _flush_stdout(command: str) -> int | None:
+    """Flush stdout inside the command, so a full disk or /dev/full behind it is one line and
+    status 2 rather than Python's "Exception ignored" at exit."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        pass
+    except OSError as e:
+        _say(f"animesh {command}: cannot write the output: {e.strerror or e}")
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (the interpreter's final flush goes nowhere)
+        return 2
+    return None
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        _say("animesh: the working folder no longer exists: change to an existing folder and run it again")
+        return 2
     parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     try:
         args = parser.parse_args(argv)  # a bad argument: one line on stderr (``_Parser.error``), status 2
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else 2
     if not args.command:
-        print(f"animesh: give a command: {', '.join(COMMANDS)} (animesh --help says what each does)", file=sys.stderr)
+        _say(f"animesh: give a command: {', '.join(COMMANDS)} (animesh --help says what each does)")
         return 2
     if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _terminated)
+    with warnings.catch_warnings():
+        if not args.verbose:
+            # numpy's RuntimeWarning and the like are for developers; a user sees results or one line.
+            warnings.simplefilter("ignore")
+        code = _run_command(args)
+    flushed = _flush_stdout(args.command)
+    return code if flushed is None or code != 0 else flushed
+
+
+def _run_command(args) -> int:
     try:
+        check_outputs_not_inputs(args._parser, args)
         return int(args._run(args) or 0)
     except UserError as e:
-        print(f"animesh {args.command}: {e}", file=sys.stderr)
+        _say(f"animesh {args.command}: {e}")
         return 2
     except KeyboardInterrupt:
         print(f"animesh {args.command}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as e:
+        # The machine's answer, not our bug: a full disk, a name the file system refuses, a
+        # folder removed while the command ran.
+        where = f"{e.filename}" if e.filename else "the output"
+        _say(f"animesh {args.command}: cannot write {where}: {e.strerror or e}" if e.errno in _WRITE_ERRNOS
+             else f"animesh {args.command}: {where}: {e.strerror or e}")
+        return 2
     except Exception as e:  # a bug, but the user still gets one line
         if os.environ.get("ANIMESH_DEBUG"):
             raise
         first = (str(e).splitlines() or [""])[0]
-        print(f"animesh {args.command}: internal error: {type(e).__name__}: {first} (set ANIMESH_DEBUG=1 for details)",
-              file=sys.stderr)
+        _say(f"animesh {args.command}: internal error: {type(e).__name__}: {first} (set ANIMESH_DEBUG=1 for details)")
         return 1
 
 

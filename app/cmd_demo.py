@@ -34,7 +34,7 @@ def add_arguments(p) -> None:
     p.add_argument("--headless", action="store_true", help="render offscreen and write DIR/demo.gif")
     p.add_argument("--seconds", type=argtypes.finite_float(0, 3600, wall_clock=True), default=None,
                    help="how long to run, up to 3600 (default 4, with --matching 5; window: until closed if 0)")
-    p.add_argument("--out", default="out", metavar="DIR", type=argtypes.output_dir(),
+    p.add_argument("--out", default="out", metavar="DIR", type=argtypes.output_dir(writes=("demo.gif", "demo.png", "telemetry.json")),
                    help="where the GIF and telemetry go (default ./out)")
     p.add_argument("--fps", type=argtypes.finite_float(1, 120), default=30.0,
                    help="frames per second of the GIF, 1 to 120 (default 30)")

@@ -23,7 +23,8 @@ from animesh.scenes.project import open_project, save_project
 def add_arguments(p) -> None:
     p.add_argument("--script", type=argtypes.input_spec("script"),
                    help="JSON list of {\"t\": seconds, \"do\": command, ...}")
-    p.add_argument("--out", default="out", type=argtypes.output_dir(),
+    p.add_argument("--out", default="out", type=argtypes.output_dir(writes=(
+        "session.animesh", "session-log.json", "session.gif", "session.png", "autosave.animesh", "autosave-log.json")),
                    help="folder for session.animesh, session-log.json, the GIF and autosaves (default: out)")
     p.add_argument("--gif", action="store_true", help="also write session.gif (what a viewer would see)")
     p.add_argument("--gif-fps", type=argtypes.finite_float(1, 120), default=15.0,

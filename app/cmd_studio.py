@@ -22,7 +22,8 @@ def add_arguments(p) -> None:
     src.add_argument("--stream", type=argtypes.input_spec("stream", argtypes.STREAM_NAMES), help="a recorded stream as the performer: walk, FILE.bvh, FILE.mcap#stream, "
                                       "FILE.glb#Anim")
     src.add_argument("--device", type=argtypes.route(), help="a live device route (see animesh devices): osceleton, leap, serial:PATH, ...")
-    p.add_argument("--out", default=os.path.join("out", "studio"), type=argtypes.output_dir(),
+    p.add_argument("--out", default=os.path.join("out", "studio"), type=argtypes.output_dir(writes=(
+        "session-log.json", "session-script.json", "autosave.animesh", "autosave-log.json")),
                    help="folder for session-log.json, the autosave and the error log (default: out/studio)")
     p.add_argument("--size", default="1280x720", type=argtypes.image_size(), help="window size WIDTHxHEIGHT (default 1280x720)")
     p.add_argument("--msaa", default="auto",
