@@ -14,6 +14,7 @@ import warnings
 
 from animesh.app.argtypes import check_outputs_not_inputs
 from animesh.engine.errors import UserError
+from animesh.scenes.gltf_file import allow_buffers_outside
 
 _WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.ENAMETOOLONG, errno.EPIPE)
 MESSAGE_LIMIT = 240  # characters of one refusal line: it names the bad value, never echoes all of it
@@ -83,6 +84,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         sp.add_argument("--verbose", action="store_true",
                         help="report start-up work (kernels being compiled or loaded) on stderr, "
                              "even when it is not a terminal")
+        sp.add_argument("--allow-outside", action="store_true",
+                        help="let a glTF's buffers name files outside the glTF's own folder")
         if only is not None and name != only:
             continue
         # A command module that fails to import is our bug: it shows, it is not hidden.
@@ -136,6 +139,7 @@ def main(argv=None) -> int:
         return 2
     if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _terminated)
+    allow_buffers_outside(args.allow_outside)
     with warnings.catch_warnings():
         if not args.verbose:
             # numpy's RuntimeWarning and the like are for developers; a user sees results or one line.

@@ -25,6 +25,17 @@ _UNORM = {np.uint8: 255.0, np.uint16: 65535.0, np.uint32: 4294967295.0}
 
 _SNORM = {np.int8: 127.0, np.int16: 32767.0}
 
+# Whether a buffer's uri may name a file outside the glTF's own folder ("../../etc/hostname").
+# Off: batch and the kiosk read files people upload, and such a uri would read (and, through
+# the size in a message, reveal) any file the process can. One policy for the process, set by
+# the command line's --allow-outside.
+_OUTSIDE = {"allowed": False}
+
+
+def allow_buffers_outside(flag: bool) -> None:
+    """Let (``True``) or stop glTF buffer uris naming files outside the glTF's folder."""
+    _OUTSIDE["allowed"] = bool(flag)
+
 
 class GltfFile:
     """A parsed glTF document and its buffers; ``accessor(i)`` decodes one accessor."""
@@ -83,6 +94,10 @@ class GltfFile:
             raise self.fail(f"buffers[{i}].uri: {uri!r}: only relative file names and data: URIs are read")
         f = self.path.parent / name
         try:
+            folder = self.path.parent.resolve()
+            if not _OUTSIDE["allowed"] and folder not in f.resolve().parents:
+                raise self.fail(f"buffers[{i}].uri: {uri[:80]!r} names a file outside the glTF's folder "
+                                "(--allow-outside reads it)")
             if not f.is_file():
                 raise self.fail(f"buffers[{i}]: external file {uri!r} not found next to the glTF")
             size = f.stat().st_size

@@ -162,3 +162,24 @@ def test_no_warning_text_reaches_stderr_without_verbose(tmp_path):
     loud = subprocess.run([sys.executable, "-c", code, support, "warns", "--verbose"], cwd=tmp_path,
                           capture_output=True, text=True, timeout=300)
     assert loud.returncode == 0 and "RuntimeWarning" in loud.stderr, loud
+
+
+def test_gltf_buffers_stay_inside_the_files_folder(worker, tmp_path):
+    src = DATA / "gltf" / "blender_io_03_skinned_cylinder"
+    inner = tmp_path / "upload"
+    inner.mkdir()
+    doc = json.loads((src / "03_skinned_cylinder.gltf").read_text())
+    shutil.copy(src / "03_skinned_cylinder.bin", tmp_path / "outside.bin")
+    doc["buffers"][0]["uri"] = "../outside.bin"
+    (inner / "c.gltf").write_text(json.dumps(doc))
+    refused = worker.run(["inspect", "upload/c.gltf"], str(tmp_path), timeout=60)
+    assert outcome(refused) == "refused", refused
+    assert "outside the glTF's folder" in refused["stderr"] and "--allow-outside" in refused["stderr"]
+    allowed = worker.run(["inspect", "upload/c.gltf", "--allow-outside", "--json"], str(tmp_path), timeout=60)
+    assert outcome(allowed) == "ok", allowed
+    # A buffer in a folder below the glTF's is its own.
+    (inner / "bin").mkdir()
+    shutil.copy(src / "03_skinned_cylinder.bin", inner / "bin" / "c.bin")
+    doc["buffers"][0]["uri"] = "bin/c.bin"
+    (inner / "c.gltf").write_text(json.dumps(doc))
+    assert outcome(worker.run(["inspect", "upload/c.gltf"], str(tmp_path), timeout=60)) == "ok"
