@@ -44,6 +44,16 @@ from animesh.components.skeleton import Skeleton
 from animesh.engine.errors import FormatError
 from animesh.engine.fileio import atomic_write
 
+# Ceilings of what a file may hold (docs/formats.md, "Ceilings"), checked while parsing, before
+# the work that grows with them: the largest real rigs have a few hundred joints and chains a
+# few dozen deep; a motion is held as frames × joints poses (the same budget as replay's).
+MAX_BYTES = 512 << 20          # of BVH text
+MAX_JOINTS = 10_000            # joints and End Sites
+MAX_DEPTH = 1_000              # joints from a root to its deepest leaf
+MAX_TOKEN = 1_000              # characters of one word (a name, a number)
+MAX_POSES = 10_000_000         # frames × joints
+MAX_DISTANCE = 1e7             # |OFFSET| and |position channel| in the file's units
+
 _CHANNELS = {
     "xposition": ("Xposition", "p", 0), "yposition": ("Yposition", "p", 1),
     "zposition": ("Zposition", "p", 2), "xrotation": ("Xrotation", "r", 0),
@@ -68,7 +78,9 @@ def read_bvh(path) -> Clip:
     name = os.fspath(path)
     try:
         with open(name, "rb") as fh:
-            data = fh.read()
+            data = fh.read(MAX_BYTES + 1)
+        if len(data) > MAX_BYTES:
+            raise FormatError(f"{name}: over {MAX_BYTES >> 20} MiB, the limit of a BVH file")
     except OSError as e:
         raise FormatError(f"{name}: cannot read: {e.strerror or e}") from None
     try:
@@ -80,13 +92,15 @@ def read_bvh(path) -> Clip:
     return clip
 
 
-def _num(tok: str, where: str, ln: int) -> float:
+def _num(tok: str, where: str, ln: int, limit: float = np.inf) -> float:
     try:
         v = float(tok)
     except ValueError:
-        raise FormatError(f"{where}: line {ln}: {tok!r} is not a number") from None
+        raise FormatError(f"{where}: line {ln}: {tok[:40]!r} is not a number") from None
     if not np.isfinite(v):
-        raise FormatError(f"{where}: line {ln}: {tok!r} is not a finite number")
+        raise FormatError(f"{where}: line {ln}: {tok[:40]!r} is not a finite number")
+    if abs(v) > limit:
+        raise FormatError(f"{where}: line {ln}: {tok[:40]} is beyond ±{limit:g}, the limit of a distance")
     return v
 
 
@@ -99,10 +113,19 @@ def _parse_hierarchy(lines: list[str], where: str) -> tuple[list[_Joint], int]:
         if parts and parts[0].upper() == "MOTION":
             motion_at = i
             break
+        if not parts:
+            continue
+        if max(map(len, parts)) > MAX_TOKEN:
+            raise FormatError(f"{where}: line {i + 1}: a word of {max(map(len, parts))} characters "
+                              f"(the limit is {MAX_TOKEN})")
         toks.extend((p, i + 1) for p in parts)
+        # Stop early on a hierarchy past the ceilings (the parse below names the exact place).
+        if len(toks) > 16 * (MAX_JOINTS + 1):
+            raise FormatError(f"{where}: line {i + 1}: the hierarchy is longer than {MAX_JOINTS} joints can be")
     if not toks and motion_at < 0:
         raise FormatError(f"{where}: line 1: empty file, expected HIERARCHY")
     joints: list[_Joint] = []
+    named: set[str] = set()
     stack: list[int] = []
     pending: int | None = None
     k = 0
@@ -136,8 +159,10 @@ def _parse_hierarchy(lines: list[str], where: str) -> tuple[list[_Joint], int]:
             if not name_parts:
                 raise FormatError(f"{where}: line {ln}: {tok} without a name")
             jname = " ".join(name_parts)
-            if any(j.name == jname and not j.end_site for j in joints):
-                raise FormatError(f"{where}: line {ln}: joint name {jname!r} is used twice")
+            if jname in named:
+                raise FormatError(f"{where}: line {ln}: joint name {jname[:80]!r} is used twice")
+            named.add(jname)
+            _check_growth(joints, stack, where, ln)
             joints.append(_Joint(jname, stack[-1] if stack else -1, False, ln))
             pending = len(joints) - 1
         elif key == "END":
@@ -147,6 +172,7 @@ def _parse_hierarchy(lines: list[str], where: str) -> tuple[list[_Joint], int]:
                 raise FormatError(f"{where}: line {ln}: End Site outside any joint")
             if joints[stack[-1]].end_site:
                 raise FormatError(f"{where}: line {ln}: an End Site cannot have children")
+            _check_growth(joints, stack, where, ln)
             joints.append(_Joint(joints[stack[-1]].name + "_end", stack[-1], True, ln))
             pending = len(joints) - 1
         elif tok == "{":
@@ -164,7 +190,7 @@ def _parse_hierarchy(lines: list[str], where: str) -> tuple[list[_Joint], int]:
             if not stack:
                 raise FormatError(f"{where}: line {ln}: OFFSET outside any joint")
             vals = need(3, "OFFSET", ln)
-            joints[stack[-1]].offset = [_num(v, where, ln) for v in vals]
+            joints[stack[-1]].offset = [_num(v, where, ln, MAX_DISTANCE) for v in vals]
             k += 3
         elif key == "CHANNELS":
             if not stack:
@@ -204,6 +230,13 @@ def _parse_hierarchy(lines: list[str], where: str) -> tuple[list[_Joint], int]:
     if motion_at < 0:
         raise FormatError(f"{where}: line {last_line}: no MOTION section")
     return joints, motion_at
+
+
+def _check_growth(joints: list, stack: list, where: str, ln: int) -> None:
+    if len(joints) >= MAX_JOINTS:
+        raise FormatError(f"{where}: line {ln}: more than {MAX_JOINTS} joints, the limit of a skeleton")
+    if len(stack) >= MAX_DEPTH:
+        raise FormatError(f"{where}: line {ln}: joints nested more than {MAX_DEPTH} deep, the limit of a skeleton")
 
 
 def _header_value(line: str, label: str, where: str, ln: int) -> str:
@@ -250,6 +283,12 @@ def parse_bvh(text: str, source_name: str = "<bvh>") -> Clip:
 
     chan_list = [(j.name, c) for j in joints for c in j.channels]
     n_ch = len(chan_list)
+    # Before any row is parsed: the lines left can only be fewer frames than this.
+    if (len(lines) - i) * len(joints) > MAX_POSES:
+        n_rows = sum(1 for li in range(i, len(lines)) if lines[li].strip())
+        if n_rows * len(joints) > MAX_POSES:
+            raise FormatError(f"{where}: {n_rows} frames × {len(joints)} joints is over the limit of "
+                              f"{MAX_POSES} poses")
     rows: list[list[str]] = []
     for li in range(i, len(lines)):
         parts = lines[li].split()
@@ -271,6 +310,11 @@ def parse_bvh(text: str, source_name: str = "<bvh>") -> Clip:
     if not np.all(np.isfinite(raw)):
         f = int(np.argmax(~np.all(np.isfinite(raw), axis=1)))
         raise FormatError(f"{where}: line {rows[f][-1]}: frame {f + 1} holds a value that is not finite")
+    pos_cols = [c for c, (_, ch) in enumerate(chan_list) if ch.endswith("position")]
+    if pos_cols and n_frames and np.abs(raw[:, pos_cols]).max() > MAX_DISTANCE:
+        f = int(np.argmax(np.abs(raw[:, pos_cols]).max(axis=1) > MAX_DISTANCE))
+        raise FormatError(f"{where}: line {rows[f][-1]}: frame {f + 1} moves a joint beyond ±{MAX_DISTANCE:g}, "
+                          "the limit of a distance")
     if frame_time == 0 and n_frames > 1:
         raise FormatError(f"{where}: line {ft_line}: frame time 0 with {n_frames} frames")
 

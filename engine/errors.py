@@ -7,3 +7,12 @@ class UserError(Exception):
 
 class FormatError(UserError):
     """A file that cannot be read: the message names the file and the place."""
+
+
+def listing(names, most: int = 8) -> str:
+    """``names`` as a comma-separated list for a message, the first ``most`` of them and how many
+    more: a message about a large file stays one readable line."""
+    names = [str(n) for n in names]
+    if len(names) <= most:
+        return ", ".join(names)
+    return f"{', '.join(names[:most])} and {len(names) - most} more"

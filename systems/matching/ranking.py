@@ -51,7 +51,7 @@ from math import comb
 
 import numpy as np
 
-from animesh.engine.errors import UserError
+from animesh.engine.errors import UserError, listing
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.kernels.matching import ENDON_RATIO, TIE, rank_entries
 from animesh.systems.matching.abstraction import (
@@ -214,7 +214,7 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
         keep = sorted(order[:max_n])
         dropped = [sname(source.branches[i].tip) for i in order[max_n:]]
         notes.append(f"source has {source.m} branches but no candidate has more than {max_n}: "
-                     f"matching its {max_n} longest, without the branches ending at {', '.join(dropped)}")
+                     f"matching its {max_n} longest, without the branches ending at {listing(dropped)}")
         source = SourceShape(source.root, source.root_position, tuple(source.branches[i] for i in keep),
                              source.joints, source.notes)
         src, l2, l3 = source_vectors(source, sproj, mirror)
