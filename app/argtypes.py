@@ -57,11 +57,12 @@ def clip(text, limit: int = 60) -> str:
 from animesh.app.vmc_out import parse_address
 from animesh.devices.routes import split_route
 from animesh.engine.errors import UserError
+from animesh.engine.limits import MAX_POSES
 from animesh.scenes.loaders import BUILTIN_STREAMS, SCENES, parse_bind, split_fragment
 from animesh.systems.matching.views import as_view
 
 # Ceilings of work that grows with the arguments (README, "bad input").
-MAX_POSE_SAMPLES = 10_000_000      # ticks (or keys) × joints held in memory by replay and export
+MAX_POSE_SAMPLES = MAX_POSES      # ticks (or keys) × joints held in memory by replay and export
 MAX_FRAME_BYTES = 1 << 30          # headless demo: frames × width × height × 3 bytes kept for the GIF
 MAX_SIDE = 4096                    # pixels per side of a rendered image
 MAX_TIMES = 10_000                 # times one `pose` call evaluates

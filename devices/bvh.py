@@ -43,16 +43,9 @@ from animesh.components.motion import Clip
 from animesh.components.skeleton import Skeleton
 from animesh.engine.errors import FormatError
 from animesh.engine.fileio import atomic_write
+from animesh.engine.limits import MAX_DEPTH, MAX_DISTANCE, MAX_JOINTS, MAX_POSES, MAX_WORD
 
-# Ceilings of what a file may hold (docs/formats.md, "Ceilings"), checked while parsing, before
-# the work that grows with them: the largest real rigs have a few hundred joints and chains a
-# few dozen deep; a motion is held as frames × joints poses (the same budget as replay's).
-MAX_BYTES = 512 << 20          # of BVH text
-MAX_JOINTS = 10_000            # joints and End Sites
-MAX_DEPTH = 1_000              # joints from a root to its deepest leaf
-MAX_TOKEN = 1_000              # characters of one word (a name, a number)
-MAX_POSES = 10_000_000         # frames × joints
-MAX_DISTANCE = 1e7             # |OFFSET| and |position channel| in the file's units
+MAX_BYTES = 512 << 20          # of BVH text: 10 million poses of a 30-joint file take ~250 MB
 
 _CHANNELS = {
     "xposition": ("Xposition", "p", 0), "yposition": ("Yposition", "p", 1),
@@ -115,9 +108,9 @@ def _parse_hierarchy(lines: list[str], where: str) -> tuple[list[_Joint], int]:
             break
         if not parts:
             continue
-        if max(map(len, parts)) > MAX_TOKEN:
+        if max(map(len, parts)) > MAX_WORD:
             raise FormatError(f"{where}: line {i + 1}: a word of {max(map(len, parts))} characters "
-                              f"(the limit is {MAX_TOKEN})")
+                              f"(the limit is {MAX_WORD})")
         toks.extend((p, i + 1) for p in parts)
         # Stop early on a hierarchy past the ceilings (the parse below names the exact place).
         if len(toks) > 16 * (MAX_JOINTS + 1):

@@ -16,6 +16,7 @@ from animesh.components.character import Character
 from animesh.components.motion import Clip
 from animesh.components.skin import Skin
 from animesh.engine.errors import FormatError, UserError
+from animesh.engine.limits import MAX_ANIMATION_SECONDS, MAX_POSES
 from animesh.scenes.gltf_anim import animation_joint_nodes, non_joint_targets, unusable_reason
 from animesh.scenes.gltf_file import GltfFile
 from animesh.scenes.gltf_skin import build_skeleton, build_skins
@@ -99,9 +100,14 @@ def _animation_clip(g, ai, anim, skel, node_of_joint, joint_of_node, ws, world, 
         if interp not in ("LINEAR", "STEP", "CUBICSPLINE"):
             raise g.fail(f"animation {ai} sampler: unknown interpolation {interp!r}")
         key_t = g.accessor(s.get("input"), f"animation {ai} sampler input")[:, 0]
+        if not np.all(np.isfinite(key_t)) or np.max(np.abs(key_t), initial=0.0) > MAX_ANIMATION_SECONDS:
+            raise g.fail(f"animation {ai} ({name}): a key time is not finite or beyond "
+                         f"{MAX_ANIMATION_SECONDS:g} s, the limit of an animation")
         if len(key_t) == 0 or np.any(np.diff(key_t) <= 0):
             raise g.fail(f"animation {ai} ({name}): sampler input times must increase strictly")
         vals = g.accessor(s.get("output"), f"animation {ai} sampler output").astype(np.float64)
+        if not np.all(np.isfinite(vals)):
+            raise g.fail(f"animation {ai} ({name}) channel {ci}: a key value is not finite")
         per = 3 if interp == "CUBICSPLINE" else 1
         if path in ("rotation", "translation", "scale") and len(vals) != per * len(key_t):
             raise g.fail(f"animation {ai} ({name}) channel {ci}: {len(vals)} outputs for {len(key_t)} keys")
@@ -131,6 +137,8 @@ def _animation_clip(g, ai, anim, skel, node_of_joint, joint_of_node, ws, world, 
             keys = keys[np.concatenate([[True], np.diff(keys) > 1e-6])]
         times = keys
     f, jn = len(times), skel.joint_count
+    if f * jn > MAX_POSES:
+        raise g.fail(f"animation {ai} ({name}): {f} keys × {jn} joints is over the limit of {MAX_POSES} poses")
     rel = quat.identity((f, jn))
     trans = np.broadcast_to(skel.offset, (f, jn, 3)).copy()
     rest_local = np.array([trs[n][1] for n in node_of_joint]).reshape(-1, 4)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 from animesh.engine.errors import FormatError
+from animesh.engine.limits import MAX_DEPTH, MAX_DISTANCE, MAX_ITEMS, MAX_JOINTS, MAX_SCALE
 
 COMPONENT_SIZE = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
 NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
@@ -26,6 +27,7 @@ INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")
 # An accessor without a bufferView is all zeros (sparse values on top): its size is not bounded
 # by the file, so it is bounded here.
 MAX_ZERO_ACCESSOR_BYTES = 256 << 20
+MAX_NODES = MAX_JOINTS  # every node may become a joint
 # Extensions that move geometry out of plain accessors: without them the file cannot be read.
 UNSUPPORTED_REQUIRED = ("KHR_draco_mesh_compression", "EXT_meshopt_compression")
 
@@ -161,7 +163,10 @@ def validate_document(doc: dict, where: str, buffer_sizes=None) -> None:
         if ext in UNSUPPORTED_REQUIRED:
             raise d.fail("extensionsRequired", f"{ext} is needed to read this file and is not supported")
     for kind in ("buffers", "bufferViews", "accessors", "nodes", "meshes", "skins", "animations", "scenes"):
-        d.items(kind)
+        if len(d.items(kind)) > MAX_ITEMS:
+            raise d.fail(kind, f"{len(d.items(kind))} entries, over the limit of {MAX_ITEMS}")
+    if len(d.items("nodes")) > MAX_NODES:
+        raise d.fail("nodes", f"{len(d.items('nodes'))} nodes, over the limit of {MAX_NODES}")
     _buffers(d)
     _buffer_views(d)
     _accessors(d)
@@ -227,6 +232,9 @@ def _accessors(d: _Doc) -> None:
             raise d.fail(f"{at}.normalized", f"expected true or false, got {_show(acc['normalized'])}")
         if acc.get("normalized") and ct in (5125, 5126):
             raise d.fail(f"{at}.normalized", f"componentType {ct} cannot be normalized")
+        for bound in ("min", "max"):
+            if bound in acc:
+                d.numbers(acc, bound, NCOMP[typ], at)
         elem = _element_bytes(typ, COMPONENT_SIZE[ct])
         off = d.integer(acc, "byteOffset", at) or 0
         bv = d.index(acc, "bufferView", "bufferViews", at)
@@ -269,20 +277,28 @@ def _nodes(d: _Doc) -> None:
         m = d.numbers(nd, "matrix", 16, at)
         if m is not None and any(math.fsum(x * x for x in m[c * 4:c * 4 + 3]) < 1e-24 for c in range(3)):
             raise d.fail(f"{at}.matrix", "zero scale")
-        d.numbers(nd, "translation", 3, at)
+        if m is not None and max(map(abs, m)) > MAX_DISTANCE:
+            raise d.fail(f"{at}.matrix", f"an entry beyond ±{MAX_DISTANCE:g}")
+        tr = d.numbers(nd, "translation", 3, at)
+        if tr is not None and max(map(abs, tr)) > MAX_DISTANCE:
+            raise d.fail(f"{at}.translation", f"{_show(tr)}: beyond ±{MAX_DISTANCE:g}")
         r = d.numbers(nd, "rotation", 4, at)
         if r is not None and math.fsum(x * x for x in r) < 1e-12:
             raise d.fail(f"{at}.rotation", "zero quaternion (a rotation is a unit quaternion)")
         s = d.numbers(nd, "scale", 3, at)
         if s is not None and any(abs(x) < 1e-12 for x in s):
             raise d.fail(f"{at}.scale", "zero scale")
+        if s is not None and any(not 1 / MAX_SCALE <= abs(x) <= MAX_SCALE for x in s):
+            raise d.fail(f"{at}.scale", f"{_show(s)}: outside {1 / MAX_SCALE:g} to {MAX_SCALE:g}")
     # Every node reached from a root, else the rest lie on a cycle.
     reached = [False] * len(nodes)
-    stack = [i for i in range(len(nodes)) if parent[i] < 0]
+    stack = [(i, 1) for i in range(len(nodes)) if parent[i] < 0]
     while stack:
-        i = stack.pop()
+        i, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise d.fail(f"nodes[{i}]", f"nested more than {MAX_DEPTH} deep, the limit of a node tree")
         reached[i] = True
-        stack.extend(nodes[i].get("children", []))
+        stack.extend((c, depth + 1) for c in nodes[i].get("children", []))
     if not all(reached):
         raise d.fail(f"nodes[{reached.index(False)}]", "cyclic node graph: the node is its own ancestor")
 
