@@ -115,7 +115,7 @@ def add_arguments_edit(p) -> None:
     p.add_argument("--ops", required=True, type=argtypes.input_spec("ops"),
                    help="JSON file: a list of operations, each {\"op\": name, ...}")
     p.add_argument("--out", required=True, type=argtypes.output_file(".animesh"),
-                   help="the edited project to write (.animesh; may be the input)")
+                   help="the edited project to write (.animesh; another file than the project: the original stays as it was)")
 
 
 def run_edit(args) -> int:

@@ -13,3 +13,7 @@ MAX_SCALE = 1e6              # |scale| of a node, and at least 1 / MAX_SCALE
 MAX_ANIMATION_SECONDS = 86_400.0   # a key time of an animation or a recording (one day)
 MAX_ITEMS = 100_000          # entries of any one list in a file (glTF accessors, script commands)
 MAX_WORD = 1_000             # characters of one word of a text format (a name, a number)
+MAX_VERTICES = 4_000_000     # vertices of a character's skin (the squid: 24k; a film character: ~1M)
+MAX_EDITS = 10_000           # operations an edit log holds (each keeps what undo needs)
+MAX_UNDO_BYTES = 1 << 30     # arrays the undo history keeps; older steps are then undone by replay
+MAX_EDITS_PER_RUN = 1_000    # operations one ops file or session script may apply

@@ -31,6 +31,7 @@ from animesh.components.skeleton import Skeleton
 from animesh.components.skin import Skin
 from animesh.engine.errors import FormatError, UserError
 from animesh.engine.fileio import atomic_write
+from animesh.engine.limits import MAX_JOINTS, MAX_POSES, MAX_VERTICES
 from animesh.scenes.project_manifest import check_character, check_manifest
 from animesh.systems.editing.log import EditLog
 
@@ -299,6 +300,14 @@ def _check_values(ch: Character, path, where: str) -> None:
         raise FormatError(f"{path}: {where}: {what}")
 
     sk = ch.skeleton
+    if sk.joint_count > MAX_JOINTS:
+        fail(f"{sk.joint_count} joints, over the limit of {MAX_JOINTS}")
+    if ch.skin is not None and len(ch.skin.rest_vertices) > MAX_VERTICES:
+        fail(f"{len(ch.skin.rest_vertices)} vertices, over the limit of {MAX_VERTICES}")
+    # Tracks may share one member: what replay samples grows with each track that names it.
+    samples = sum(t.rotations.size // 4 for t in ch.tracks)
+    if samples > MAX_POSES:
+        fail(f"its {len(ch.tracks)} tracks hold {samples} rotations, over the limit of {MAX_POSES}")
     quats = [("skeleton rest_rotation", sk.rest_rotation), ("modeling", ch.modeling)]
     plain = [("skeleton offset", sk.offset)]
     for i, c in enumerate(ch.chains):

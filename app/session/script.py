@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from animesh.engine.errors import UserError
 from animesh.engine.fileio import read_json
+from animesh.engine.limits import MAX_EDITS_PER_RUN, MAX_ITEMS
 
 # A session runs at most this long (simulated seconds): a script entry past it is refused
 # rather than running for ever.
@@ -110,6 +111,11 @@ def parse_script(entries, where: str = "script", commands: dict | None = None) -
     ``commands``: the command table (default :data:`COMMANDS`)."""
     if not isinstance(entries, list):
         raise UserError(f"{where}: a session script is a JSON list of {{\"t\": seconds, \"do\": command, ...}}")
+    if len(entries) > MAX_ITEMS:
+        raise UserError(f"{where}: {len(entries)} entries, over the limit of {MAX_ITEMS}")
+    edits = sum(1 for e in entries if isinstance(e, dict) and e.get("do") == "edit")
+    if edits > MAX_EDITS_PER_RUN:
+        raise UserError(f"{where}: {edits} edit entries, over the limit of {MAX_EDITS_PER_RUN}")
     out: list[Command] = []
     last = 0.0
     for i, e in enumerate(entries):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from animesh.components.character import Character
 from animesh.engine.errors import UserError
+from animesh.engine.limits import MAX_EDITS, MAX_EDITS_PER_RUN, MAX_JOINTS, MAX_UNDO_BYTES, MAX_VERTICES
 from animesh.systems.editing.base import EditError, Op, json_key
 from animesh.systems.editing.motion_ops import PasteLayer, PasteMotion, RecordLayer, TimeShift
 from animesh.systems.editing.shape_ops import AddShape
@@ -41,6 +42,32 @@ def op_from_json(d) -> Op:
     return cls(**{by_json[j]: v for j, v in d.items() if j != "op"})
 
 
+def _check_size(ch: Character) -> None:
+    """An edit whose result is past the ceilings (copies of copies) is refused before it is kept."""
+    if ch.skeleton.joint_count > MAX_JOINTS:
+        raise EditError(f"the result would have {ch.skeleton.joint_count} joints, over the limit of {MAX_JOINTS}")
+    n = 0 if ch.skin is None else len(ch.skin.rest_vertices)
+    if n > MAX_VERTICES:
+        raise EditError(f"the result would have {n} vertices, over the limit of {MAX_VERTICES}")
+
+
+def _array_bytes(ch: Character, seen: set[int]) -> int:
+    """Bytes of the arrays of ``ch`` not yet in ``seen`` (ids of buffers counted already)."""
+    arrays = [ch.skeleton.offset, ch.modeling]
+    if ch.skin is not None:
+        s = ch.skin
+        arrays += [s.rest_vertices, s.rest_normals, s.triangles, s.joints, s.weights]
+    for tr in ch.tracks:
+        arrays += [tr.times, tr.rotations]
+    n = 0
+    for a in arrays:
+        owner = a if a.base is None else a.base
+        if id(owner) not in seen:
+            seen.add(id(owner))
+            n += a.nbytes
+    return n
+
+
 class EditLog:
     """A base Character, the operations applied to it (JSON-serialisable), and a cursor.
 
@@ -66,11 +93,28 @@ class EditLog:
     def apply(self, op) -> Character:
         if isinstance(op, dict):
             op = op_from_json(op)
-        self.current = op.apply(self.current)
+        if self.cursor >= MAX_EDITS:
+            raise EditError(f"the edit log holds {MAX_EDITS} operations, its limit (save, and edit the saved project)")
+        after = op.apply(self.current)
+        _check_size(after)
+        self.current = after
         del self.ops[self.cursor:]
         self.ops.append(op)
         self.cursor += 1
+        self._bound_history()
         return self.current
+
+    def _bound_history(self) -> None:
+        """Keep the Characters undo steps back to within MAX_UNDO_BYTES of arrays (shared arrays
+        counted once); older steps forget theirs and are undone by replaying from ``base``."""
+        seen: set[int] = set()
+        total = _array_bytes(self.current, seen) + _array_bytes(self.base, seen)
+        for op in reversed(self.ops[:self.cursor]):
+            if op.before is None:
+                continue
+            total += _array_bytes(op.before, seen)
+            if total > MAX_UNDO_BYTES:
+                op.before = None
 
     def undo(self) -> Character:
         if self.cursor == 0:
@@ -94,6 +138,8 @@ class EditLog:
         saved = (list(self.ops), self.cursor, self.current)
         if not isinstance(items, list):
             raise EditError("the ops file must hold a JSON list of operations")
+        if len(items) > MAX_EDITS_PER_RUN:
+            raise EditError(f"{len(items)} operations, over the limit of {MAX_EDITS_PER_RUN} in one run")
         for i, item in enumerate(items):
             name = item.get("op", "?") if isinstance(item, dict) else "?"
             try:

@@ -6,8 +6,11 @@ import re
 import numpy as np
 import pytest
 
+from animesh.components.motion import MotionTrack
+from animesh.scenes.project import save_project
 from support.fuzz import Worker, outcome
 from support.paths import DATA
+from support.project_character import character
 
 LIMIT = 3 << 30  # bytes of address space per command
 
@@ -71,6 +74,14 @@ def files(tmp_path_factory):
     nomin = json.loads(json.dumps(skin))
     nomin["accessors"][0]["min"] = [None]
     (d / "min.gltf").write_text(json.dumps(nomin))
+    # A project whose 300 tracks all name one member of 40,000 frames: 48 million rotations.
+    ch = character()
+    t0 = ch.tracks[0]
+    n = 40_000
+    big = MotionTrack(np.arange(n) / 120.0, t0.params, t0.basis, np.repeat(t0.rotations[:1], n, axis=0),
+                      t0.source_joints, "big")
+    ch.tracks = [big] * 300
+    save_project(d / "shared.animesh", ch)
     return d
 
 
@@ -91,6 +102,8 @@ REFUSED = [
     (["inspect", "deep.gltf"], "1000 deep"),
     (["inspect", "scale.gltf"], "nodes[1].scale"),
     (["inspect", "min.gltf"], "accessors[0].min"),
+    (["replay", "--target", "shared.animesh"], "over the limit of 10000000"),
+    (["pose", "shared.animesh", "--times", "0"], "over the limit of 10000000"),
 ]
 
 

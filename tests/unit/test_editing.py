@@ -187,7 +187,39 @@ def test_cli_retarget_edit_pose(tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps([{"op": "remove_node", "node": "zz"}]))
     before = q.read_bytes()
-    assert main(["edit", str(q), "--ops", str(bad), "--out", str(q)]) == 2
+    assert main(["edit", str(q), "--ops", str(bad), "--out", str(tmp_path / "r.animesh")]) == 2
     err = capsys.readouterr().err.strip()
     assert "op 0 (remove_node)" in err and "zz" in err and "\n" not in err
     assert q.read_bytes() == before
+
+
+def test_undo_past_a_bounded_history_replays_to_the_same_bytes(monkeypatch):
+    from animesh.systems.editing import log as log_module
+    ch = tube_character()
+    ops = [{"op": "insert_node", "bone": "b2", "at": 0.3}, {"op": "cut", "bone": "b4", "at": 0.5, "time": 0.7},
+           {"op": "copy", "part": "b4_root", "as": "c_"}, {"op": "merge", "part": "c_b4_root", "onto": "b1", "time": 1.1},
+           {"op": "time_shift", "part": "b2", "seconds": 0.2}]
+    full = EditLog(ch)
+    states = [ch] + [full.apply(o) for o in ops]
+    # A history too small for more than the newest step: the older ones forget their Character.
+    monkeypatch.setattr(log_module, "MAX_UNDO_BYTES", 1)
+    small = EditLog(ch)
+    for o in ops:
+        small.apply(o)
+    assert sum(op.before is not None for op in small.ops) < len(ops)
+    for k in range(len(ops), 0, -1):
+        back = small.undo()
+        want = states[k - 1]
+        for a, b in ((back.skeleton.offset, want.skeleton.offset), (back.modeling, want.modeling),
+                     (back.bindings, want.bindings), (back.skin.rest_vertices, want.skin.rest_vertices)):
+            assert a.tobytes() == b.tobytes()
+
+
+def test_an_edit_past_the_joint_ceiling_is_refused_and_the_log_kept(monkeypatch):
+    from animesh.systems.editing import log as log_module
+    ch = tube_character()
+    log = EditLog(ch)
+    monkeypatch.setattr(log_module, "MAX_JOINTS", ch.skeleton.joint_count + 1)
+    with pytest.raises(EditError, match="over the limit"):
+        log.apply({"op": "copy", "part": "b2", "as": "c_"})
+    assert log.current is ch and log.ops == [] and log.cursor == 0
