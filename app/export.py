@@ -10,10 +10,9 @@ from animesh.app.argtypes import MAX_POSE_SAMPLES, check_budget
 from animesh.app.replay import motion_duration
 from animesh.components import quat
 from animesh.engine.errors import UserError
+from animesh.engine.limits import MAX_EXPORT_KEYS
 from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb
 from animesh.systems.retarget.chains import animation_at
-
-MAX_EXPORT_KEYS = 1_000_000  # keys per joint: beyond this the file would not fit in memory
 
 
 def export_times(duration: float, fps: float) -> np.ndarray:

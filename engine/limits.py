@@ -17,3 +17,4 @@ MAX_VERTICES = 4_000_000     # vertices of a character's skin (the squid: 24k; a
 MAX_EDITS = 10_000           # operations an edit log holds (each keeps what undo needs)
 MAX_UNDO_BYTES = 1 << 30     # arrays the undo history keeps; older steps are then undone by replay
 MAX_EDITS_PER_RUN = 1_000    # operations one ops file or session script may apply
+MAX_EXPORT_KEYS = 1_000_000  # keys per joint of an exported animation (9 hours at 30 fps)

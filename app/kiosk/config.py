@@ -274,6 +274,8 @@ def load_config(path) -> SimpleNamespace:
             raw = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise UserError(f"{path}: not valid TOML: {e}") from None
+    except RecursionError:  # tomllib nests a call per level of [[[...]]] or {a = {b = ...}}
+        raise UserError(f"{path}: not valid TOML: values nested too deeply") from None
     except (OSError, UnicodeDecodeError) as e:
         raise UserError(f"{path}: cannot read it: {e}") from None
     return config_from_dict(raw, path)

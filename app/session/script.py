@@ -11,9 +11,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from animesh.app.argtypes import clip
 from animesh.engine.errors import UserError
 from animesh.engine.fileio import read_json
-from animesh.engine.limits import MAX_EDITS_PER_RUN, MAX_ITEMS
+from animesh.engine.limits import MAX_EDITS_PER_RUN, MAX_EXPORT_KEYS, MAX_ITEMS
+from animesh.systems.matching.views import as_view
 
 # A session runs at most this long (simulated seconds): a script entry past it is refused
 # rather than running for ever.
@@ -47,6 +49,18 @@ COMMANDS: dict[str, dict[str, tuple[str, bool]]] = {
     "save": {"path": (_STR, True)},
     "export": {"path": (_STR, True), "fps": (_NUM, False), "duration": (_NUM, False)},
     "end": {},
+}
+
+
+# The numbers a command takes, each within what the work it starts can hold.
+RANGES: dict[tuple[str, str], tuple[float, float]] = {
+    ("source", "port"): (0, 65535),
+    ("match", "top"): (1, 1000),
+    ("cycle", "by"): (-1000, 1000),
+    ("select", "candidate"): (0, 1000),
+    ("seek", "t_timeline"): (0.0, MAX_SCRIPT_SECONDS),
+    ("export", "fps"): (0.01, 1000.0),
+    ("export", "duration"): (0.0, MAX_SCRIPT_SECONDS),
 }
 
 
@@ -93,7 +107,10 @@ def check_command(do, args: dict, where: str = "command", commands: dict | None 
             raise UserError(f"{where}: {do} has no argument {k!r}"
                             + (f" (arguments: {', '.join(spec)})" if spec else " (it takes none)"))
         if not _kind_ok(spec[k][0], v):
-            raise UserError(f"{where}: {do} {k} must be {spec[k][0]}, got {v!r}")
+            raise UserError(f"{where}: {do} {k} must be {spec[k][0]}, got {clip(repr(v))}")
+        rng = RANGES.get((do, k))
+        if rng is not None and not rng[0] <= v <= rng[1]:
+            raise UserError(f"{where}: {do} {k} = {clip(repr(v))} is outside {rng[0]:g} .. {rng[1]:g}")
     for k, (_, required) in spec.items():
         if required and k not in args:
             raise UserError(f"{where}: {do} needs {k!r}")
@@ -101,6 +118,14 @@ def check_command(do, args: dict, where: str = "command", commands: dict | None 
         raise UserError(f"{where}: source needs exactly one of \"stream\" and \"device\"")
     if do == "bind" and not (args["pairs"] and all(isinstance(p, str) for p in args["pairs"])):
         raise UserError(f"{where}: bind pairs must be a non-empty list of \"SRC,..=TGT,..\" strings")
+    if do == "match" and "view" in args and not (isinstance(args["view"], str) and args["view"].strip().lower() == "auto"):
+        try:
+            as_view(args["view"])
+        except UserError as e:
+            raise UserError(f"{where}: {e}") from None
+    if do == "export" and args.get("fps", 30.0) * args.get("duration", 0.0) > MAX_EXPORT_KEYS:
+        raise UserError(f"{where}: export of {args['duration']:g} s at {args.get('fps', 30.0):g} fps is over "
+                        f"{MAX_EXPORT_KEYS} keys: lower fps or duration")
     if do == "match" and "source_joints" in args and not all(isinstance(n, str) for n in args["source_joints"]):
         raise UserError(f"{where}: match source_joints must be a list of joint names")
 

@@ -88,12 +88,24 @@ def as_view(view) -> View:
         return View(tuple((d / np.linalg.norm(d)).tolist()), _up_for(d))
     if hasattr(view, "view_direction") and hasattr(view, "up"):
         return View(tuple(np.asarray(view.view_direction, float).tolist()), tuple(np.asarray(view.up, float).tolist()))
-    arr = np.asarray(view, dtype=object)
-    if arr.shape == (2,) or (arr.ndim == 2 and arr.shape[0] == 2):
-        d, u = (np.asarray(x, float).reshape(3) for x in view)
-        return View(tuple(d.tolist()), tuple(u.tolist()))
-    d = np.asarray(view, float).reshape(3)
+    try:
+        arr = np.asarray(view, dtype=object)
+        if arr.shape == (2,) or (arr.ndim == 2 and arr.shape[0] == 2):
+            d, u = (_direction(x) for x in view)
+            return View(tuple(d.tolist()), tuple(u.tolist()))
+        d = _direction(view)
+    except (TypeError, ValueError, OverflowError):
+        raise UserError(f"view {str(view)[:60]!r}: use front, back, side, top, auto, X,Y,Z or [x, y, z] "
+                        "(finite, not all zero)") from None
     return View(tuple(d.tolist()), _up_for(d))
+
+
+def _direction(value) -> np.ndarray:
+    """(3,) float64 from three finite numbers, not all zero (ValueError otherwise)."""
+    d = np.asarray(value, float).reshape(3)
+    if not np.all(np.isfinite(d)) or np.abs(d).max() > 1e12 or np.linalg.norm(d) < 1e-12:
+        raise ValueError(value)
+    return d
 
 
 def _fibonacci_sphere(k: int) -> np.ndarray:

@@ -61,6 +61,9 @@ class SketchedPart:
                 "seconds": {k: round(v, 6) for k, v in self.seconds.items()}}
 
 
+MAX_DEPTH_METRES = 1000.0  # a drawing plane's distance from the origin (as `model --depth` takes it)
+
+
 def view_frame(view="front", depth=0.0) -> np.ndarray:
     """(4, 4) float64 from the drawing plane's frame (x right, y up, z toward the viewer) to
     world, for a view as :func:`systems.matching.views.as_view` takes it (or a dict with
@@ -77,10 +80,11 @@ def view_frame(view="front", depth=0.0) -> np.ndarray:
                         "{\"direction\": [x, y, z], \"up\": [x, y, z]}") from None
     try:
         depth = float(depth)
-    except (TypeError, ValueError):
-        raise UserError(f"depth must be a number of metres, got {depth!r}") from None
-    if not np.isfinite(depth):
-        raise UserError("depth must be finite")
+    except (TypeError, ValueError, OverflowError):
+        raise UserError(f"depth must be a number of metres, got {str(depth)[:40]!r}") from None
+    if not np.isfinite(depth) or abs(depth) > MAX_DEPTH_METRES:
+        raise UserError(f"depth {depth:g}: expected a finite number of metres from -{MAX_DEPTH_METRES:g} "
+                        f"to {MAX_DEPTH_METRES:g}")
     d = np.asarray(v.direction, np.float64)
     d = d / np.linalg.norm(d)
     m = np.eye(4)
@@ -152,9 +156,12 @@ def sketch_part(points, view="front", depth=0.0, name: str = "part", anchor=None
     t4 = time.perf_counter()
     ib = np.tile(np.eye(4), (len(joints), 1, 1))
     ib[:, :3, 3] = -joints
-    rgb = np.asarray(DEFAULT_COLOR if color is None else color, np.float64).reshape(-1)
+    try:
+        rgb = np.asarray(DEFAULT_COLOR if color is None else color, np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        rgb = np.zeros(0)
     if rgb.shape != (3,) or not np.all(np.isfinite(rgb)) or rgb.min() < 0 or rgb.max() > 1:
-        raise UserError(f"color must be three numbers in [0, 1], got {color!r}")
+        raise UserError(f"color must be three numbers in [0, 1], got {str(color)[:40]!r}")
     skin = Skin(verts, vertex_normals(verts, mesh.triangles), mesh.triangles, jw, ww, ib,
                 colors=np.tile(rgb.astype(np.float32), (len(verts), 1)), name=name)
     ch = Character(name, sk, skin)

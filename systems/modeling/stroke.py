@@ -60,7 +60,7 @@ def as_points(points) -> np.ndarray:
     """(N, 2) float64 from a JSON-like list of [x, y] pairs; StrokeError if it is not one."""
     try:
         p = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise StrokeError("a stroke is a list of [x, y] points") from None
     if p.ndim != 2 or p.shape[1] != 2:
         raise StrokeError(f"a stroke is a list of [x, y] points, got an array of shape {p.shape}")

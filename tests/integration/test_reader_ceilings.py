@@ -11,6 +11,7 @@ from animesh.scenes.project import save_project
 from support.fuzz import Worker, outcome
 from support.paths import DATA
 from support.project_character import character
+from support.strokes import ellipse
 
 LIMIT = 3 << 30  # bytes of address space per command
 
@@ -82,6 +83,26 @@ def files(tmp_path_factory):
                       t0.source_joints, "big")
     ch.tracks = [big] * 300
     save_project(d / "shared.animesh", ch)
+    save_project(d / "small.animesh", character())
+    # Sizes of scripts and edit runs.
+    copies = [{"op": "copy", "part": "tentacle0_0", "as": f"c{k}_"} for k in range(2000)]
+    (d / "copies.json").write_text(json.dumps(copies))
+    (d / "copies_session.json").write_text(json.dumps([{"t": 0, "do": "load", "target": "squid"}]
+                                                      + [{"t": 0, "do": "edit", **c} for c in copies]))
+    (d / "long_script.json").write_text(json.dumps([{"t": 0, "do": "pause"}] * 100_001))
+    # Values that reach geometry, checked where they enter.
+    pts = ellipse().tolist()
+    for name, fields in {"view0": {"view": [0, 0, 0]}, "viewnan": {"view": [float("nan"), 0, 1]},
+                         "viewbig": {"view": [1e308, 1e308, 0]}, "colour": {"color": "#zzzzzz"},
+                         "digits": {"depth": 10 ** 400}, "depth": {"depth": 1e308}}.items():
+        (d / f"stroke_{name}.json").write_text(json.dumps({"points": pts, **fields}))
+    (d / "stroke_point.json").write_text(json.dumps({"points": [[10 ** 400, 0]] + pts[1:]}))
+    for name, entry in {"view": {"do": "match", "view": float("-inf")}, "fps": {"do": "export", "path": "x.glb",
+                        "fps": 1e9}, "keys": {"do": "export", "path": "x.glb", "fps": 1000, "duration": 1e5}}.items():
+        (d / f"session_{name}.json").write_text(json.dumps([{"t": 0, "do": "load", "target": "squid"},
+                                                            {"t": 0, "do": "source", "stream": "walk"},
+                                                            {"t": 0.1, **entry}]).replace("-Infinity", "-1e999"))
+    (d / "deep.toml").write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
     return d
 
 
@@ -104,6 +125,20 @@ REFUSED = [
     (["inspect", "min.gltf"], "accessors[0].min"),
     (["replay", "--target", "shared.animesh"], "over the limit of 10000000"),
     (["pose", "shared.animesh", "--times", "0"], "over the limit of 10000000"),
+    (["edit", "small.animesh", "--ops", "copies.json", "--out", "small2.animesh"], "over the limit of 1000"),
+    (["session", "--script", "copies_session.json", "--out", "s"], "over the limit of 1000"),
+    (["session", "--script", "long_script.json", "--out", "s"], "over the limit of 100000"),
+    (["model", "--stroke", "stroke_view0.json", "--out", "p.glb"], "view"),
+    (["model", "--stroke", "stroke_viewnan.json", "--out", "p.glb"], "view"),
+    (["model", "--stroke", "stroke_viewbig.json", "--out", "p.glb"], "view"),
+    (["model", "--stroke", "stroke_colour.json", "--out", "p.glb"], "color"),
+    (["model", "--stroke", "stroke_digits.json", "--out", "p.glb"], "depth"),
+    (["model", "--stroke", "stroke_depth.json", "--out", "p.glb"], "depth"),
+    (["model", "--stroke", "stroke_point.json", "--out", "p.glb"], "stroke"),
+    (["session", "--script", "session_view.json", "--out", "s"], "view"),
+    (["session", "--script", "session_fps.json", "--out", "s"], "fps"),
+    (["session", "--script", "session_keys.json", "--out", "s"], "keys"),
+    (["kiosk", "--config", "deep.toml", "--check"], "nested too deeply"),
 ]
 
 
