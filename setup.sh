@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Sets up everything animesh needs on a fresh Debian machine: system packages (offscreen OpenGL,
 # liblo-tools for the OSC peer tests, xvfb and xdotool for the window tests, Node.js for the glTF validator), a virtual environment in
-# .venv with the project installed editable, and, with --test, the test tools.
-# Idempotent: a second run only checks.
+# .venv with the exact versions of requirements.lock (with --test: requirements-test.lock, which adds
+# the test tools) and the project installed editable on top, without letting pip re-resolve.
+# The locks are written by tools/relock.sh (see docs/development.md). Idempotent: a second run only checks.
 set -euo pipefail
 cd "$(dirname "$0")"
 want_test=0
@@ -28,13 +29,14 @@ fi
 PY="${PYTHON:-python3}"
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip >/dev/null
+lock=requirements.lock
+if [ "$want_test" = 1 ]; then lock=requirements-test.lock; fi
+.venv/bin/python -m pip install -q -r "$lock"
+.venv/bin/python -m pip install -q --no-deps -e .
 if [ "$want_test" = 1 ]; then
-  .venv/bin/python -m pip install -q -e '.[test]'
   if [ ! -x tools/node_modules/.bin/gltf_validator ] && [ ! -f tools/node_modules/gltf-validator/package.json ]; then
     echo "setup: installing the Khronos glTF validator (npm gltf-validator)"
     mkdir -p tools && (cd tools && npm install --silent --no-audit --no-fund gltf-validator >/dev/null 2>&1) || echo "setup: could not install gltf-validator; the validator tests will say so"
   fi
-else
-  .venv/bin/python -m pip install -q -e .
 fi
 echo "setup: ready (.venv)"
