@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import settings
+from hypothesis import HealthCheck, settings
 
 TESTS_DIR = Path(__file__).resolve().parent
 REPO_ROOT = TESTS_DIR.parent
@@ -18,11 +18,15 @@ DATA_DIR = TESTS_DIR / "data"
 WALK_BVH = REPO_ROOT / "scenes" / "data" / "cmu_12_01_walk.bvh"  # the built-in walk, not copied into tests/data
 
 
-# CI runs the properties on a fixed sequence of examples (a landing must not hinge on which
-# random examples a run draws); everywhere else each run draws new ones.
-settings.register_profile("ci", derandomize=True)
-if os.environ.get("CI"):
-    settings.load_profile("ci")
+# One set of Hypothesis settings for every run, with or without CI: the properties run on a
+# fixed sequence of examples (a result must not hinge on which random examples a run draws), and
+# nothing in them is timed (no per-example deadline, no too-slow health check), so a busy machine
+# gives the same verdict as an idle one. To draw fresh examples on purpose:
+#     .venv/bin/python -m pytest --hypothesis-profile=explore ...
+settings.register_profile("animesh", derandomize=True, database=None, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("explore", parent=settings.get_profile("animesh"), derandomize=False)
+settings.load_profile("animesh")
 
 
 @pytest.fixture(scope="session")

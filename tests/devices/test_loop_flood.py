@@ -43,6 +43,7 @@ PEER = textwrap.dedent("""
             msgs.append(encode_message("/joint", n, 1, float(x), float(y), 2.0))
         frames.append(msgs)
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    print("flooding", flush=True)
     t0 = time.monotonic()
     k = 0
     while time.monotonic() - t0 < seconds:
@@ -75,7 +76,7 @@ def test_the_loop_keeps_its_tick_rate_through_a_10x_flood(small_squid):
     peer = subprocess.Popen([sys.executable, "-c", PEER, str(bridge.port), str(FLOOD_HZ), str(seconds)],
                             stdout=subprocess.PIPE, text=True, cwd=REPO_ROOT)
     try:
-        time.sleep(0.15)  # the peer's interpreter starting
+        assert peer.stdout.readline().strip() == "flooding"  # the peer's interpreter started
         before = len(tel.series("frame"))
         run_s = seconds + 0.3
         driver = RealtimeDriver(loop, fps=LOOP_HZ)

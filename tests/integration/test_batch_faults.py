@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -70,28 +71,44 @@ def test_a_worker_killed_mid_batch_costs_only_a_retry(tmp_path):
     assert state["row"]["poses_sha256"] == walk_sha
 
 
-def _start_batch(lib, out):
+def _start_batch(lib, out, stdout=subprocess.PIPE, stderr=subprocess.PIPE):
     env = dict(os.environ)
     env.pop("ANIMESH_DEBUG", None)
     cmd = [sys.executable, "-m", "animesh.app.cli", "batch", "--motions", str(lib), "--targets", "squid",
            "--out", str(out), "--format", "npz,glb", "--workers", "2"]
-    return subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    return subprocess.Popen(cmd, cwd=REPO, env=env, stdout=stdout, stderr=stderr, text=True,
                             start_new_session=True)  # its own process group, as a terminal's Ctrl-C finds it
+
+
+def _pairs_reported(log: Path) -> int:
+    """The last ``[k/N]`` progress line the batch wrote to ``log`` (0 before the first)."""
+    done = re.findall(r"^\[(\d+)/\d+\] ", log.read_text(errors="replace"), flags=re.M)
+    return int(done[-1]) if done else 0
 
 
 @pytest.mark.slow
 def test_ctrl_c_leaves_whole_outputs_a_report_and_a_batch_that_resumes(tmp_path):
     lib = make_library(tmp_path / "lib", walk_copies=39, files=())
     out = tmp_path / "out"
-    proc = _start_batch(lib, out)
-    states = out / STATE_DIR / "squid"
-    deadline = time.monotonic() + 120
-    while not (states.is_dir() and len(list(states.rglob("*.json"))) >= 3):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "no pair finished within 120 s"
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: every process of the group gets SIGINT
-    so, se = proc.communicate(timeout=60)
+    so_path, se_path = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
+    with open(so_path, "w") as so_file, open(se_path, "w") as se_file:
+        proc = _start_batch(lib, out, stdout=so_file, stderr=se_file)
+        deadline = time.monotonic() + 300
+        while _pairs_reported(se_path) < 3:
+            assert proc.poll() is None, so_path.read_text() + se_path.read_text()
+            assert time.monotonic() < deadline, "no 3 pairs reported within 300 s"
+            time.sleep(0.05)
+        # Freeze the batch (every process of its group) where it is, so that however busy this
+        # machine is, the Ctrl-C arrives while pairs remain: no race with the batch's end.
+        os.killpg(proc.pid, signal.SIGSTOP)
+        reported = _pairs_reported(se_path)
+        try:
+            assert reported < 40, "every pair was done before the batch could be stopped"
+            os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: every process of the group gets SIGINT
+        finally:
+            os.killpg(proc.pid, signal.SIGCONT)
+        proc.wait(timeout=120)
+    so, se = so_path.read_text(), se_path.read_text()
     assert proc.returncode == 130, so + se
     assert "Traceback" not in se, se
     assert "interrupted" in se

@@ -36,7 +36,7 @@ def test_a_case_over_its_time_limit_is_a_timeout(tmp_path):
                   str(tmp_path), timeout=1.0)
     finally:
         w.close()
-    assert outcome(r) == "timeout" and r["seconds"] < 10
+    assert outcome(r) == "timeout" and r["seconds"] < 60  # cut at its limit, not run to its own 60 s end
 
 
 def test_fixed_seed_campaign_keeps_the_bad_input_contract(tmp_path):

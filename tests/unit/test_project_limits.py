@@ -1,4 +1,4 @@
-"""What a project zip may declare (issue 16): damaged members, .npy headers and zip sizes that
+"""What a project zip may declare: damaged members, .npy headers and zip sizes that
 lie, manifests of the wrong shape — each one FormatError line, refused before anything big is
 inflated or allocated."""
 import io
@@ -6,7 +6,6 @@ import json
 import resource
 import subprocess
 import sys
-import time
 import zipfile
 
 import numpy as np
@@ -71,15 +70,22 @@ def test_a_header_that_disagrees_with_the_manifest_or_holds_objects(project, tmp
         open_project(bad)
 
 
-def test_a_zip_bomb_member_is_refused_from_its_declared_sizes(project, tmp_path):
+def test_a_zip_bomb_member_is_refused_from_its_declared_sizes(project, tmp_path, monkeypatch):
     zeros = io.BytesIO()
     np.save(zeros, np.zeros(50_000_000))  # 400 MB of zeros deflate to 0.4 MB
     bad = _rewrite(project, tmp_path / "bomb.animesh",
                    lambda n, b: zeros.getvalue() if n == "tracks/0/times.npy" else b)
-    t0 = time.perf_counter()
+    opened = []
+    real_open = zipfile.ZipFile.open
+
+    def recording_open(self, name, *args, **kwargs):
+        opened.append(name.filename if isinstance(name, zipfile.ZipInfo) else name)
+        return real_open(self, name, *args, **kwargs)
+
+    monkeypatch.setattr(zipfile.ZipFile, "open", recording_open)
     with pytest.raises(FormatError, match=f"more than {MAX_RATIO}:1"):
         open_project(bad)
-    assert time.perf_counter() - t0 < 1.0  # refused from the directory, nothing inflated
+    assert "tracks/0/times.npy" not in opened  # refused from the directory, nothing inflated
 
 
 def test_a_forged_declared_size_is_refused(project, tmp_path):

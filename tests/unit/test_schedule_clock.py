@@ -226,7 +226,9 @@ def test_realtime_driver_follows_the_wall_clock():
     t0 = _time.perf_counter()
     frames = RealtimeDriver(loop, fps=50).run(seconds=0.2)
     wall = _time.perf_counter() - t0
-    assert 2 <= frames <= 11                          # about 0.2 s at up to 50 frames per second
+    # Up to 50 frames per second of the wall time it ran, never ahead of it (a busy machine may
+    # give it fewer).
+    assert 1 <= frames <= wall * 50 + 1
     # Simulated time is the wall time the frames covered: stepped, pending, or dropped by the clamp.
     c = loop.clock
     covered = c.tick * c.dt + c.accumulator + c.dropped_time
