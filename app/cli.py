@@ -1,6 +1,14 @@
 """The ``animesh`` command line. Each command lives in ``app/cmd_<name>.py`` with
 ``add_arguments(parser)`` and ``run(args) -> int``; bad input ends with one line on stderr and
-exit status 2, never a traceback."""
+exit status 2, never a traceback.
+
+A command whose code sits above app (``bench``, in benchmarks/, which imports app) is declared in
+pyproject.toml as an entry point of the group ``animesh.commands``: a module with ``HELP``,
+``add_arguments`` and ``run``. app finds it there and never imports it by name.
+
+Only the command being run is imported (start-up time: the others pull in numba kernels, GL and
+Dask); that one lazy import, of the app's own modules named in ``COMMANDS``, is the only
+``importlib`` use in the package, and the architecture test holds it to that."""
 from __future__ import annotations
 
 import argparse
@@ -9,6 +17,7 @@ import os
 import signal
 import sys
 import threading
+from importlib.metadata import entry_points
 
 from animesh.engine.errors import UserError
 
@@ -17,7 +26,6 @@ COMMANDS = {
     "demo": ("animesh.app.cmd_demo", "add_arguments", "run", "the squid driven by the built-in walk (window or GIF)"),
     "replay": ("animesh.app.cmd_replay", "add_arguments", "run", "replay a stream onto a target, headless and deterministic"),
     "inspect": ("animesh.app.cmd_inspect", "add_arguments", "run", "what a motion, recording, character or project file holds"),
-    "bench": ("animesh.app.cmd_bench", "add_arguments", "run", "measure the speed budgets"),
     "info": ("animesh.app.cmd_info", "add_arguments", "run", "versions, threading layer, OpenGL renderer"),
     "match": ("animesh.app.cmd_match", "add_arguments", "run", "rank the parts of a target that a source pose resembles"),
     "retarget": ("animesh.app.cmd_edit", "add_arguments_retarget", "run_retarget", "make a project: a target with a stream's motion bound"),
@@ -32,6 +40,15 @@ COMMANDS = {
     "studio": ("animesh.app.cmd_studio", "add_arguments", "run", "the whole workflow in one window: perform, match, record, edit, save"),
     "kiosk": ("animesh.app.cmd_kiosk", "add_arguments", "run", "an unattended installation: children animate creatures with their bodies"),
 }
+
+
+PLUGIN_GROUP = "animesh.commands"
+
+
+def plugin_commands() -> dict:
+    """The commands declared in pyproject.toml's ``animesh.commands`` entry points (``bench``):
+    name → entry point, whose module has ``HELP``, ``add_arguments(parser)`` and ``run(args)``."""
+    return {ep.name: ep for ep in entry_points(group=PLUGIN_GROUP) if ep.name not in COMMANDS}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -51,18 +68,30 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser; with ``only``, just that command's module is imported (fast start-up)."""
     p = _Parser(prog="animesh", description="Real-time puppetry engine after the AniMesh paper.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name, (mod, add, run, helptext) in COMMANDS.items():
+    plugins = plugin_commands()
+    for name in [*COMMANDS, *plugins]:
+        wanted = only is None or name == only
+        # A command module that fails to import is our bug: it shows, it is not hidden.
+        if name in COMMANDS:
+            mod, add, run, helptext = COMMANDS[name]
+            m = importlib.import_module(mod) if wanted else None
+        else:
+            m = plugins[name].load() if wanted else None
+            add, run, helptext = "add_arguments", "run", getattr(m, "HELP", None)
         sp = sub.add_parser(name, help=helptext, description=helptext)
         sp.add_argument("--verbose", action="store_true",
                         help="report start-up work (kernels being compiled or loaded) on stderr, "
                              "even when it is not a terminal")
-        if only is not None and name != only:
+        if m is None:
             continue
-        # A command module that fails to import is our bug: it shows, it is not hidden.
-        m = importlib.import_module(mod)
         getattr(m, add)(sp)
         sp.set_defaults(_run=getattr(m, run))
     return p
+
+
+def command_names() -> list[str]:
+    """Every command ``animesh`` has: the app's own, then the declared ones."""
+    return [*COMMANDS, *plugin_commands()]
 
 
 def _terminated(signum, frame):
@@ -73,13 +102,14 @@ def _terminated(signum, frame):
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
+    names = command_names()
+    parser = build_parser(argv[0] if argv and argv[0] in names else None)
     try:
         args = parser.parse_args(argv)  # a bad argument: one line on stderr (``_Parser.error``), status 2
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else 2
     if not args.command:
-        print(f"animesh: give a command: {', '.join(COMMANDS)} (animesh --help says what each does)", file=sys.stderr)
+        print(f"animesh: give a command: {', '.join(names)} (animesh --help says what each does)", file=sys.stderr)
         return 2
     if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _terminated)

@@ -30,7 +30,7 @@ from animesh.components.character import Character
 from animesh.components.skeleton import Skeleton
 from animesh.components.skin import Skin
 from animesh.scenes import meshgen
-from animesh.systems.editing import skin_weights
+from animesh.systems.modeling import skin_weights
 
 ARM_JOINTS = 9          # 8 bones per arm, plus the bone from the mantle root
 TENTACLE_JOINTS = 12    # 11 bones per tentacle

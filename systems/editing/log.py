@@ -1,7 +1,7 @@
 """The edit log and the registry of operations: :data:`OPS` maps each ``"op"`` name to its
 class (skeleton and skin operations from :mod:`systems.editing.skeleton_ops`, motion and layer
 operations from :mod:`systems.editing.motion_ops`, takes from :mod:`systems.editing.take_ops`,
-added shapes from :mod:`systems.editing.shape_ops`, sketched parts from :mod:`systems.modeling.ops`);
+added shapes from :mod:`systems.editing.shape_ops`, sketched parts from :mod:`systems.editing.part_ops`);
 :func:`op_from_json` builds one from its JSON
 object; :class:`EditLog` walks a list of operations with undo and redo."""
 from __future__ import annotations
@@ -10,10 +10,10 @@ from animesh.components.character import Character
 from animesh.engine.errors import UserError
 from animesh.systems.editing.base import EditError, Op, json_key
 from animesh.systems.editing.motion_ops import PasteLayer, PasteMotion, RecordLayer, TimeShift
+from animesh.systems.editing.part_ops import MirrorPart, Sketch, TransformPart
 from animesh.systems.editing.shape_ops import AddShape
 from animesh.systems.editing.skeleton_ops import CopyPart, Cut, DeletePart, InsertNode, Merge, PoseBone, RemoveNode
 from animesh.systems.editing.take_ops import AddTake, RemoveTake, SetTake
-from animesh.systems.modeling.ops import MirrorPart, Sketch, TransformPart
 
 OPS = {cls.name: cls for cls in (PoseBone, InsertNode, RemoveNode, Cut, Merge, CopyPart, PasteMotion,
                                  PasteLayer, RecordLayer, TimeShift, DeletePart, AddTake, SetTake, RemoveTake, AddShape,

@@ -15,7 +15,7 @@ sausage halfway along.
 Skin weights. Every mesh vertex is lifted from a point of the drawing plane; the axis node
 nearest that point *inside the outline* (a Dijkstra search over the planar mesh, so a finger
 never sees the finger beside it across the gap) names the bone the vertex belongs to. The
-weights are :func:`systems.editing.skin_weights.automatic_weights` — distances to bone
+weights are :func:`systems.modeling.skin_weights.automatic_weights` — distances to bone
 segments, Laplacian smoothing over the mesh, the four largest kept — with each vertex seeing
 only its own bone and the bones that share a joint with it.
 """
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from animesh.components.skeleton import Skeleton
-from animesh.systems.editing.skin_weights import automatic_weights, bone_segments
+from animesh.systems.modeling.skin_weights import automatic_weights, bone_segments
 from animesh.systems.modeling.axis import ChordalAxis
 
 BEND_TOLERANCE = 0.35     # Douglas–Peucker tolerance, share of the branch's mean radius

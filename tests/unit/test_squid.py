@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from animesh.components import quat
 from animesh.scenes.squid import build_squid
-from animesh.systems.editing import skin_weights
+from animesh.systems.modeling import skin_weights
 
 ARMS = [f"arm{i}" for i in range(8)]
 TENTACLES = ["tentacle0", "tentacle1"]
