@@ -66,7 +66,7 @@ def add_arguments(p) -> None:
                    help="bind the K-th match candidate of the stream's frame 1 (frame 0 of a CMU walk is "
                         "its T-pose) instead of the default bindings")
     p.add_argument("--matching", action="store_true",
-                   help="pose to choose (issue 3): match the performer's pose live, highlight the candidate part, "
+                   help="pose to choose: match the performer's pose live, highlight the candidate part, "
                         "cycle (N / P), select (Enter) to drive it, M to match again; headless, a scripted performer "
                         "does it and DIR/matching.gif is written")
     p.add_argument("--script", action="store_true",

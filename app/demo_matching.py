@@ -1,4 +1,4 @@
-"""``animesh demo --matching``: the paper's core workflow on the squid (issue 3).
+"""``animesh demo --matching``: the paper's core workflow on the squid.
 
 A performer strikes a pose; every tick the match system ranks it against the squid and the demo
 highlights the part under the cursor (all joints of the candidate's target branches) and names

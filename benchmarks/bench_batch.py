@@ -1,4 +1,4 @@
-"""``animesh batch`` on Dask (issue 14): pairs per second with 1 and 2 local workers and their
+"""``animesh batch`` on Dask: pairs per second with 1 and 2 local workers and their
 ratio, the per-pair overhead of Dask against a plain loop over the same pairs in this process
 (and the round trip of a task that does nothing), and the first pair's cost on a fresh worker
 (imports, numba's cache, the target's first build) with how many pairs amortise it.

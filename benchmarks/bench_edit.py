@@ -1,4 +1,4 @@
-"""Editing budgets (issue 4): skeletal operations on a 60-bone character with 10 s of motion
+"""Editing budgets: skeletal operations on a 60-bone character with 10 s of motion
 (< 1 ms each) and a mesh cut or merge with local re-skinning at 20k vertices (< 200 ms)."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Import / export budgets (issue 6): import of a 50k-vertex, 60-joint character < 0.5 s;
+"""Import / export budgets: import of a 50k-vertex, 60-joint character < 0.5 s;
 export of 60 s at 30 fps of a 60-joint character (with its 50k-vertex skin) < 1 s."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The kiosk soak: hours of simulated visitors at accelerated time (issue 12).
+"""The kiosk soak: hours of simulated visitors at accelerated time.
 
 The kiosk as it runs in a museum — its creature sessions, the OSCeleton bridge's decoder (fed
 datagrams, no socket), the director, the logs — with a day of visitors from
@@ -9,7 +9,7 @@ occlusion dropouts, NaN floods, and the bridge stopping and starting again. A fr
 Figures: restarts needed (frames that failed, frames slower than the watchdog's limit: each
 would have restarted a real kiosk), RSS at the start (after a simulated minute) and its growth,
 each log's size against its bound, visits started and visits that came back to attract mode,
-the screens shown, the accelerated frame time. Issue 12 asks, for 2 hours: zero restarts,
+the screens shown, the accelerated frame time. The soak asks, for 2 hours: zero restarts,
 RSS growth < 50 MB, logs within their bound, every visit back to attract.
 
     python -m animesh.benchmarks.bench_kiosk --hours 2          # the figure for the closing note

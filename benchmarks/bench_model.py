@@ -1,4 +1,4 @@
-"""Modeling budget (issue 13, DESIGN §6): a 200-point stroke to a rigged part — mesh, skeleton
+"""Modeling budget (DESIGN §6): a 200-point stroke to a rigged part — mesh, skeleton
 and skin weights — in < 100 ms, so sketching feels live. Measured on a branching stroke (a
 five-armed star) and a bending one (a crescent), each drawn with 200 points, with the time per
 stage; and the ``sketch`` edit op that merges a part onto a body (the part, the boolean union of

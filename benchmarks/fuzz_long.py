@@ -1,4 +1,4 @@
-"""A long run of the fuzz harness (issue 16): many more seeded cases than CI runs, with the
+"""A long run of the fuzz harness: many more seeded cases than CI runs, with the
 figures by outcome. Not an ``animesh bench`` topic: it takes minutes and needs the test tree
 (``tests/support``) of a checkout.
 

@@ -1,4 +1,4 @@
-"""The README's "A creature from scratch" (issue 13): a body, a head, four legs and a tail sketched
+"""The README's "A creature from scratch": a body, a head, four legs and a tail sketched
 as strokes, inflated, rigged and merged, then the built-in walk bound by matching, written as
 ``docs/img/creature.gif`` and a contact sheet ``docs/img/creature.png``.
 

@@ -1,4 +1,4 @@
-"""The README picture of motion-preserving editing (issue 4): the squid, animated by the built-in
+"""The README picture of motion-preserving editing: the squid, animated by the built-in
 walk, edited after the fact — one tentacle cut in two and its outer half grafted onto the tip of
 the mantle, a copy of the other tentacle grafted onto the middle of the mantle — replaying its
 own motion. Writes ``docs/img/edit_squid.png`` (8 frames, a 4×2 contact sheet) and

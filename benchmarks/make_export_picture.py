@@ -1,4 +1,4 @@
-"""The README picture of "from performance to Blender" (issue 10): the three commands a user
+"""The README picture of "from performance to Blender": the three commands a user
 runs (retarget the built-in walk onto the squid, edit the project — a tentacle cut and its outer
 half grafted onto the mantle's tip, three arms delayed half a stride — export it as GLB), then
 the exported file opened again as another tool opens it (our glTF importer: its skinned mesh,

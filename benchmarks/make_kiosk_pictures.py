@@ -1,4 +1,4 @@
-"""The README's kiosk pictures (issue 12): each screen of ``animesh kiosk`` as it shows it, from
+"""The README's kiosk pictures: each screen of ``animesh kiosk`` as it shows it, from
 simulated children on the built-in squid — attract, choosing (the dwell ring filling),
 performing, together, come closer (a NaN flood from the bridge), taking a nap (the bridge
 stopped under a child) — written as ``docs/img/kiosk-SCREEN.png`` and a contact sheet

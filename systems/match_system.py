@@ -10,7 +10,7 @@ The ingest system (``systems.puppet.ingest``) drains each source's frames into i
 tracks and keeps no pose; before a source is linked its frames are dropped. So matching *taps*
 the source: its ``poll`` is wrapped once (:func:`tap_source`) to remember the newest frame it
 returned, and the ``match`` system, which runs once per frame after the ticks, turns that frame into world
-positions with ``systems.live.source_world_pose``. The tap changes nothing that ingest sees.
+positions with ``systems.retarget.live.source_world_pose``. The tap changes nothing that ingest sees.
 
 Screen space: the source's positions are taken in its own axes and the target's in the world's,
 both seen with the state's view (default front, as ``animesh match``): a source whose topology
@@ -84,7 +84,7 @@ class LiveMatch(MatchState):
     """A MatchState bound to a World: ``source`` (entity id of the source), ``character``
     (entity id of the character), ``active`` (rank every tick while true), ``view`` and ``up``
     also used for the bindings a selection makes; ``mirror`` rank the source as seen in a mirror
-    (default, see ``systems.matching.rank``); ``tick_seconds`` the last 4096 ranking times of the
+    (default, see ``systems.matching.ranking.rank``); ``tick_seconds`` the last 4096 ranking times of the
     match system (seconds)."""
 
     def __init__(self, world, source: int, character: int, *, view=None, top: int = 8,
@@ -148,7 +148,7 @@ def start_matching(world, source: int, character: int, *, mirror: bool | None = 
     """Turn matching on for ``source`` → ``character``: taps the source and inserts the
     ``"matching"`` resource; returns it. ``mirror``: rank the source as seen in a mirror (the
     paper's "looking in a mirror"); None decides from the device's forward axis and the view
-    (:func:`systems.views.needs_mirror`: a Kinect already shows its performer mirrored); other
+    (:func:`systems.matching.views.needs_mirror`: a Kinect already shows its performer mirrored); other
     keyword arguments: see LiveMatch; ``source_view`` "device" (the default) looks at the source
     from its device's natural view where it has one (systems.matching.ranking.source_view_for)."""
     src = world.get("source", source)

@@ -1,8 +1,9 @@
 """Float64 numpy twins of every numba kernel, written for clarity, not speed.
 
 Tests compare each kernel against its twin on random and real inputs; ``animesh bench`` times
-the twins beside the kernels. Twins of other topics live in ``systems/_ref_*.py`` and are
-re-exported here so this module is the one index of references.
+the twins beside the kernels. A topic's own twins live in its package's ``reference`` module
+(``systems/matching/reference.py``) and are re-exported here so this module is the one index of
+references.
 """
 from __future__ import annotations
 

@@ -76,7 +76,7 @@ def _cli(*args, timeout: float = 120, cwd=None):
 @pytest.fixture(scope="session")
 def run_cli():
     """``run_cli(*args, timeout=120, cwd=None) -> (rc, stdout, stderr)`` of
-    ``python -m scenes.cli ARGS`` run with this interpreter in the repository root."""
+    ``python -m animesh.app.cli ARGS`` run with this interpreter in the repository root."""
     return _cli
 
 

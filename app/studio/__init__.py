@@ -1,4 +1,4 @@
-"""The studio (issue 11): the paper's whole workflow in one window.
+"""The studio: the paper's whole workflow in one window.
 
 ``animesh studio`` opens one pyglet window with our renderer in a viewport and Dear ImGui
 panels around it (source, matching, takes and timeline, editing, files). Every action a person

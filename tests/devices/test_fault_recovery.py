@@ -1,5 +1,5 @@
 """A non-finite or absurd value from a device is a counted fault for its frame only; the route
-goes on with the next good frame (issue 16). Real peers on loopback (python-osc), and garbage
+goes on with the next good frame. Real peers on loopback (python-osc), and garbage
 fed straight into the datagram decoders as a property."""
 import math
 

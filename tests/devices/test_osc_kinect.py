@@ -98,7 +98,7 @@ def test_osceleton_nan_and_garbage_are_faults_not_crashes(osceleton):
     assert frames[0].confidence[sk.index("Head")] == 0.0
     seen = frames[0].confidence > 0
     assert np.all(np.isfinite(frames[0].positions[seen]))
-    assert np.all(np.isnan(frames[0].positions[~seen]))  # an absent joint is absent (issue 10), not NaN garbage
+    assert np.all(np.isnan(frames[0].positions[~seen]))  # an absent joint is absent, not NaN garbage
     assert frames[0].confidence[sk.index("HandLeft")] == 1.0
     assert osceleton.status.faults >= 3
 

@@ -1,4 +1,4 @@
-"""Every way issue 16 saw the bad-input contract break, run as a user runs it: the real CLI in
+"""Every way the bad-input contract was seen to break, run as a user runs it: the real CLI in
 its own process under an address-space limit (``prlimit --as``, the fuzz harness's worker). Each
 must end with one line on stderr and exit 2 (or, where the input is valid, exit 0), quickly,
 and within the memory limit."""

@@ -1,4 +1,4 @@
-"""Issue 13, "done": the README's creature from scratch — a body, a head, four legs and a tail
+"""The README's creature from scratch — a body, a head, four legs and a tail
 sketched by ``animesh model`` and an ``animesh edit`` ops file, merged into one watertight
 character, the walk bound by matching — really is one rigged creature that walks."""
 from __future__ import annotations

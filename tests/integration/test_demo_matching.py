@@ -1,4 +1,4 @@
-"""``animesh demo --matching`` (issue 3, the paper's workflow): while the performer cycles, the
+"""``animesh demo --matching`` (the paper's workflow): while the performer cycles, the
 squid holds still and the text names the candidate; after the selection the chosen part moves
 with the walk. Headless (GIF, contact sheet, telemetry), in-process (the world's joints), and in
 a window under Xvfb with the script pressing the keys."""

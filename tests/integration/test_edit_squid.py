@@ -1,4 +1,4 @@
-"""Issue 4, "Done when": the squid animated by the walk (``animesh retarget``) is cut, a tentacle
+"""Motion-preserving editing end to end: the squid animated by the walk (``animesh retarget``) is cut, a tentacle
 copied and merged back elsewhere, and the edited project replays with its motion intact
 (``animesh replay`` with no stream); ``animesh pose`` agrees with the replay; the project
 survives save → load → save byte for byte; a save that dies midway leaves the old file.

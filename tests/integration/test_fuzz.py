@@ -1,4 +1,4 @@
-"""The fuzz harness in CI (issue 16): a fixed-seed campaign of mutated files (glTF and project
+"""The fuzz harness in CI: a fixed-seed campaign of mutated files (glTF and project
 manifests mutated by structure, BVH, GLB, MCAP and zip by bytes) and command lines generated
 from the parser's own definitions, each case the real CLI in its own process under
 ``prlimit --as`` and a time limit. Any outcome but ``ok`` and ``refused`` fails the test; the

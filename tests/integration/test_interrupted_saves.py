@@ -1,4 +1,4 @@
-"""`animesh edit` killed with SIGKILL at any moment (issue 16): the project it writes is never
+"""`animesh edit` killed with SIGKILL at any moment: the project it writes is never
 torn, and the temporary files of killed saves do not pile up: the next save of the same target
 removes them."""
 import os

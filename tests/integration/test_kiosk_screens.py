@@ -1,4 +1,4 @@
-"""``animesh kiosk`` as an installation runs it (issue 12): the real process, full screen on a
+"""``animesh kiosk`` as an installation runs it: the real process, full screen on a
 virtual X display (Xvfb), fed by an OSCeleton stream from a python-osc peer on loopback —
 children arriving, choosing, performing, two at once, leaving, a NaN flood, the bridge killed
 and started again. Each screen is checked by what the X display shows (the whole screen, read

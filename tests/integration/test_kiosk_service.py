@@ -1,4 +1,4 @@
-"""Keeping the kiosk running (issue 12): the systemd unit it prints, the stall detector that
+"""Keeping the kiosk running: the systemd unit it prints, the stall detector that
 exits non-zero so the unit restarts it, the run record that says why it last restarted, and
 the technician's status endpoint — the real ``animesh kiosk`` process, headless, on simulated
 visitors."""

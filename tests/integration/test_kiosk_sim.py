@@ -1,4 +1,4 @@
-"""The kiosk headless on simulated visitors (issue 12): an OSCeleton bridge's decoder fed the
+"""The kiosk headless on simulated visitors: an OSCeleton bridge's decoder fed the
 children's datagrams on the kiosk's clock, the creature sessions, the rules, the state log —
 no socket (the loopback tests are tests/integration/test_kiosk_screens.py)."""
 from __future__ import annotations

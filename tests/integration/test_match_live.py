@@ -1,4 +1,4 @@
-"""Matching in the loop (issue 3): the CMU walk, replayed as a live source, is ranked against
+"""Matching in the loop: the CMU walk, replayed as a live source, is ranked against
 the squid every tick; cycling moves the cursor; selecting binds the chains and the chosen part
 starts to move; a manual selection replaces the link."""
 from __future__ import annotations

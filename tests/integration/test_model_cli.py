@@ -1,4 +1,4 @@
-"""Issue 13 from the command line: ``animesh model`` writes a part other tools read (a GLB the
+"""Modeling from the command line: ``animesh model`` writes a part other tools read (a GLB the
 Khronos validator accepts, a project ``animesh edit`` grows with ``sketch`` ops and ``animesh
 replay --match`` animates); bad strokes end with one line and exit status 2."""
 from __future__ import annotations

@@ -20,7 +20,7 @@ def test_leap_playback_clip_holds_the_recordings_positions(data_dir):
     side = "left" if hand["type"] == "left" else "right"
     mine = [i for i, n in enumerate(names) if n.startswith(side + "_")]
     assert np.all(np.isfinite(clip.world_positions[:, mine]))
-    # The hand the recording never shows is absent (issue 10): NaN, not a hand at the rest pose.
+    # The hand the recording never shows is absent: NaN, not a hand at the rest pose.
     assert np.all(np.isnan(np.delete(clip.world_positions, mine, axis=1)))
     palm = clip.world_positions[0, names.index(f"{side}_palm")]
     # positions stay in the recording's millimetres (the topology's units say so)

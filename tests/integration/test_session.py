@@ -1,4 +1,4 @@
-"""One running World, interleaved (issue 9): perform, record takes, edit and perform again
+"""One running World, interleaved: perform, record takes, edit and perform again
 without stopping; nothing recorded is lost, undo restores, the same script gives the same
 project, and a saved session replays to the session's own poses."""
 from __future__ import annotations

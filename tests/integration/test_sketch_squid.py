@@ -1,4 +1,4 @@
-"""Issue 13, into the character: parts sketched onto the squid after the walk was bound keep every
+"""Sketched parts in a character: parts sketched onto the squid after the walk was bound keep every
 motion the squid had, appear where they were drawn (also onto a tentacle that is moving at the
 moment of drawing), join its skin watertight, and can then be driven by a bound chain of their
 own. Mirror, copy, scale and move work on sketched parts; everything runs through the edit log

@@ -1,4 +1,4 @@
-"""The strokes of the modeling tests (issue 13): an ellipse, a banana, a five-armed star, a hand
+"""The strokes of the modeling tests: an ellipse, a banana, a five-armed star, a hand
 outline, an outline with a notch, a very thin sliver, a 5 000-point ellipse; and the degenerate
 ones. Each is (N, 2) float64 in metres, counter-clockwise unless said otherwise."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Argument types (app/argtypes.py): every value checked where it is parsed (issue 16)."""
+"""Argument types (app/argtypes.py): every value checked where it is parsed."""
 import argparse
 import math
 import os

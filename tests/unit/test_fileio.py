@@ -1,4 +1,4 @@
-"""Atomic saves (engine/fileio.py, issue 16): the target is never torn, the temporary file goes
+"""Atomic saves (engine/fileio.py): the target is never torn, the temporary file goes
 away on every exit the process sees, and one left by a killed process is removed at the next
 save of the same target."""
 import os

@@ -1,5 +1,5 @@
 """The glTF validation layer (scenes/gltf_validate.py): every malformed document that once gave
-"internal error" (issue 16) is one FormatError line naming the file and the place, and a valid
+"internal error" is one FormatError line naming the file and the place, and a valid
 file still loads."""
 import base64
 import json

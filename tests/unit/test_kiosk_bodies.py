@@ -1,4 +1,4 @@
-"""What the kiosk reads from a tracked body (issue 12): body parts per device, holding still,
+"""What the kiosk reads from a tracked body: body parts per device, holding still,
 the cycle gestures, how well a body is seen."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The kiosk's TOML config (issue 12): every key has a default documented in docs/kiosk.md, an
+"""The kiosk's TOML config: every key has a default documented in docs/kiosk.md, an
 unknown key or a bad value is refused at start with one line naming it, exit status 2."""
 from __future__ import annotations
 

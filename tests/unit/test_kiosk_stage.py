@@ -1,4 +1,4 @@
-"""A creature several children drive at once (issue 12): the KioskSession's commands — one
+"""A creature several children drive at once: the KioskSession's commands — one
 source per performer, parts that never overlap, the logged commands — and the small pieces
 added to the Session and the match system for it, which change nothing for anyone else."""
 from __future__ import annotations

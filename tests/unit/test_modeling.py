@@ -1,4 +1,4 @@
-"""Issue 13: a stroke becomes a part — its mesh, skeleton and skin weights (RigMesh).
+"""Modeling from scratch: a stroke becomes a part — its mesh, skeleton and skin weights (RigMesh).
 
 On the strokes of ``support.strokes`` (ellipse, banana, star, hand, notch, thin sliver, 5 000
 points): the mesh is watertight, manifold and free of self-intersections, its silhouette from the

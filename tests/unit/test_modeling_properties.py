@@ -1,4 +1,4 @@
-"""Issue 13, as properties: any simple outline a person might draw — wobbly, lopsided, drawn
+"""Modeling from scratch as properties: any simple outline a person might draw — wobbly, lopsided, drawn
 either way round, starting anywhere, sampled sparsely or densely, anywhere and at any size —
 becomes a closed manifold part without self-intersections whose silhouette is the outline, with
 every joint inside and weights summing to 1."""
