@@ -9,9 +9,9 @@ m! assignments. All entries of all levels are ranked together: score descending
 then subset in lexicographic order of branch tip indices.
 
 The score is the sum over the m pairs of the cosine similarity of the paired screen-space branch
-directions (unit vectors), the paper's own words ("the sum of cosine similarities"). DESIGN §4
-says "sum of dot products of paired branch vectors" after scaling the longest branch to 1; taken
-literally that rewards long target branches: a target whose branches are all as long as the
+directions (unit vectors), the paper's own words ("the sum of cosine similarities"; DESIGN §4).
+A sum of raw dot products of the paired branch vectors after scaling the longest branch to 1
+would reward long target branches: a target whose branches are all as long as the
 source's longest one outscores the source's own shape whenever the source's branches differ in
 length (a Mixamo hand matches its mirror hand better than itself; the mocapbank skeleton seen
 from the front prefers its legs to its own arms-and-head). With cosines the score is at most m,

@@ -157,7 +157,7 @@ def test_real_skeleton_finds_its_own_pose_first_anywhere_at_any_scale(name, view
 
 
 def test_mixamo_hand_ranks_itself_before_its_mirror_hand():
-    # Under DESIGN's literal dot-product metric the mirror hand, whose longer fingers line up
+    # Under a raw dot-product metric (DESIGN §4 says why not) the mirror hand, whose longer fingers line up
     # with the shorter ones, outscored the hand itself; with cosines the hand comes first. (The
     # metric, not the mirror, is under test: the source is compared as the camera sees it.)
     clip = bvh("bvhpython_test_freebvh.bvh")
