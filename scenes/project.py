@@ -147,7 +147,7 @@ def _sink(value, r: "_Reader", where: str):
 
 def save_project(path, character: Character, log=None) -> None:
     """Write ``character`` (the current state) and the edit log ``log`` (a
-    :class:`systems.editing.EditLog` or None) to ``path`` atomically."""
+    :class:`systems.editing.log.EditLog` or None) to ``path`` atomically."""
     arrays = _Members()
     manifest = {"format": FORMAT, "format_version": FORMAT_VERSION,
                 "character": _pack_character(character, "", arrays),

@@ -1,8 +1,8 @@
 """Hierarchical skeleton abstraction (paper §4.1, DESIGN §4 "Skeleton abstraction"): the LOD
-hierarchy of a target, cached per skeleton, and (re-exported from ``systems.abstraction_source``)
+hierarchy of a target, cached per skeleton, and (re-exported from ``systems.matching.abstraction_source``)
 the one-step simplification of a source.
 
-The level loop and its choices are described in ``systems.abstraction_core``; this module is
+The level loop and its choices are described in ``systems.matching.abstraction_core``; this module is
 where the rest of the engine imports them from.
 """
 from __future__ import annotations

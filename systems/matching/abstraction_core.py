@@ -1,6 +1,6 @@
 """The level loop of the hierarchical skeleton abstraction (paper §4.1, DESIGN §4 "Skeleton
-abstraction") and its data types; ``systems.abstraction`` is the public face (hierarchies, the
-cache) and ``systems.abstraction_source`` the one-step simplification of a source.
+abstraction") and its data types; ``systems.matching.abstraction`` is the public face (hierarchies, the
+cache) and ``systems.matching.abstraction_source`` the one-step simplification of a source.
 
 A tree with no given root is abstracted from its leaves inward, one level per iteration:
 

@@ -39,7 +39,7 @@ Degenerate cases give notes, not exceptions:
   contributes 0 to every score it takes part in, and a note says so; a source seen entirely
   end-on is not ranked (a note asks for another view); a sub-tree seen entirely end-on scores 0
   for every subset;
-- a single-chain target: see ``systems.abstraction`` (root in the middle, two ends as branches).
+- a single-chain target: see ``systems.matching.abstraction`` (root in the middle, two ends as branches).
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 A separate process (a real peer, so its sending does not share this interpreter's GIL) sends
 OSCeleton frames at 300 Hz (OSCeleton runs at 30) to a live bridge that drives the squid through
-``scenes.replay.build_world``, while the loop runs at 60 Hz on the wall clock. The per-frame
+``app.replay.build_world``, while the loop runs at 60 Hz on the wall clock. The per-frame
 time is printed (p50/p99); the test asserts the loop ran its frames and the bridge's bounded
 queue counted the flood it dropped."""
 from __future__ import annotations

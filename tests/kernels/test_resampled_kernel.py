@@ -1,5 +1,5 @@
 """The resampled-node kernels (`resample_nodes_kernel`, `sample_nodes_kernel`, behind
-systems.retarget.NodePack) against the float64 twin systems.reference.sample_bindings, and bit
+systems.retarget.chains.NodePack) against the float64 twin systems.reference.sample_bindings, and bit
 for bit against the direct sampling kernel, on random and real inputs."""
 from __future__ import annotations
 
