@@ -9,7 +9,7 @@ import numpy as np
 from animesh.app import argtypes
 from animesh.app.replay import save_poses
 from animesh.devices.bvh import read_bvh
-from animesh.devices.recording import read_recording, recording_to_clip
+from animesh.devices.recording import read_recording, recording_to_clip, stream_summary
 from animesh.engine.errors import UserError
 from animesh.scenes.gltf_import import inspect_gltf, load_gltf_clip
 from animesh.scenes.loaders import (
@@ -96,10 +96,11 @@ def run(args) -> int:
         rec = read_recording(path)
         info = {"kind": "recording", "routes": {}, "warnings": list(rec.warnings),
                 "faults": [e for e in rec.events if isinstance(e, dict)][:100] if hasattr(rec, "events") else []}
+        units = {e["stream"]: e for e in rec.events if isinstance(e, dict) and e.get("event") == "units"}
         for name, (topo, frames) in rec.streams.items():
-            t = [f.t_device for f in frames]
-            info["routes"][name] = {"joints": topo.skeleton.names, "kind": topo.kind, "frames": len(frames),
-                                    "span": [min(t), max(t)] if t else None}
+            info["routes"][name] = {"joints": topo.skeleton.names, "kind": topo.kind, **stream_summary(frames)}
+            if name in units:  # what a Kinect bridge's numbers were (the frames hold metres)
+                info["routes"][name]["units"] = {k: units[name].get(k) for k in ("units", "how", "problem")}
         if rec.streams:
             clip = recording_to_clip(rec, frag)
             info["frames"] = clip.frame_count

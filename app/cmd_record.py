@@ -1,10 +1,11 @@
-"""``animesh record --device ROUTE [--port N] [--listen HOST] [--seconds S] --out FILE``.
+"""``animesh record --device ROUTE [--port N] [--listen HOST] [--units U] [--seconds S] --out FILE``.
 
 Records the route's raw frames (before any filtering) into an MCAP recording
 (``devices.recording``), one stream per source: the route itself, and for the Kinect bridges one
 more per tracked person (``ROUTE@PERSON``). Prints frames, drops and faults about once a second;
 status changes and faults are also written as events. Ends cleanly on Ctrl-C, after S seconds,
-or when a recorded source ends.
+or when a recorded source ends. A Kinect bridge's units (given, or worked out from its first
+frames) are written as an event of its stream, once known, so ``inspect`` can say them.
 """
 from __future__ import annotations
 
@@ -13,8 +14,10 @@ import sys
 import time
 
 from animesh.app import argtypes
+from animesh.devices.body_units import UNITS
 from animesh.devices.recording import RecordingWriter
-from animesh.devices.routes import make_route
+from animesh.devices.routes import make_route, with_units
+from animesh.engine.errors import UserError
 
 
 def add_arguments(p) -> None:
@@ -24,6 +27,9 @@ def add_arguments(p) -> None:
     p.add_argument("--port", type=argtypes.port(), default=None, help="port to listen on / connect to (route default)")
     p.add_argument("--listen", default="127.0.0.1", type=argtypes.host(),
                    help="address listeners bind (default 127.0.0.1)")
+    p.add_argument("--units", choices=UNITS + ("auto",), default=None,
+                   help="what a Kinect OSC bridge's numbers are (default: worked out from its first frames; "
+                        "the same as ROUTE?units=U)")
     p.add_argument("--seconds",
                    type=argtypes.finite_float(0, argtypes.MAX_SECONDS, lo_open=True, wall_clock=True), default=None,
                    help="stop after this many seconds")
@@ -47,6 +53,7 @@ class Recorder:
         self.frames = 0
         self._states: dict[str, tuple] = {}
         self._faults: dict[str, int] = {}
+        self._units_said = ""
 
     def _sources(self):
         base = stream_name(self.source.name)
@@ -74,20 +81,39 @@ class Recorder:
                 self._faults[stream] = st.faults
                 self.writer.write_event(stream, {"event": "fault", "faults": st.faults, "last": st.last_fault,
                                                  "dropped": st.dropped, "t_engine": now})
+        self._say_units()
         self.frames += n
         return n
+
+    def _say_units(self) -> None:
+        """Write a bridge's units as an event of its stream once they are known (or change)."""
+        info = getattr(self.source, "units_status", None)
+        base = stream_name(self.source.name)
+        if info is None or base not in self._states:
+            return
+        key = f"{info['units']}|{info['problem']}"
+        if key != self._units_said:
+            self._units_said = key
+            self.writer.write_event(base, {"event": "units", **info})
 
     def line(self) -> str:
         st = self.source.status
         people = getattr(self.source, "people", {})
         extra = f", {len(people)} people" if people else ""
+        info = getattr(self.source, "units_status", None)
+        if info is not None:
+            extra += f", units {info['units']}" + (f" ({info['problem']})" if info["problem"] else "")
         reason = f" ({st.reason})" if st.reason else ""
         return f"{self.source.name}: {st.state}{reason}; {self.frames} frames, {st.dropped} dropped, " \
                f"{st.faults} faults{extra}" + (f"; last fault: {st.last_fault}" if st.last_fault else "")
 
 
 def run(args) -> int:
-    source = make_route(args.device, args.port, args.listen)
+    try:
+        spec = with_units(args.device, args.units)
+    except (UserError, ValueError) as e:
+        raise UserError(f"--units: {e}") from None
+    source = make_route(spec, args.port, args.listen)
     stop = {"flag": False}
 
     def on_signal(signum, frame):

@@ -17,7 +17,9 @@ Detection (:func:`detect`) reads one frame that has a head or neck and a torso o
 and keeps the units under which that body is one a Kinect can see: depth (median z) 0.3–10 m,
 every coordinate within 6 m, the body's largest extent 0.25–3 m, and the head above the torso
 (y up). Metres and normalised differ in the last test (normalised y grows downwards); when
-several units fit, the one whose extent is nearest a person's (1.2 m) wins.
+several units fit, the one whose extent is nearest a person's (1.2 m) wins. A frame that is no
+whole upright body under any unit is read by its depth alone (m, cm, mm, normalised in that
+order); a frame out of view under every unit fits none, and the reason says what was seen.
 """
 from __future__ import annotations
 
@@ -59,25 +61,32 @@ def to_metres(unit: str, xyz: np.ndarray) -> np.ndarray:
     return xyz * _SCALE[unit]
 
 
-def _check(unit: str, raw: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> tuple[bool, float, str]:
+def _check(unit: str, raw: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> tuple[bool, bool, float, float, str]:
+    """(seen: the depth and reach fit, body: the extent and uprightness fit too, extent m,
+    head height above the torso m, why not)."""
     m = to_metres(unit, raw)
     depth = float(np.median(m[:, 2]))
     extent = float(np.max(np.ptp(m, axis=0)))
     up = float(np.mean(to_metres(unit, upper)[:, 1]) - np.mean(to_metres(unit, lower)[:, 1]))
     if not DEPTH_M[0] <= depth <= DEPTH_M[1]:
-        return False, extent, f"depth {depth:.3g} m"
+        return False, False, extent, up, f"depth {depth:.3g} m"
     if float(np.max(np.abs(m))) > REACH_M:
-        return False, extent, f"a joint {float(np.max(np.abs(m))):.3g} m out"
+        return False, False, extent, up, f"a joint {float(np.max(np.abs(m))):.3g} m out"
     if not EXTENT_M[0] <= extent <= EXTENT_M[1]:
-        return False, extent, f"a body {extent:.3g} m across"
+        return True, False, extent, up, f"a body {extent:.3g} m across"
     if up < UPRIGHT_M:
-        return False, extent, "the head not above the torso"
-    return True, extent, ""
+        return True, False, extent, up, "the head not above the torso"
+    return True, True, extent, up, ""
 
 
 def fits(unit: str, raw: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> bool:
-    """Whether one frame (as for :func:`detect`) is a body a Kinect can see when read in ``unit``."""
+    """Whether one frame (as for :func:`detect`) is in view of a Kinect when read in ``unit``."""
     return _check(unit, raw, upper, lower)[0]
+
+
+def whole(unit: str, raw: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> bool:
+    """Whether one frame read in ``unit`` is a whole upright body in view."""
+    return _check(unit, raw, upper, lower)[1]
 
 
 def detect(raw: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> tuple[str | None, str]:
@@ -85,16 +94,26 @@ def detect(raw: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> tuple[str |
 
     raw : (N, 3) float64 the frame's finite joint values, N >= 4; upper : (U, 3) those of the
     head and neck, lower : (L, 3) those of the torso and hips (U, L >= 1).
-    Returns (unit, "") or (None, why no unit fits, for a technician)."""
-    fitting, why = [], []
+    Returns (unit, how) or (None, why no unit fits, for a technician). A unit under which the
+    frame is a whole upright body wins (the extent nearest a person's among several); when none
+    is, the units under which it is at least in view (depth and reach) are taken in the order
+    m, cm, mm, normalised, except that normalised wins over metres when its head is the one above."""
+    body, seen, why = [], [], []
     for unit in UNITS:
-        ok, extent, reason = _check(unit, raw, upper, lower)
-        if ok:
-            fitting.append((abs(math.log(extent / TYPICAL_EXTENT_M)), unit))
-        else:
+        in_view, whole, extent, up, reason = _check(unit, raw, upper, lower)
+        if whole:
+            body.append((abs(math.log(extent / TYPICAL_EXTENT_M)), unit))
+        elif in_view:
+            seen.append((unit, up))
+        if reason:
             why.append(f"as {unit}: {reason}")
-    if fitting:
-        return min(fitting)[1], ""
+    if body:
+        return min(body)[1], "a whole upright body"
+    if seen:
+        ups = dict(seen)
+        if "m" in ups and "normalised" in ups and ups["normalised"] > ups["m"]:
+            return "normalised", "the depth (the body did not look whole and upright)"
+        return seen[0][0], "the depth (the body did not look whole and upright)"
     z = np.median(raw[:, 2])
     span = float(np.max(np.ptp(raw, axis=0)))
     return None, (f"the bridge's values fit no unit (median depth {z:.4g}, body {span:.4g} across in its "

@@ -418,13 +418,16 @@ class OscKinectBridge(OscUdpSource):
                 self._units_problem(why + "; give the units (units=m, cm, mm or normalised) if they are known")
                 return
             self.unit = unit
-            self.units_how = f"worked out from a body {self.units_waiting + 1} frames in"
+            self.units_how = f"worked out from {why} in frame {self.units_waiting + 1}"
             self.units_problem = ""
             return
         self._units_checked = True
         if not body_units.fits(self.unit, raw[ok], raw[upper], raw[lower]):
             self._units_problem(f"units {self.unit} were given, but "
                                 + (f"the values look like {unit}" if unit else why.removeprefix("the ")))
+        elif unit != self.unit and why.startswith("a whole") and not body_units.whole(
+                self.unit, raw[ok], raw[upper], raw[lower]):
+            self._units_problem(f"units {self.unit} were given, but the values look like {unit}")
 
     @staticmethod
     def _far(unit: str, xyz) -> bool:

@@ -23,7 +23,15 @@ A recording holds one or more streams ("routes"). Stream ``<name>`` has three MC
                       rotations (J, 4) float64 (x, y, z, w), translations (J, 3) float64,
                       confidence (J,) float32
 
-``/<name>/faults`` — message encoding ``json``: fault and status events, free-form objects.
+``/<name>/faults`` — message encoding ``json``: fault and status events, free-form objects
+    (``{"event": "units", "units": "mm", "how": ..., "problem": ...}`` says what a Kinect
+    bridge's numbers were).
+
+Times: ``t_device`` is the device's own timestamp, untouched; ``t_engine`` the frame's arrival
+on the recording machine's monotonic clock. A device whose clock restarts (a Leap service
+restarted mid-recording) makes ``t_device`` go back, or jump; every frame is kept, and
+:func:`play_times` lays the frames on one rising timeline: device time within each run of the
+device clock, the arrival gap across a restart. Replay and :func:`recording_to_clip` play on it.
 
 Crash safety: messages are written unchunked, each as a complete MCAP record, and the file is
 flushed to the operating system whenever a second of device time (or of wall time) has passed
@@ -389,19 +397,71 @@ def frame_joint_count(frame: Frame) -> int | None:
     return None
 
 
-def _usable_frames(frames: list[Frame], units: float) -> tuple[list[Frame], int]:
-    """The frames a clip can be made of: a finite, plausible time after the previous frame's,
-    finite rotations and translations, plausible positions (NaN is a joint not seen). Returns
-    (frames, how many were left out)."""
-    out, last = [], -np.inf
+RESTART_JUMP_S = 2.0  # a device clock jumping forward this much more than the arrivals did restarted
+
+
+def play_times(frames: list[Frame]) -> tuple[np.ndarray, list[int]]:
+    """One rising timeline for recorded frames across device clock restarts.
+
+    Returns (times (F,) float64, restarts): within a run of the device clock a frame's time is
+    its ``t_device`` plus the run's offset (0 for the first run, so a recording without a restart
+    plays on its device times exactly); a frame whose ``t_device`` is not after the previous one,
+    or jumps forward more than :data:`RESTART_JUMP_S` beyond the arrival gap, starts a new run,
+    placed after the previous frame by the arrival gap (``t_engine``), or by the typical device
+    step when arrivals do not rise. ``restarts`` lists the frames that start a run."""
+    n = len(frames)
+    dev = np.array([f.t_device for f in frames], dtype=np.float64)
+    arr = np.array([f.t_engine for f in frames], dtype=np.float64)
+    out = dev.copy()
+    if n < 2:
+        return out, []
+    steps = np.diff(dev)
+    good = steps[(steps > 0) & np.isfinite(steps)]
+    typical = float(np.median(good)) if len(good) else 1.0 / 30.0
+    offset, restarts = 0.0, []
+    for i in range(1, n):
+        step, gap = dev[i] - dev[i - 1], arr[i] - arr[i - 1]
+        rising = np.isfinite(gap) and gap > 0
+        if not step > 0 or (rising and step > gap + RESTART_JUMP_S):
+            restarts.append(i)
+            offset = out[i - 1] + (gap if rising else typical) - dev[i]
+        out[i] = dev[i] + offset
+        if not out[i] > out[i - 1]:  # rounding at a huge offset: keep the timeline rising
+            out[i] = np.nextafter(out[i - 1], np.inf)
+    return out, restarts
+
+
+def stream_summary(frames: list[Frame]) -> dict:
+    """What ``inspect`` says of a recorded stream's times: frames, device time span, play span,
+    and the device clock restarts (count, the frames that start a new run)."""
+    if not frames:
+        return {"frames": 0, "span": None, "restarts": 0}
+    ok = [f for f in frames if np.isfinite(f.t_device)]
+    times, restarts = play_times(ok)
+    dev = [f.t_device for f in ok]
+    out = {"frames": len(frames), "span": [min(dev), max(dev)] if dev else None,
+           "play_seconds": float(times[-1] - times[0]) if len(times) else 0.0, "restarts": len(restarts)}
+    if restarts:
+        out["restarted_at_frames"] = restarts[:20]
+        out["note"] = (f"the device clock restarted {len(restarts)} time(s) (device time went back or jumped); "
+                       "every frame is kept and plays in order")
+    return out
+
+
+def _usable_frames(frames: list[Frame], units: float) -> tuple[list[Frame], np.ndarray, int]:
+    """The frames a clip can be made of: a finite, plausible time, finite rotations and
+    translations, plausible positions (NaN is a joint not seen), with their times on the play
+    timeline (:func:`play_times`: device restarts keep every frame). Returns (frames, times (F,),
+    how many were left out)."""
+    out = []
     for fr in frames:
-        if implausible(fr.t_device, fr.positions, fr.translations, units) is not None or fr.t_device <= last:
+        if implausible(fr.t_device, fr.positions, fr.translations, units) is not None:
             continue
         if any(a is not None and not np.all(np.isfinite(a)) for a in (fr.rotations, fr.translations, fr.confidence)):
             continue
         out.append(fr)
-        last = fr.t_device
-    return out, len(frames) - len(out)
+    times, _ = play_times(out)
+    return out, times, len(frames) - len(out)
 
 
 def recording_to_clip(rec: Recording, stream: str | None = None) -> Clip:
@@ -419,16 +479,15 @@ def recording_to_clip(rec: Recording, stream: str | None = None) -> Clip:
     if stream not in rec.streams:
         raise UserError(f"{rec.path or 'recording'}: no stream {stream!r} (streams: {', '.join(rec.streams)})")
     tp, frames = rec.streams[stream]
-    frames, dropped = _usable_frames(frames, tp.units)
+    frames, t, dropped = _usable_frames(frames, tp.units)
     if not frames:
         raise FormatError(f"{rec.path or 'recording'}: stream {stream!r} holds no usable frame")
     warnings = list(rec.warnings)
     if dropped:
         warnings.append(f"stream {stream!r}: left out {dropped} frames with a non-finite or implausible time "
-                        "or value, or a time not after the frame before")
+                        "or value")
     sk = tp.skeleton
     j, f = sk.joint_count, len(frames)
-    t = np.array([fr.t_device for fr in frames], dtype=np.float64)
     rot = np.zeros((f, j, 4))
     rot[..., 3] = 1.0
     tra = np.broadcast_to(sk.offset, (f, j, 3)).copy()
@@ -443,7 +502,7 @@ def recording_to_clip(rec: Recording, stream: str | None = None) -> Clip:
             conf[i] = fr.confidence
         if pos is not None and fr.positions is not None:
             pos[i] = fr.positions
-    t0 = float(t[0]) if f else 0.0
+    t0 = float(t[0]) if f else 0.0  # the first frame's device time (the play timeline starts there)
     if pos is not None:
         pos = mark_absent(pos, conf)
     clip = Clip(skeleton=sk, times=t - t0, local_rotations=rot, local_translations=tra,

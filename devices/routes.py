@@ -5,6 +5,11 @@ Route names (``animesh devices`` lists them, ``animesh record --device`` takes t
 client), ``serial:PATH``, ``spacemouse``, ``hid:MAPPING.json``, ``azure-kinect``, and the
 recorded ones ``leap-playback:FILE.json`` and ``recording:FILE.mcap[#STREAM]``.
 Listeners bind 127.0.0.1 unless ``listen`` says otherwise.
+
+Options follow the route after ``?``: the Kinect OSC routes take ``units`` (``m``, ``cm``,
+``mm``, ``normalised`` or ``auto``, the default: worked out from the first frames), e.g.
+``osceleton?units=mm``. Every command that takes a route takes them, and the kiosk's
+``units`` key writes the same option.
 """
 from __future__ import annotations
 
@@ -13,7 +18,7 @@ import socket
 from dataclasses import dataclass
 from typing import Callable
 
-from animesh.devices import azure_kinect, hid_spacemouse
+from animesh.devices import azure_kinect, body_units, hid_spacemouse
 from animesh.devices.azure_kinect import AzureKinectSource
 from animesh.devices.clip_source import RecordingSource
 from animesh.devices.hid_spacemouse import HidMapping, HidSource
@@ -31,9 +36,10 @@ class Route:
     name: str
     description: str
     default_port: int | None
-    make: Callable[[str, int | None, str], Source]  # (argument after ':', port, listen) -> Source
+    make: Callable[..., Source]  # (argument after ':', port, listen, **options) -> Source
     check: Callable[[str, int | None, str], tuple[bool, str]]
     takes_argument: bool = False
+    options: tuple[str, ...] = ()  # keys the route takes after '?'
 
 
 def _udp_check(default: int):
@@ -51,8 +57,8 @@ def _udp_check(default: int):
 
 
 def _osc(kind: str):
-    def make(arg, port, listen):
-        return OscKinectBridge(kind, port=port, listen=listen)
+    def make(arg, port, listen, units: str = body_units.AUTO):
+        return OscKinectBridge(kind, port=port, listen=listen, units=units)
     return make
 
 
@@ -140,10 +146,12 @@ def _recording(arg, port, listen):
 
 
 ROUTES: dict[str, Route] = {r.name: r for r in [
-    Route("osceleton", "Kinect v1 via OSCeleton (OSC /joint sifff)", 7110, _osc("osceleton"), _udp_check(7110)),
+    Route("osceleton", "Kinect v1 via OSCeleton (/joint sifff: m, mm or normalised) or Zillode's KinectSDK "
+          "bridge (/joint siiffffd)", 7110, _osc("osceleton"), _udp_check(7110), options=("units",)),
     Route("kinectv2-osc", "Kinect v2 via KinectV2-OSC (/bodies/{id}/joints/{Name})", 12345, _osc("kinectv2-osc"),
-          _udp_check(12345)),
-    Route("nimate", "Kinect via NI mate (slashless OSC addresses, /NI_mate_sync)", 7000, _osc("nimate"), _udp_check(7000)),
+          _udp_check(12345), options=("units",)),
+    Route("nimate", "Kinect via NI mate (slashless OSC addresses, /NI_mate_sync)", 7000, _osc("nimate"),
+          _udp_check(7000), options=("units",)),
     Route("vmc", "VMC protocol receiver (VTuber trackers)", 39539, _vmc, _udp_check(39539)),
     Route("leap", "Leap Motion WebSocket v6", 6437, _leap, _leap_check),
     Route("serial", "serial puppet rig (docs/rig-protocol.md)", None, _serial, _serial_check, True),
@@ -155,20 +163,60 @@ ROUTES: dict[str, Route] = {r.name: r for r in [
 ]}
 
 
-def split_route(spec: str) -> tuple[Route, str]:
+def parse_route(spec: str) -> tuple[Route, str, dict[str, str]]:
+    """``NAME[:ARG][?KEY=VALUE&...]`` → (route, argument, options); UserError (one line) for an
+    unknown route, a missing argument, or an option the route does not take or a bad value."""
     name, _, arg = spec.partition(":")
+    name, _, query = name.partition("?")
     route = ROUTES.get(name)
     if route is None:
-        raise UserError(f"unknown device route {spec!r}; routes: {', '.join(ROUTES)}")
+        raise UserError(f"unknown device route {spec[:80]!r}; routes: {', '.join(ROUTES)}")
+    if route.options and not query and "?" in arg:
+        arg, _, query = arg.partition("?")
+    options: dict[str, str] = {}
+    for item in filter(None, query.split("&")):
+        key, eq, value = item.partition("=")
+        if key not in route.options or not eq:
+            takes = f"takes {', '.join(k + '=...' for k in route.options)}" if route.options else "takes no options"
+            raise UserError(f"route {name!r}: option {item[:40]!r} is not one it takes ({takes})")
+        if key == "units":
+            try:
+                value = body_units.parse_units(value)
+            except ValueError as e:
+                raise UserError(f"route {name!r}: {e}") from None
+        options[key] = value
     if route.takes_argument and not arg:
         raise UserError(f"route {name!r} needs an argument: {name}:PATH")
+    return route, arg, options
+
+
+def split_route(spec: str) -> tuple[Route, str]:
+    route, arg, _ = parse_route(spec)
     return route, arg
+
+
+def with_units(spec: str, units: str | None) -> str:
+    """``spec`` with its ``units`` option set to ``units`` (None or "auto": left as it is);
+    UserError when the route takes no units or already names others."""
+    if units is None:
+        return spec
+    units = body_units.parse_units(units)
+    route, _, options = parse_route(spec)
+    if "units" not in route.options:
+        raise UserError(f"route {route.name!r} takes no units (only the Kinect OSC routes do)")
+    if "units" in options:
+        if options["units"] != units:
+            raise UserError(f"route {spec[:80]!r} names units {options['units']}, and {units} was given too")
+        return spec
+    if units == body_units.AUTO:
+        return spec
+    return spec + ("&" if "?" in spec else "?") + f"units={units}"
 
 
 def make_route(spec: str, port: int | None = None, listen: str = "127.0.0.1") -> Source:
     """The Source of a route, not opened yet."""
-    route, arg = split_route(spec)
-    return route.make(arg, port, listen)
+    route, arg, options = parse_route(spec)
+    return route.make(arg, port, listen, **options)
 
 
 def open_route(name: str, port: int | None = None, listen: str = "127.0.0.1") -> Source:
