@@ -9,6 +9,7 @@ frames) are written as an event of its stream, once known, so ``inspect`` can sa
 """
 from __future__ import annotations
 
+import dataclasses
 import signal
 import sys
 import time
@@ -70,7 +71,8 @@ class Recorder:
                 self.writer.add_stream(stream, src.topology)
                 self._states[stream] = ()
             for f in frames:
-                self.writer.write_frame(stream, f)
+                arrival = getattr(f, "t_arrival", None)  # a frame that carries its arrival apart
+                self.writer.write_frame(stream, f if arrival is None else dataclasses.replace(f, t_engine=arrival))
             n += len(frames)
             key = (st.state, st.reason)
             if stream in self._states and self._states[stream] != key:

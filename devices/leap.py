@@ -6,7 +6,10 @@ in device microseconds, ``hands`` (``id``, ``type`` left/right, ``palmPosition``
 ``confidence``) and ``pointables`` (``handId``, ``type`` 0 thumb … 4 pinky, ``mcpPosition``,
 ``pipPosition``, ``dipPosition``, ``tipPosition``). The service's first message is
 ``{"serviceVersion": ..., "version": 6}``; other messages without a ``timestamp`` (device
-events) are ignored. The connection is retried every ``retry_s`` while it is down.
+events) are ignored. The connection is retried every ``retry_s`` while it is down. Timestamps
+that start again lower (the service restarted, with or without dropping the connection) begin
+a new run of the device clock: every frame is kept (``restarts`` counts them); recordings and
+replay handle the device time going back (``devices.recording.play_times``).
 
 Recorded: :class:`LeapPlaybackSource` plays a leapjs-playback JSON recording (``{"metadata":
 {..., "protocolVersion": 6}, "frames": [frame, ...]}``, frames as the service sends them) on
@@ -95,6 +98,8 @@ class LeapSource(LiveSource):
         self.retry_s = float(retry_s)
         self.service_version: object = None
         self.connects = 0
+        self.restarts = 0  # times the device clock started again lower (a service restart)
+        self._last_device: float | None = None
         self._stop_flag = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -128,6 +133,14 @@ class LeapSource(LiveSource):
         except (ValueError, KeyError, TypeError) as err:
             self.fault(f"frame {msg.get('id')}: {err!r}")
             return
+        if self._last_device is not None and t < self._last_device:
+            # The service restarted (its timestamps count from its own start) or the device was
+            # replugged: a new run of the device clock, not frames from the past. Map it afresh
+            # so every frame of the new run is kept, even where its times overlap the old run's.
+            self.restarts += 1
+            with self._lock:
+                self.clock.reset()
+        self._last_device = t
         self.emit(t, arrival, positions=pos, confidence=conf)
 
     async def _main(self) -> None:
@@ -143,6 +156,7 @@ class LeapSource(LiveSource):
                     self.connects += 1
                     with self._lock:
                         self.clock.reset()
+                    self._last_device = None
                     for request in ({"background": True}, {"focused": True}, {"enableGestures": False}):
                         await ws.send(json.dumps(request))
                     self.link(True)
