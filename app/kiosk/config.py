@@ -19,7 +19,8 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, Callable
 
-from animesh.devices.routes import split_route
+from animesh.devices.body_units import AUTO, UNITS
+from animesh.devices.routes import split_route, with_units
 from animesh.engine.errors import UserError
 from animesh.scenes.loaders import SCENES
 
@@ -165,7 +166,7 @@ _CHECKS: dict[str, Callable] = {
     "chord": _chord, "route": _route, "target": _target, "drive": _drive,
     "performers": _integer(1, 6), "fps": _number(1.0, 240.0, open_lo=False), "pixels": _integer(160, 7680),
     "bytes": _integer(10_000, 10**9), "backups": _integer(1, 50), "takes": _integer(1, 1000),
-    "port": _integer(1, 65535), "gesture": _choice(GESTURES),
+    "port": _integer(1, 65535), "gesture": _choice(GESTURES), "units": _choice(UNITS + (AUTO,)),
 }
 
 SECTIONS: dict[str, list[Key]] = {
@@ -221,6 +222,8 @@ TABLES: dict[str, list[Key]] = {
             "a device route: osceleton, kinectv2-osc, nimate, leap, vmc, serial:PATH, ..."),
         Key("port", "port", None, "the port to listen on or connect to (not set: the route's own)"),
         Key("listen", "string", "127.0.0.1", "the address a listener binds"),
+        Key("units", "units", AUTO, "what a Kinect bridge's numbers are: m, cm, mm, normalised, or auto "
+                                    "(worked out from the first frames; see docs/devices.md)"),
         Key("nap_after_seconds", "seconds0", 3.0,
             "a bridge that goes silent while a child stands mid-view is taken as stopped after this long (0: never)"),
         Key("reconnect_seconds", "seconds", 5.0, "a route that is down is opened again this often, for ever"),
@@ -303,6 +306,12 @@ def config_from_dict(raw: dict, path: str = "kiosk.toml") -> SimpleNamespace:
 def _check_whole(cfg, path: str) -> None:
     """What no single key can say: creature names, their files, the performers they can hold."""
     base = os.path.dirname(os.path.abspath(path))
+    for i, d in enumerate(cfg.devices):
+        if d.units != AUTO:  # the route's own option, so every route user reads the same units
+            try:
+                d.route = with_units(d.route, d.units)
+            except (UserError, ValueError) as e:
+                raise UserError(f"{path}: [[device]] {i + 1} units: {e}") from None
     cfg.state_dir = os.path.abspath(os.path.expanduser(cfg.kiosk.state_dir))
     names = set()
     for i, c in enumerate(cfg.creatures):

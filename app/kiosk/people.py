@@ -134,6 +134,7 @@ class BodyRoute:
         self.heard_at = -np.inf     # the last goodbye the bridge said (it is alive)
         self._farewells: set[str] = set()
         self._given = source is not None
+        self._units_said = ""
         if source is None:
             self._open(0.0)
 
@@ -192,16 +193,25 @@ class BodyRoute:
         for p in self.persons.values():
             if p.seen is not None and p.seen > self.last_frame:
                 self.last_frame = p.seen
+        problem = self.units().get("problem", "")
+        if problem and problem != self._units_said:
+            log.warning("device %s: %s", self.spec, problem)
+        self._units_said = problem
         self._judge(now)
+
+    def units(self) -> dict:
+        """A Kinect bridge's units: {"units", "how", "problem"} ({} for other routes)."""
+        return dict(getattr(self.source, "units_status", None) or {})
 
     def _bridge_people(self, now: float, assigned: set[str], clock) -> None:
         bridge = self.source
         for pid, ps in list(bridge.people.items()):
             key = f"{self.index}:{pid}"
             p = self.persons.get(key)
-            if p is None:
+            if p is None or p.inner is not ps:  # new, or a recycled id: the bridge's new person
                 p = self.persons[key] = Person(key, ps, self.now_fn, self.far)
                 p.created = now
+                self._farewells.discard(key)
             if key not in assigned:
                 p.poll(clock)
             if not ps.link_state()[0] and key not in self._farewells:
@@ -260,4 +270,6 @@ class BodyRoute:
         st = getattr(self.source, "status", None)
         return {"route": self.spec, "state": "down" if self.down else (st.state if st is not None else "down"),
                 "reason": self.reason, "people": sum(1 for p in self.persons.values() if p.present(self.now_fn())),
-                "frames": int(st.frames) if st is not None else 0, "faults": self.faults, "reopens": self.reopens}
+                "frames": int(st.frames) if st is not None else 0, "faults": self.faults, "reopens": self.reopens,
+                **({"units": u["units"], "units_how": u["how"], "units_problem": u["problem"]}
+                   if (u := self.units()) else {})}
