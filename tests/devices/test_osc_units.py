@@ -295,3 +295,37 @@ def test_real_time_tags_are_device_time_and_a_restart_is_kept():
     finally:
         sock.close()
         b.close()
+
+
+def test_record_writes_the_units_and_inspect_says_them(tmp_path):
+    import json
+    import os
+    import sys
+
+    from animesh.app.cmd_record import Recorder
+    from animesh.devices.recording import RecordingWriter, read_recording
+    b = opened("osceleton")
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    out = tmp_path / "mm.mcap"
+    writer = RecordingWriter(str(out))
+    rec = Recorder(b, writer, out=None)
+    try:
+        for k in range(8):
+            sock.sendto(osceleton_bundle(1, k, "mm"), ("127.0.0.1", b.port))
+        assert wait_until(lambda: rec.step(time.monotonic()) is None or rec.frames >= 16, 5.0)
+        assert "units mm" in rec.line()
+    finally:
+        sock.close()
+        b.close()
+        writer.close()
+    recording = read_recording(str(out))
+    units = [e for e in recording.events if e.get("event") == "units"]
+    assert units and units[0]["stream"] == "osceleton" and units[0]["units"] == "mm"
+    _, frames = recording.streams["osceleton"]
+    assert_pose(frames[2], 2, recording.streams["osceleton"][0].skeleton, atol=1e-3)  # stored in metres
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    r = subprocess.run([sys.executable, "-c", "import sys; from animesh.app.cli import main; sys.exit(main())",
+                        "inspect", str(out), "--json"], cwd=root, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)["routes"]["osceleton"]
+    assert info["units"]["units"] == "mm" and info["restarts"] == 0
