@@ -329,3 +329,15 @@ def test_record_writes_the_units_and_inspect_says_them(tmp_path):
     assert r.returncode == 0, r.stderr
     info = json.loads(r.stdout)["routes"]["osceleton"]
     assert info["units"]["units"] == "mm" and info["restarts"] == 0
+
+
+def test_kiosk_config_units_become_the_routes_option():
+    from animesh.app.kiosk.config import config_from_dict
+    cfg = config_from_dict({"device": [{"route": "osceleton", "units": "mm"}, {"route": "nimate"}]})
+    assert cfg.devices[0].route == "osceleton?units=mm" and cfg.devices[1].route == "nimate"
+    assert make_route(cfg.devices[0].route, port=0).unit == "mm"
+    assert make_route(cfg.devices[1].route, port=0).units_mode == "auto"
+    with pytest.raises(UserError, match=r"\[\[device\]\] 1 units: .*takes no units"):
+        config_from_dict({"device": [{"route": "leap", "units": "mm"}]})
+    with pytest.raises(UserError, match="units must be one of"):
+        config_from_dict({"device": [{"route": "osceleton", "units": "inches"}]})
