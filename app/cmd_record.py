@@ -10,6 +10,7 @@ frames) are written as an event of its stream, once known, so ``inspect`` can sa
 from __future__ import annotations
 
 import dataclasses
+import math
 import signal
 import sys
 import time
@@ -71,8 +72,10 @@ class Recorder:
                 self.writer.add_stream(stream, src.topology)
                 self._states[stream] = ()
             for f in frames:
-                arrival = getattr(f, "t_arrival", None)  # a frame that carries its arrival apart
-                self.writer.write_frame(stream, f if arrival is None else dataclasses.replace(f, t_engine=arrival))
+                # A live frame that carries its arrival apart: the recording's t_engine is it.
+                arrival = getattr(f, "t_arrival", None)
+                live = arrival is not None and math.isfinite(arrival)
+                self.writer.write_frame(stream, dataclasses.replace(f, t_engine=arrival) if live else f)
             n += len(frames)
             key = (st.state, st.reason)
             if stream in self._states and self._states[stream] != key:

@@ -17,7 +17,7 @@ import numpy as np
 
 from animesh.components.capture import Frame
 from animesh.components.motion import Clip
-from animesh.devices.recording import Recording, play_times, read_recording
+from animesh.devices.recording import Recording, on_play_timeline, read_recording
 from animesh.devices.source import CONNECTING, LIVE, LOST, SourceStatus, Topology
 from animesh.engine.errors import UserError
 
@@ -135,8 +135,9 @@ class RecordingSource(_Replay):
     """One stream of a recording as a Source: the recorded frames come back unchanged except
     ``t_engine = now`` and ``t_device`` = their time on the recording's play timeline
     (:func:`devices.recording.play_times`: the device time itself until the device clock first
-    restarted, then moved on past each restart so every frame plays in order), plus the loop
-    shift; they play on that timeline from its first frame, at engine time ``start``."""
+    restarted, then moved on past each restart so every frame plays in order; ``restarts``
+    lists the frames that start a new run), plus the loop shift; they play on the
+    timeline ``t_device - t_device[0]`` from engine time ``start``."""
 
     def __init__(self, path_or_recording, stream: str | None = None, loop: bool = False,
                  start: float = 0.0) -> None:
@@ -149,9 +150,8 @@ class RecordingSource(_Replay):
         if stream not in rec.streams:
             raise UserError(f"{rec.path or 'recording'}: no stream {stream!r} (streams: {', '.join(rec.streams)})")
         topology, frames = rec.streams[stream]
-        frames = [f for f in frames if np.isfinite(f.t_device)]
-        t, self.restarts = play_times(frames)
-        self._play = t
+        frames, self.restarts = on_play_timeline(frames)
+        t = np.array([f.t_device for f in frames], dtype=np.float64)
         super().__init__(stream, t - (t[0] if len(t) else 0.0), loop, start, None)
         self.recording = rec
         self.topology = topology
@@ -161,6 +161,6 @@ class RecordingSource(_Replay):
     def _make(self, i: int, shift: float, now: float) -> Frame:
         f = self._frames[i]
         copy = lambda a: None if a is None else a.copy()  # noqa: E731
-        return dataclasses.replace(f, t_device=float(self._play[i]) + shift, t_engine=now, positions=copy(f.positions),
+        return dataclasses.replace(f, t_device=f.t_device + shift, t_engine=now, positions=copy(f.positions),
                                    rotations=copy(f.rotations), translations=copy(f.translations),
                                    confidence=copy(f.confidence))

@@ -42,6 +42,7 @@ chunk, for chunked files from other writers) with a warning.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import struct
@@ -429,6 +430,17 @@ def play_times(frames: list[Frame]) -> tuple[np.ndarray, list[int]]:
         if not out[i] > out[i - 1]:  # rounding at a huge offset: keep the timeline rising
             out[i] = np.nextafter(out[i - 1], np.inf)
     return out, restarts
+
+
+def on_play_timeline(frames: list[Frame]) -> tuple[list[Frame], list[int]]:
+    """The frames with a finite device time, each with ``t_device`` moved onto the play
+    timeline (:func:`play_times`; frames before the first restart keep theirs exactly), and
+    the frames that start a new run of the device clock."""
+    frames = [f for f in frames if np.isfinite(f.t_device)]
+    times, restarts = play_times(frames)
+    if restarts:
+        frames = [dataclasses.replace(f, t_device=float(t)) for f, t in zip(frames, times)]
+    return frames, restarts
 
 
 def stream_summary(frames: list[Frame]) -> dict:
