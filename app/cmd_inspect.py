@@ -9,7 +9,8 @@ import numpy as np
 from animesh.app import argtypes
 from animesh.app.replay import save_poses
 from animesh.devices.bvh import read_bvh
-from animesh.devices.recording import read_recording, recording_to_clip, stream_summary
+from animesh.devices.recording import read_recording, recording_to_clip
+from animesh.devices.timeline import stream_summary
 from animesh.engine.errors import UserError
 from animesh.scenes.gltf_import import inspect_gltf, load_gltf_clip
 from animesh.scenes.loaders import (

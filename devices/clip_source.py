@@ -17,7 +17,8 @@ import numpy as np
 
 from animesh.components.capture import Frame
 from animesh.components.motion import Clip
-from animesh.devices.recording import Recording, on_play_timeline, read_recording
+from animesh.devices.recording import Recording, read_recording
+from animesh.devices.timeline import on_play_timeline
 from animesh.devices.source import CONNECTING, LIVE, LOST, SourceStatus, Topology
 from animesh.engine.errors import UserError
 
@@ -134,7 +135,7 @@ class ClipSource(_Replay):
 class RecordingSource(_Replay):
     """One stream of a recording as a Source: the recorded frames come back unchanged except
     ``t_engine = now`` and ``t_device`` = their time on the recording's play timeline
-    (:func:`devices.recording.play_times`: the device time itself until the device clock first
+    (:func:`devices.timeline.play_times`: the device time itself until the device clock first
     restarted, then moved on past each restart so every frame plays in order; ``restarts``
     lists the frames that start a new run), plus the loop shift; they play on the
     timeline ``t_device - t_device[0]`` from engine time ``start``."""

@@ -30,7 +30,7 @@ A recording holds one or more streams ("routes"). Stream ``<name>`` has three MC
 Times: ``t_device`` is the device's own timestamp, untouched; ``t_engine`` the frame's arrival
 on the recording machine's monotonic clock. A device whose clock restarts (a Leap service
 restarted mid-recording) makes ``t_device`` go back, or jump; every frame is kept, and
-:func:`play_times` lays the frames on one rising timeline: device time within each run of the
+:func:`devices.timeline.play_times` lays the frames on one rising timeline: device time within each run of the
 device clock, the arrival gap across a restart. Replay and :func:`recording_to_clip` play on it.
 
 Crash safety: messages are written unchunked, each as a complete MCAP record, and the file is
@@ -42,7 +42,6 @@ chunk, for chunked files from other writers) with a warning.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import struct
@@ -61,6 +60,7 @@ from animesh.components.motion import Clip
 from animesh.components.skeleton import Skeleton
 from animesh.devices.joint_sets import natural_view
 from animesh.devices.source import Topology, implausible
+from animesh.devices.timeline import play_times
 from animesh.engine.errors import FormatError, UserError
 
 FRAME_ENCODING = "animesh.frame/1"
@@ -398,72 +398,10 @@ def frame_joint_count(frame: Frame) -> int | None:
     return None
 
 
-RESTART_JUMP_S = 2.0  # a device clock jumping forward this much more than the arrivals did restarted
-
-
-def play_times(frames: list[Frame]) -> tuple[np.ndarray, list[int]]:
-    """One rising timeline for recorded frames across device clock restarts.
-
-    Returns (times (F,) float64, restarts): within a run of the device clock a frame's time is
-    its ``t_device`` plus the run's offset (0 for the first run, so a recording without a restart
-    plays on its device times exactly); a frame whose ``t_device`` is not after the previous one,
-    or jumps forward more than :data:`RESTART_JUMP_S` beyond the arrival gap, starts a new run,
-    placed after the previous frame by the arrival gap (``t_engine``), or by the typical device
-    step when arrivals do not rise. ``restarts`` lists the frames that start a run."""
-    n = len(frames)
-    dev = np.array([f.t_device for f in frames], dtype=np.float64)
-    arr = np.array([f.t_engine for f in frames], dtype=np.float64)
-    out = dev.copy()
-    if n < 2:
-        return out, []
-    steps = np.diff(dev)
-    good = steps[(steps > 0) & np.isfinite(steps)]
-    typical = float(np.median(good)) if len(good) else 1.0 / 30.0
-    offset, restarts = 0.0, []
-    for i in range(1, n):
-        step, gap = dev[i] - dev[i - 1], arr[i] - arr[i - 1]
-        rising = np.isfinite(gap) and gap > 0
-        if not step > 0 or (rising and step > gap + RESTART_JUMP_S):
-            restarts.append(i)
-            offset = out[i - 1] + (gap if rising else typical) - dev[i]
-        out[i] = dev[i] + offset
-        if not out[i] > out[i - 1]:  # rounding at a huge offset: keep the timeline rising
-            out[i] = np.nextafter(out[i - 1], np.inf)
-    return out, restarts
-
-
-def on_play_timeline(frames: list[Frame]) -> tuple[list[Frame], list[int]]:
-    """The frames with a finite device time, each with ``t_device`` moved onto the play
-    timeline (:func:`play_times`; frames before the first restart keep theirs exactly), and
-    the frames that start a new run of the device clock."""
-    frames = [f for f in frames if np.isfinite(f.t_device)]
-    times, restarts = play_times(frames)
-    if restarts:
-        frames = [dataclasses.replace(f, t_device=float(t)) for f, t in zip(frames, times)]
-    return frames, restarts
-
-
-def stream_summary(frames: list[Frame]) -> dict:
-    """What ``inspect`` says of a recorded stream's times: frames, device time span, play span,
-    and the device clock restarts (count, the frames that start a new run)."""
-    if not frames:
-        return {"frames": 0, "span": None, "restarts": 0}
-    ok = [f for f in frames if np.isfinite(f.t_device)]
-    times, restarts = play_times(ok)
-    dev = [f.t_device for f in ok]
-    out = {"frames": len(frames), "span": [min(dev), max(dev)] if dev else None,
-           "play_seconds": float(times[-1] - times[0]) if len(times) else 0.0, "restarts": len(restarts)}
-    if restarts:
-        out["restarted_at_frames"] = restarts[:20]
-        out["note"] = (f"the device clock restarted {len(restarts)} time(s) (device time went back or jumped); "
-                       "every frame is kept and plays in order")
-    return out
-
-
 def _usable_frames(frames: list[Frame], units: float) -> tuple[list[Frame], np.ndarray, int]:
     """The frames a clip can be made of: a finite, plausible time, finite rotations and
     translations, plausible positions (NaN is a joint not seen), with their times on the play
-    timeline (:func:`play_times`: device restarts keep every frame). Returns (frames, times (F,),
+    timeline (:func:`devices.timeline.play_times`: device restarts keep every frame). Returns (frames, times (F,),
     how many were left out)."""
     out = []
     for fr in frames:
