@@ -374,6 +374,7 @@ class OscKinectBridge(OscUdpSource):
         if fr is not None and (j in fr.seen and not self._in_bundle
                                or by_time and t_dev is not None and fr.t_device not in (None, t_dev)):
             self._flush(pid, arrival)
+            body = self._body(pid)  # a frame of garbage alone leaves no body behind
             fr = None
         if fr is None:
             fr = body.frame = _Frame(self._skeleton.joint_count, arrival)

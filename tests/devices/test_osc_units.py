@@ -341,3 +341,35 @@ def test_kiosk_config_units_become_the_routes_option():
         config_from_dict({"device": [{"route": "leap", "units": "mm"}]})
     with pytest.raises(UserError, match="units must be one of"):
         config_from_dict({"device": [{"route": "osceleton", "units": "inches"}]})
+
+
+@pytest.mark.parametrize("spec", ["osceleton?units=m", "osceleton"])
+def test_head_only_messages_first_never_narrow_the_full_bundles_after(spec):
+    """20 valid head-only messages before any full frame (a child half in view), then full
+    bundles: every full bundle is one whole frame, with no fault."""
+    b = opened(spec)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    addr = ("127.0.0.1", b.port)
+    sk = b.topology.skeleton
+    try:
+        for _ in range(20):
+            sock.sendto(oscwire.encode_message("/joint", "head", 1, *STANDING["head"]), addr)
+        drained = []
+
+        def taken_in():  # every head-only message made its frame (or waited for the units)
+            drained.extend(b.poll(time.monotonic() + 1.0))  # +1 s: the last one's time is over
+            return len(drained) >= 20 or b.units_waiting >= 20
+        assert wait_until(taken_in, 10.0)
+        faults = b.status.faults
+        n = 30
+        for k in range(n):
+            sock.sendto(osceleton_bundle(1, k, "m"), addr)
+        frames = collect(b, n, timeout=10.0)
+        assert len(frames) == n, drained
+        for k, f in enumerate(frames):
+            assert {sk.names[j] for j in np.flatnonzero(f.confidence > 0)} >= set(V1_OF.values())
+            assert_pose(f, k, sk, atol=2e-4)
+        assert b.status.faults == faults
+    finally:
+        sock.close()
+        b.close()
