@@ -18,6 +18,7 @@ import numpy as np
 from animesh.components.capture import Frame
 from animesh.components.motion import Clip
 from animesh.devices.recording import Recording, read_recording
+from animesh.devices.timeline import on_play_timeline
 from animesh.devices.source import CONNECTING, LIVE, LOST, SourceStatus, Topology
 from animesh.engine.errors import UserError
 
@@ -132,8 +133,11 @@ class ClipSource(_Replay):
 
 
 class RecordingSource(_Replay):
-    """One stream of a recording as a Source: the recorded frames come back unchanged (device
-    timestamps included, plus the loop shift) except ``t_engine = now``; they play on the
+    """One stream of a recording as a Source: the recorded frames come back unchanged except
+    ``t_engine = now`` and ``t_device`` = their time on the recording's play timeline
+    (:func:`devices.timeline.play_times`: the device time itself until the device clock first
+    restarted, then moved on past each restart so every frame plays in order; ``restarts``
+    lists the frames that start a new run), plus the loop shift; they play on the
     timeline ``t_device - t_device[0]`` from engine time ``start``."""
 
     def __init__(self, path_or_recording, stream: str | None = None, loop: bool = False,
@@ -147,6 +151,7 @@ class RecordingSource(_Replay):
         if stream not in rec.streams:
             raise UserError(f"{rec.path or 'recording'}: no stream {stream!r} (streams: {', '.join(rec.streams)})")
         topology, frames = rec.streams[stream]
+        frames, self.restarts = on_play_timeline(frames)
         t = np.array([f.t_device for f in frames], dtype=np.float64)
         super().__init__(stream, t - (t[0] if len(t) else 0.0), loop, start, None)
         self.recording = rec
