@@ -308,6 +308,21 @@ def _clip_to_box(v, t, lo, hi):
     return verts, tris, cap, (np.concatenate(far) if far else np.zeros((0, 3), np.int64))
 
 
+def closed_manifold(vertices, triangles, face_id=None):
+    """A manifold3d solid of the mesh (vertices (N, 3), triangles (T, 3)), or None when it is
+    not closed and consistently oriented. manifold3d 3.x reports that in ``status()``, 4.x
+    raises ``ManifoldError`` from the constructor; both read as None here."""
+    import manifold3d
+    kw = {} if face_id is None else {"face_id": np.ascontiguousarray(face_id, np.uint32)}
+    mesh = manifold3d.Mesh(vert_properties=np.ascontiguousarray(vertices, np.float32),
+                           tri_verts=np.ascontiguousarray(triangles, np.uint32), **kw)
+    try:
+        solid = manifold3d.Manifold(mesh)
+    except getattr(manifold3d, "ManifoldError", RuntimeError):
+        return None
+    return solid if solid.status() == manifold3d.Error.NoError else None
+
+
 def _local_union(av, at, bv, bt):
     """Boolean union of two closed meshes computed where their bounding boxes overlap: both are
     split at the faces of that overlap box (plus a margin), the near parts closed and unioned by
@@ -315,7 +330,6 @@ def _local_union(av, at, bv, bt):
     Returns (vertices (N, 3) float32, triangles (T, 3) int64, source (N,) int64: index into
     the stacked input vertices [av; bv], -1 for new vertices), or None when there is nothing
     to gain or the pieces do not give a closed surface (the caller unions the whole meshes)."""
-    import manifold3d
     lo = np.maximum(av.min(0), bv.min(0))
     hi = np.minimum(av.max(0), bv.max(0))
     if np.any(lo > hi):
@@ -328,27 +342,22 @@ def _local_union(av, at, bv, bt):
         return None
     # A face id per triangle keeps manifold3d from re-triangulating coplanar triangles, which
     # could drop the boundary vertices that the far triangles are stitched to.
-    mans = [manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.ascontiguousarray(s[0], np.float32),
-                                                tri_verts=np.ascontiguousarray(s[1], np.uint32),
-                                                face_id=np.arange(len(s[1]), dtype=np.uint32)))
-            for s in sides]
-    if any(m.status() != manifold3d.Error.NoError for m in mans):
+    # The two sides' face ids follow on from each other, so a union triangle's id says which
+    # input triangle (and which side) it came from whatever manifold3d does with run ids
+    # (4.x merges the runs of two meshes that were never given an original id).
+    first = len(sides[0][1])
+    mans = [closed_manifold(s[0], s[1], face_id=start + np.arange(len(s[1]), dtype=np.uint32))
+            for s, start in zip(sides, (0, first))]
+    if any(m is None for m in mans):
         return None
     out = (mans[0] + mans[1]).to_mesh()
     ov = np.asarray(out.vert_properties, np.float32)[:, :3]
     ot = np.asarray(out.tri_verts, np.int64)
-    run_id, run_at, face = np.asarray(out.run_original_id), np.asarray(out.run_index) // 3, np.asarray(out.face_id)
-    # Runs come in the operands' creation order: the smaller original id is the first mesh.
-    ids = np.unique(run_id)
-    if len(ids) > 2 or len(run_at) != len(run_id) + 1:
+    face = np.asarray(out.face_id, np.int64)
+    all_cap = np.concatenate([sides[0][2], sides[1][2]])
+    if len(face) != len(ot) or (len(face) and (face.min() < 0 or face.max() >= len(all_cap))):
         return None
-    is_cap = np.zeros(len(ot), bool)
-    for r, rid in enumerate(run_id):
-        cap = sides[0 if rid == ids[0] else 1][2]
-        f = face[run_at[r]:run_at[r + 1]]
-        if len(f) and f.max() >= len(cap):
-            return None
-        is_cap[run_at[r]:run_at[r + 1]] = cap[f]
+    is_cap = all_cap[face]
     # Which input vertex each union vertex is (manifold3d keeps input coordinates exactly).
     nv = [len(av), len(bv)]
     src = np.concatenate([np.arange(nv[0]), nv[0] + np.arange(nv[1])])
@@ -380,18 +389,14 @@ def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None, local=True) ->
     the radius; every other vertex keeps its weights bit for bit. ``local``: union only where
     the bounding boxes overlap (:func:`_local_union`; the whole meshes where that fails).
     Returns (Skin, seam (V,) bool: vertices whose weights were recomputed)."""
-    import manifold3d
     from scipy.spatial import cKDTree
 
     res = _local_union(a.rest_vertices, a.triangles, b.rest_vertices, b.triangles) if local else None
     if res is not None:
         ov, ot, match = res
     else:
-        def man(s):
-            return manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.ascontiguousarray(s.rest_vertices, np.float32),
-                                                       tri_verts=np.ascontiguousarray(s.triangles, np.uint32)))
-        ma, mb = man(a), man(b)
-        if ma.status() != manifold3d.Error.NoError or mb.status() != manifold3d.Error.NoError:
+        ma, mb = closed_manifold(a.rest_vertices, a.triangles), closed_manifold(b.rest_vertices, b.triangles)
+        if ma is None or mb is None:
             raise ValueError("merge needs closed (watertight, consistently oriented) meshes on both sides")
         out = (ma + mb).to_mesh()
         ov = np.asarray(out.vert_properties, np.float32)[:, :3]
