@@ -1,25 +1,27 @@
-"""Inflation (Teddy §5.1, RigMesh §4.1): a closed, smooth mesh whose silhouette is the outline.
+"""Inflation (Teddy §5.1, RigMesh §4.1, Monster Mash §4): a closed, smooth mesh whose
+silhouette is the outline.
 
 The part lies in a local frame: x, y in the drawing plane, z toward the viewer. The outline is
 triangulated with a quality Delaunay mesh (``triangle``) that holds the outline's points on its
-rim and the chordal axis' nodes inside. The front surface is
+rim, two rows of points just inside it (:func:`rim_row`) and the chordal axis' nodes inside.
+The front surface is
 
-    z = k · sqrt(2 u),   −Δu = 1 inside the outline, u = 0 on it,
+    z = k · g,   g = sqrt(2 u),   −Δu = 1 inside the outline, u = 0 on it,
 
 u solved with linear finite elements. Across a tube of half-width R, u = (R² − s²)/2 at
-distance s from its middle, so z is a circle of radius R; on a disc of radius R,
-u = (R² − r²)/4 and k = √2 makes it a sphere. k is fixed on the chordal axis so that there z
-equals the axis' distance to the outline — Teddy lifts the spine by exactly that — and is the
-harmonic interpolation of those values elsewhere. The surface is smooth everywhere (u is, and so
-is k), with a vertical tangent at the outline. The back is the mirror image (z < 0), joined to
-the front along the outline, so the mesh is closed and its silhouette from the drawing view is
-the outline itself.
+distance s from its middle, so g is a circle of radius R; g is smooth everywhere with a
+vertical tangent at the outline. The shape factor k is smooth too: the ratio of the union of
+the axis' balls (a circle swept along the axis, its ends carried on to the outline: round ends,
+a sphere for a blob) to g, diffused over the planar mesh (:func:`shape_factor`). Nothing is
+pinned at a point, so there is no cone at the root or at a junction. The back is the mirror
+image (z < 0), joined to the front along the outline, so the mesh is closed and its
+silhouette from the drawing view is the outline itself.
 
 The rim is steep: even spacing in the plane would leave one tall row of triangles there, so the
 interior points are moved toward their nearest outline point until they sit at even angles of
-the quarter circle of the local radius (the harmonic interpolation of the axis' radii), and z is
-evaluated where they land. A move that would flip a planar triangle is scaled back; the points
-on the outline's medial ridge do not move (past the axis' ends nothing else would sample it).
+the quarter circle of the local cross-section, and z is evaluated where they land. A move that
+would flip a planar triangle is scaled back at that triangle's points; the points on the
+outline's medial ridge do not move (past the axis' ends nothing else would sample it).
 
 Each front triangle has a back twin, so the mesh is two discs glued along their rim: closed,
 manifold and free of self-intersections as long as no planar triangle has all three corners, or
@@ -34,9 +36,14 @@ import numpy as np
 from animesh.systems.modeling.axis import ChordalAxis, OutlineDistance
 
 INTERIOR_SPACING = 1.5    # interior edge length / outline spacing
+INTERIOR_RADIUS_SHARE = 0.15   # interior edge length / the axis radius (90th percentile), at least
 MIN_ANGLE = 28.0           # degrees, triangle's quality bound
-K_RANGE = (0.7, 1.6)       # the shape factor k: 1 for a tube, √2 for a disc
-K_SMOOTHING = 4
+RIM_ROW_2 = 1.1           # and of a second row, over the outline's points
+RIM_ROW = 0.35             # depth of the row of points next to the outline / the side's length
+K_RANGE = (0.5, 2.0)       # the shape factor k: 1 for a tube, √2 for a disc, more at a round end
+K_SMOOTHING = 4            # at least this many diffusion steps for k
+K_MAX_STEPS = 400
+K_WEIGHT_POWER = 1.0
 
 
 @dataclass
@@ -91,9 +98,14 @@ def planar_mesh(outline: np.ndarray, axis: ChordalAxis, spacing: float) -> Plana
                 axis_vertex[j] = axis_vertex[i]
         keep.append(i)
     extra = axis.nodes[keep].reshape(-1, 2)
-    max_area = 0.433 * (INTERIOR_SPACING * spacing) ** 2
-    opts = f"pq{MIN_ANGLE}a{max_area:.12g}YQ"
-    pts = np.concatenate([outline, extra])
+    # Inside, triangles as big as a share of the typical radius (a round blob needs few rows
+    # for its curvature); Triangle's quality bound grades them down to the outline's spacing.
+    edge = INTERIOR_SPACING * spacing
+    if len(axis.radius):
+        edge = max(edge, INTERIOR_RADIUS_SHARE * float(np.percentile(axis.radius, 90)))
+    max_area = 0.433 * edge ** 2
+    opts = triangle_switches(max_area)
+    pts = np.concatenate([outline, extra, rim_row(outline, extra, spacing)])
     for _ in range(4):
         out = triangle.triangulate({"vertices": pts, "segments": seg}, opts)
         v = np.asarray(out["vertices"], np.float64)
@@ -111,6 +123,49 @@ def planar_mesh(outline: np.ndarray, axis: ChordalAxis, spacing: float) -> Plana
             return PlanarMesh(v, t, rim, axis_vertex)
         pts = np.concatenate([v, 0.5 * (v[chord[:, 0]] + v[chord[:, 1]])])
     raise ValueError("could not triangulate the outline without chords")
+
+
+def rim_row(outline: np.ndarray, taken: np.ndarray, spacing: float) -> np.ndarray:
+    """(R, 2) points a row in from the outline (M, 2, counter-clockwise): one over the middle
+    of each side, RIM_ROW × the side's length inward, so each side's triangle is an isosceles
+    one with 35° base angles (Triangle's quality bound keeps it). Without this row the first
+    interior row can sit a whole spacing in, where the height √(2u) has already climbed far
+    up the cross-section's circle: a crease along the rim. Points closer than half that depth
+    to another (converging at a tip) or to ``taken`` (P, 2) are left out."""
+    from scipy.spatial import cKDTree
+    side = np.roll(outline, -1, axis=0) - outline
+    length = np.linalg.norm(side, axis=1)
+    inward = np.stack([-side[:, 1], side[:, 0]], axis=1) / np.maximum(length, 1e-300)[:, None]
+    at = np.concatenate([outline + 0.5 * side, outline + 0.5 * (side - np.roll(side, 1, axis=0))])
+    normal = np.concatenate([inward, inward + np.roll(inward, 1, axis=0)])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
+    depth = np.concatenate([RIM_ROW * length, RIM_ROW_2 * 0.5 * (length + np.roll(length, 1))])
+    row = at + depth[:, None] * normal
+    # a point may not come closer to the outline than its own depth (a thin part's far side)
+    gap, _ = cKDTree(outline).query(row)
+    ok = gap > 0.9 * depth
+    if len(taken):
+        near_taken, _ = cKDTree(taken).query(row)
+        ok &= near_taken >= depth
+    # a greedy pass over the (few) pairs that crowd each other: the earlier point stays
+    reach = 0.5 * depth + 0.25 * spacing
+    dropped = ~ok
+    pairs = cKDTree(row).query_pairs(float(reach.max()), output_type="ndarray")
+    if len(pairs):
+        close = np.linalg.norm(row[pairs[:, 0]] - row[pairs[:, 1]], axis=1) < reach[pairs[:, 0]]
+        for i, j in pairs[close][np.argsort(pairs[close][:, 0], kind="stable")]:
+            if not dropped[i]:
+                dropped[j] = True
+    keep = np.nonzero(~dropped)[0]
+    return row[keep].reshape(-1, 2)
+
+
+def triangle_switches(max_area: float) -> str:
+    """Triangle's switches for a quality mesh with no triangle over ``max_area`` (m²). The area
+    is written in fixed point: Triangle reads a number's digits only, so ``1.4e-05`` would be
+    read as ``a1.4`` followed by an ``e`` switch."""
+    digits = max(0, 6 - int(np.floor(np.log10(max_area)))) if max_area > 0 else 6
+    return f"pq{MIN_ANGLE:g}a{max_area:.{digits}f}YQ"
 
 
 def _umbrella(tris, n):
@@ -187,15 +242,17 @@ def inflate(outline: np.ndarray, axis: ChordalAxis, spacing: float,
     on_axis = plane.axis_vertex >= 0
     fixed, first = np.unique(plane.axis_vertex[on_axis], return_index=True)
     r_axis = axis.radius[on_axis][first]
-    k_axis = np.clip(r_axis / np.maximum(g[fixed], 1e-12), K_RANGE[0], K_RANGE[1])
-    radius, k = _harmonic(plane, fixed, [r_axis, k_axis])
-    radius = np.maximum(radius, 1e-9)
-    k = _relax(k, plane, K_SMOOTHING)       # harmonic k has a kink at the axis' ends
+    radius = np.maximum(_harmonic(plane, fixed, [r_axis])[0], 1e-9)
+    k = shape_factor(plane, g, axis, spacing, radius, distance)
     # Where to move each point: toward its nearest outline point, to D' = R(1 − cos φ) for the
-    # angle φ = (π/2)·D/R that even spacing would give it.
+    # angle φ = (π/2)·D/R that even spacing would give it, R the radius of the cross-section's
+    # circle through the point's height z: (z² + D²)/2D — smaller than the axis' near a tip.
+    z0 = k * g
+    section = np.where(d > 0, (z0 ** 2 + d ** 2) / np.maximum(2.0 * d, 1e-300), radius)
+    section = np.maximum(_relax(np.minimum(section, radius), plane, 2), d)
     inward = np.where(d[:, None] > 0, (p - q) / np.maximum(d, 1e-300)[:, None], 0.0)
-    phi = 0.5 * np.pi * np.clip(d / radius, 0.0, 1.0)
-    move = -(d - radius * (1.0 - np.cos(phi)))[:, None] * inward
+    phi = 0.5 * np.pi * np.clip(d / section, 0.0, 1.0)
+    move = -(d - section * (1.0 - np.cos(phi)))[:, None] * inward
     move[plane.rim] = 0.0
     move *= (1.0 - ridge_band(inward, plane))[:, None]
     moved = _safe_move(p, move, plane.triangles)
@@ -206,6 +263,77 @@ def inflate(outline: np.ndarray, axis: ChordalAxis, spacing: float,
     z = k_at * np.sqrt(2.0 * np.maximum(u_at, 0.0))
     z[plane.rim] = 0.0
     return _lift(PlanarMesh(moved, plane.triangles, plane.rim, plane.axis_vertex), z, d, radius)
+
+
+def ball_height(points: np.ndarray, axis: ChordalAxis, distance: OutlineDistance,
+                spacing: float) -> np.ndarray:
+    """(P,) height of the union of the axis' balls (each node's circle of its radius swept
+    up into a sphere) above the points (P, 2): max_i sqrt(r_i² − |p − a_i|²), 0 outside.
+    RigMesh sweeps circles along the bones the same way. The pruned axis stops short of a
+    round end, so each end is carried on (:func:`_ends`) to where its ball meets the outline:
+    past it the union is a hemisphere."""
+    from scipy.spatial import cKDTree
+    if not len(axis.nodes):
+        return np.zeros(len(points))
+    nodes, radius = _ends(axis, distance, spacing)
+    kk = min(16, len(nodes))
+    dist, idx = cKDTree(nodes).query(points, k=kk)
+    dist, idx = dist.reshape(len(points), kk), idx.reshape(len(points), kk)
+    h2 = radius[idx] ** 2 - dist ** 2
+    return np.sqrt(np.maximum(h2.max(axis=1), 0.0))
+
+
+def _ends(axis: ChordalAxis, distance: OutlineDistance, spacing: float):
+    """The axis' nodes (K', 2) and radii (K',) with each end node's branch carried straight on,
+    a quarter spacing at a time, while the distance to the outline stays above a spacing."""
+    nodes, radius = [axis.nodes], [axis.radius]
+    deg = axis.degree()
+    for leaf in np.nonzero(deg == 1)[0]:
+        e = axis.edges[np.any(axis.edges == leaf, axis=1)][0]
+        prev = e[0] if e[1] == leaf else e[1]
+        d = axis.nodes[leaf] - axis.nodes[prev]
+        n = np.linalg.norm(d)
+        if n <= 0:
+            continue
+        d /= n
+        step = 0.25 * spacing            # fine enough not to step over the end's centre
+        count = int(np.ceil(axis.radius[leaf] / step)) + 1
+        at = axis.nodes[leaf] + step * np.arange(1, count + 1)[:, None] * d
+        rn = distance(at)[0]
+        stop = np.nonzero(rn < spacing)[0]
+        n_keep = int(stop[0]) if len(stop) else count
+        nodes.append(at[:n_keep])
+        radius.append(rn[:n_keep])
+    return np.concatenate(nodes), np.concatenate(radius)
+
+
+def shape_factor(plane: PlanarMesh, g: np.ndarray, axis: ChordalAxis, spacing: float,
+                 radius: np.ndarray, distance: OutlineDistance) -> np.ndarray:
+    """(P,) the smooth factor k of z = k·g (g = sqrt(2u), the Poisson height).
+
+    The target is the union of the axis' balls (:func:`ball_height`): round ends, a sphere for
+    a round blob, a circle across a tube. Its ratio to g is diffused over the planar mesh
+    (weighted by g², so the rim, where both vanish, does not count) for about half the median
+    axis radius (weights relative to the local radius ``radius`` (P,), so a wide palm does not
+    drown a finger): k is then smooth — no point constraint, so no cone — and varies only as
+    slowly as the shape does; the surface k·g keeps g's smoothness and vertical rim tangent."""
+    from scipy import sparse
+    target = ball_height(plane.points, axis, distance, spacing)
+    inner = (g > 1e-12) & (target > 0)
+    w = np.where(inner, np.minimum(g / radius, 1.0) ** K_WEIGHT_POWER, 0.0)
+    ratio = np.where(inner, target / np.maximum(g, 1e-300), 0.0)
+    a, deg = _umbrella(plane.triangles, len(g))
+    step = sparse.diags(0.5 / np.maximum(deg, 1)) @ a
+    edge = INTERIOR_SPACING * spacing
+    sigma = 0.5 * float(np.percentile(axis.radius, 90)) if len(axis.radius) else edge
+    # a lazy walk's spread after n steps is about edge·sqrt(n/4): n for a spread of sigma
+    steps = int(np.clip(4.0 * (sigma / edge) ** 2, K_SMOOTHING, K_MAX_STEPS))
+    num, den = w * ratio, w.copy()
+    for _ in range(steps):
+        num = 0.5 * num + step @ num
+        den = 0.5 * den + step @ den
+    k = np.where(den > 1e-300, num / np.maximum(den, 1e-300), 1.0)
+    return np.clip(k, K_RANGE[0], K_RANGE[1])
 
 
 def locate(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -237,14 +365,23 @@ def _signed_areas(p, t):
 
 
 def _safe_move(p, move, tris):
-    """p + s·move with the largest s in {1, 1/2, 1/4, 1/8, 0} that flips no triangle (and keeps
-    each above a fiftieth of its area)."""
+    """p + s·move with a scale s per point in {1, 1/2, 1/4, 1/8, 0}, as large as leaves no
+    triangle flipped (or under a fiftieth of its area): only the points of the triangles that
+    would flip are held back, so one tight corner does not flatten the whole rim."""
     a0 = _signed_areas(p, tris)
-    for s in (1.0, 0.5, 0.25, 0.125):
-        q = p + s * move
-        if np.all(_signed_areas(q, tris) > 0.02 * a0):
+    scale = np.ones(len(p))
+    for _ in range(5):
+        q = p + scale[:, None] * move
+        bad = _signed_areas(q, tris) <= 0.02 * a0
+        if not bad.any():
             return q
-    return p.copy()
+        pts = np.unique(tris[bad])
+        scale[pts] = np.where(scale[pts] > 0.125, 0.5 * scale[pts], 0.0)
+    q = p + scale[:, None] * move
+    bad = _signed_areas(q, tris) <= 0.02 * a0
+    scale[np.unique(tris[bad])] = 0.0
+    q = p + scale[:, None] * move
+    return q if np.all(_signed_areas(q, tris) > 0.02 * a0) else p.copy()
 
 
 def _relax(f, plane: PlanarMesh, steps: int) -> np.ndarray:

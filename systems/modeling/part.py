@@ -8,9 +8,10 @@ up, so x, y are world X, Y; ``side`` looks along −X, screen right is −Z; ``t
 screen up is −Z; ``back``), or given as a direction ``[x, y, z]`` or ``{"direction": [...],
 "up": [...]}``.
 
-Resolution: the outline is resampled at 120 points, or finer where the part is thin (the
-outline's spacing is kept under half the axis' radius in its thinnest fifth), at most 1500; a
-stroke whose thin parts are narrower than 1/500 of its outline's length is refused as too thin.
+Resolution follows the part's own size, never the absolute scale: the outline's spacing at
+each point is the local radius over 3.5 (a finger or an ear's tip is sampled finer than a
+round blob), between 1/1500 and 1/120 of the outline's length; a stroke whose thin parts are
+narrower than 1/500 of its outline's length is refused as too thin.
 """
 from __future__ import annotations
 
@@ -31,7 +32,9 @@ from animesh.systems.modeling.stroke import Outline, StrokeError, check_simple, 
 
 BOUNDARY_POINTS = 120
 MAX_BOUNDARY_POINTS = 1500
-THIN = 2.0                  # outline spacing ≤ thin radius / THIN
+THIN = 4.5                  # outline spacing ≤ local radius / THIN
+GRADING = 1.15              # neighbouring outline spacings differ by at most this factor
+MIN_OUTLINE_POINTS = 24
 DEFAULT_COLOR = (0.86, 0.55, 0.42)
 
 
@@ -96,31 +99,87 @@ def _outline_at(stroke: Outline, count: int) -> np.ndarray:
 
 
 def _resolve(stroke: Outline):
-    """(outline (M, 2), distance, axis, spacing) at the resolution the stroke needs: the axis'
-    radius in its thinnest fifth at least THIN outline spacings."""
+    """(outline (M, 2), distance, axis, spacing) at the resolution the stroke needs.
+
+    The outline's spacing follows the part's own thickness, so it does not depend on the
+    absolute scale: at each outline point at most the radius of the nearest axis node over
+    THIN (finer at a thin finger or an ear's tip, coarser round a blob), between
+    1/MAX_BOUNDARY_POINTS and 1/BOUNDARY_POINTS of the outline's length, changing by at most
+    GRADING from one point to the next. ``spacing`` is the median spacing."""
+    from scipy.spatial import cKDTree
+
+    perimeter = stroke.perimeter
+    finest, coarsest = perimeter / MAX_BOUNDARY_POINTS, perimeter / BOUNDARY_POINTS
     count = BOUNDARY_POINTS
     while True:
         try:
             q = _outline_at(stroke, count)
+            break
         except StrokeError:
             # two sides closer than the spacing: resample finer, or the part is too thin
             if count >= MAX_BOUNDARY_POINTS:
                 raise StrokeError("the stroke is too thin to inflate: two of its sides come closer than "
                                   f"1/{MAX_BOUNDARY_POINTS} of its outline's length") from None
             count = min(count * 2, MAX_BOUNDARY_POINTS)
+    rough = chordal_axis(q, OutlineDistance(q), refine=False)
+    thin = float(np.percentile(rough.radius, 20))
+    if thin < 1.5 * finest:
+        need = 2.0 * 1.5 * finest
+        raise StrokeError(f"the stroke is too thin to inflate: it is {2 * thin:.3g} m across in places, "
+                          f"under the {need:.3g} m an outline {perimeter:.3g} m long needs")
+    _, near = cKDTree(rough.nodes).query(q)
+    h = np.clip(np.minimum(rough.radius[near], _bend_radius(q)) / THIN, finest, coarsest)
+    h = _graded(h, GRADING)
+    for _ in range(4):
+        out = _resample_by(stroke.points, q, h)
+        try:
+            check_simple(out, "the resampled outline")
+        except StrokeError:
+            h = np.maximum(0.5 * h, finest)
             continue
-        dist = OutlineDistance(q)
-        rough = chordal_axis(q, dist, refine=False)
-        spacing = stroke.perimeter / count
-        thin = float(np.percentile(rough.radius, 20))
-        if spacing <= thin / THIN * 1.0001 or count >= MAX_BOUNDARY_POINTS:
-            if spacing > 1.5 * thin:
-                need = 2.0 * 1.5 * stroke.perimeter / MAX_BOUNDARY_POINTS
-                raise StrokeError(f"the stroke is too thin to inflate: it is {2 * thin:.3g} m across in places, "
-                                  f"under the {need:.3g} m an outline {stroke.perimeter:.3g} m long needs")
-            return q, dist, chordal_axis(q, dist), spacing
-        want = int(np.ceil(stroke.perimeter * THIN / max(thin, 1e-300)))
-        count = min(max(want, int(count * 1.25)), MAX_BOUNDARY_POINTS)
+        dist = OutlineDistance(out)
+        step = np.linalg.norm(np.roll(out, -1, axis=0) - out, axis=1)
+        return out, dist, chordal_axis(out, dist), float(np.median(step))
+    raise StrokeError("the stroke is too thin to inflate: its resampled outline touches itself")
+
+
+def _bend_radius(q: np.ndarray, stride: int = 2) -> np.ndarray:
+    """(M,) the radius of the circle through each outline point and its ``stride``-th
+    neighbours either side: small at a sharp tip, where the axis' radius is not."""
+    a, b, c = np.roll(q, stride, axis=0), q, np.roll(q, -stride, axis=0)
+    ab, bc, ca = (np.linalg.norm(x - y, axis=1) for x, y in ((a, b), (b, c), (c, a)))
+    cross = np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    return ab * bc * ca / np.maximum(2.0 * cross, 1e-300)
+
+
+def _graded(h: np.ndarray, rate: float) -> np.ndarray:
+    """The largest spacing (M,) ≤ h along a closed outline whose neighbours differ by at most
+    a factor ``rate``."""
+    h = h.copy()
+    for _ in range(len(h)):
+        lim = np.minimum(np.roll(h, 1), np.roll(h, -1)) * rate
+        if np.all(h <= lim):
+            break
+        h = np.minimum(h, lim)
+    return h
+
+
+def _resample_by(points: np.ndarray, at: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Points along the closed polygon ``points`` spaced by the spacing ``h`` (M,) wanted at
+    the points ``at`` (M, 2) (interpolated along the arc), starting at points[0]."""
+    from scipy.spatial import cKDTree
+    loop = np.concatenate([points, points[:1]])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(loop, axis=0), axis=1))])
+    total = arc[-1]
+    fine = resample(points, max(4 * len(at), 400))
+    s_fine = np.arange(len(fine)) * (total / len(fine))
+    _, k = cKDTree(at).query(fine)
+    density = 1.0 / h[k]
+    levels = np.concatenate([[0.0], np.cumsum(density * (total / len(fine)))])
+    n = max(int(round(levels[-1])), MIN_OUTLINE_POINTS)
+    want = np.arange(n) * (levels[-1] / n)
+    s = np.interp(want, levels, np.concatenate([s_fine, [total]]))
+    return np.stack([np.interp(s, arc, loop[:, 0]), np.interp(s, arc, loop[:, 1])], axis=1)
 
 
 def sketch_part(points, view="front", depth=0.0, name: str = "part", anchor=None, color=None) -> SketchedPart:

@@ -6,7 +6,9 @@ overshoots its start (the pen went on past where it began) is trimmed at the cro
 refused, with one line saying why: too few points, non-finite numbers, an outline that touches or
 crosses itself, one that encloses almost no area.
 
-The outline is then resampled at a uniform spacing along its length (RigMesh resamples the stroke
+What is left is smoothed along its length over 0.25 % of the stroke's size (or 1.5 of the pen's samples, up to 0.6 %), so pen noise and a
+sawtooth of samples go before triangulation (:func:`smooth_outline`). The outline is then
+resampled at a spacing along its length (RigMesh resamples the stroke
 the same way before triangulating, so the triangulation and the axis do not depend on how fast the
 pen moved).
 """
@@ -22,6 +24,10 @@ MIN_POINTS = 8           # fewer is a click or a dash, not an outline
 MAX_COORDINATE_M = 1e3  # a stroke drawn in a view: beyond a kilometre it is garbage (and overflows)
 MIN_AREA_RATIO = 1e-4    # enclosed area / size² below this is a line, not a shape
 DECIMATE = 1e-3          # points closer than this share of the size to the last kept one are jitter
+SMOOTHING = 0.0025       # the stroke is smoothed over this share of its size (pen noise is finer)
+PEN_STEPS = 1.5          # or over this many of the pen's samples, if more: a sample's jitter goes,
+MAX_SMOOTHING = 0.006    # but never over more than this share (a sparse stroke's samples are not noise)
+MAX_SMOOTHED_POINTS = 6000
 OVERSHOOT_SHARE = 0.2    # how far into each end (share of the points) an overshoot is looked for
 
 
@@ -145,7 +151,34 @@ def clean_stroke(points) -> Outline:
     rev = area < 0
     if rev:
         p = p[::-1].copy()
+    pen_step = float(np.median(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+    p = smooth_outline(p, float(np.clip(PEN_STEPS * pen_step, SMOOTHING * size, MAX_SMOOTHING * size)))
+    check_simple(p, "the smoothed stroke")
     return Outline(np.ascontiguousarray(p), size, gap, reversed=rev, trimmed=trimmed)
+
+
+def smooth_outline(p: np.ndarray, sigma: float) -> np.ndarray:
+    """The closed polygon p (M, 2) resampled at a third of ``sigma`` (m) and smoothed by a
+    Gaussian of width ``sigma`` along its length: pen noise and a sawtooth of samples shorter
+    than that go, a shape's features larger than it stay (a circle of radius r shrinks by
+    σ²/2r). (M', 2) float64, same orientation."""
+    perimeter = float(np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1).sum())
+    if sigma <= 0 or perimeter <= 0:
+        return p
+    count = int(np.clip(np.ceil(3.0 * perimeter / sigma), 64, MAX_SMOOTHED_POINTS))
+    q = resample(p, count)
+    step = perimeter / count
+    half = int(np.ceil(3.0 * sigma / step))
+    if half < 1:
+        return q
+    x = np.arange(-half, half + 1) * step
+    kernel = np.exp(-0.5 * (x / sigma) ** 2)
+    kernel /= kernel.sum()
+    wrapped = np.concatenate([q[-half:], q, q[:half]]) if half < count else np.tile(q, (3, 1))
+    if half >= count:
+        return p
+    out = np.stack([np.convolve(wrapped[:, k], kernel, mode="valid") for k in range(2)], axis=1)
+    return out
 
 
 def _check_lobes(p: np.ndarray, tiny: float) -> None:

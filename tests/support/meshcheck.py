@@ -62,3 +62,20 @@ def winding_numbers(points, vertices, triangles) -> np.ndarray:
             + np.einsum("ij,ij->i", c, a) * lb
         out[n] = 2.0 * np.arctan2(num, den).sum() / (4.0 * np.pi)
     return out
+
+
+def dihedral_angles(vertices, triangles) -> np.ndarray:
+    """(E,) degrees between the normals of the two triangles at each interior edge of a
+    closed, consistently oriented mesh: 0 where the surface is flat across the edge."""
+    v = np.asarray(vertices, np.float64)
+    t = np.asarray(triangles, np.int64)
+    fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    face = np.tile(np.arange(len(t)), 3)
+    key = np.minimum(e[:, 0], e[:, 1]) * len(v) + np.maximum(e[:, 0], e[:, 1])
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    pair = np.nonzero(k[1:] == k[:-1])[0]
+    a, b = face[order][pair], face[order][pair + 1]
+    return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", fn[a], fn[b]), -1.0, 1.0)))

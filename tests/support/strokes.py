@@ -93,3 +93,47 @@ GOOD = {
     "sliver": sliver(),
     "ellipse5000": ellipse(5000),
 }
+
+
+def cat_head(radius: float = 0.5) -> np.ndarray:
+    """A round head with two pointed ears on top (a union, as a person would trace one)."""
+    import shapely
+    from shapely.geometry import Point, Polygon
+
+    g = Point(0, 0).buffer(radius, 64)
+    for side in (-1, 1):
+        ear = Polygon([(side * 0.25 * radius, 0.7 * radius), (side * 0.95 * radius, 0.4 * radius),
+                       (side * 0.75 * radius, 1.45 * radius)])
+        g = g.union(ear)
+    # a marker rounds the corners: the notches where the ears join and, less, the ear tips
+    g = g.buffer(0.12 * radius).buffer(-0.12 * radius).buffer(-0.08 * radius).buffer(0.08 * radius)
+    return np.asarray(g.exterior.coords)[:-1][::-1].copy()
+
+
+def stick(radius: float = 0.05, ratio: float = 6.0, n: int = 240) -> np.ndarray:
+    """A stadium ``ratio`` times as long as it is wide (2 radius), along x, centred at 0."""
+    half = ratio * radius - radius            # the straight part's half-length
+    per = max(n // 4, 8)
+    a = np.linspace(-np.pi / 2, np.pi / 2, per, endpoint=False)
+    b = np.linspace(np.pi / 2, 3 * np.pi / 2, per, endpoint=False)
+    side = np.linspace(0.0, 1.0, per, endpoint=False)
+    right = np.c_[half + radius * np.cos(a), radius * np.sin(a)]
+    top = np.c_[half - 2 * half * side, np.full(per, radius)]
+    left = np.c_[-half + radius * np.cos(b), radius * np.sin(b)]
+    bottom = np.c_[-half + 2 * half * side, np.full(per, -radius)]
+    return np.concatenate([right, top, left, bottom])
+
+
+def noisy_circle(n: int = 400, radius: float = 0.1, noise: float = 0.02, seed: int = 1) -> np.ndarray:
+    """A circle drawn with a shaky pen: radial noise of ``noise`` · radius on each point."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    r = radius * (1.0 + noise * rng.standard_normal(n))
+    return np.c_[r * np.cos(t), r * np.sin(t)]
+
+
+def sawtooth_circle(n: int = 600, radius: float = 0.1, tooth: float = 0.01) -> np.ndarray:
+    """A circle traced by a pen whose samples alternate in and out by ``tooth`` · radius."""
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    r = radius * (1.0 + tooth * np.where(np.arange(n) % 2 == 0, 1.0, -1.0))
+    return np.c_[r * np.cos(t), r * np.sin(t)]
