@@ -18,12 +18,13 @@ from animesh.scenes.gltf_export import export_glb
 from animesh.scenes.project import save_project
 from animesh.systems.modeling.part import sketch_part
 
-STROKE_FIELDS = {"points", "view", "depth", "name", "color"}
+STROKE_FIELDS = {"points", "view", "depth", "name", "color", "thickness"}
 
 
 def add_arguments(p) -> None:
     p.add_argument("--stroke", required=True, type=argtypes.input_spec("stroke"),
-                   help="JSON: [[x, y], ...] or {\"points\": [...], \"view\"?, \"depth\"?, \"name\"?, \"color\"?}")
+                   help="JSON: [[x, y], ...] or {\"points\": [...], \"view\"?, \"depth\"?, \"name\"?, \"color\"?, "
+                        "\"thickness\"?}")
     p.add_argument("--out", required=True, type=argtypes.output_file(".glb", ".animesh"),
                    help="the part to write: .glb or .animesh")
     p.add_argument("--view", default=None, type=argtypes.view(),
@@ -31,6 +32,8 @@ def add_arguments(p) -> None:
     p.add_argument("--depth", type=argtypes.finite_float(-1000, 1000), default=None,
                    help="metres from the world origin along the view direction, -1000 to 1000")
     p.add_argument("--name", default=None, help="joint name prefix (default: the file's, else part)")
+    p.add_argument("--thickness", type=argtypes.finite_float(0.2, 2.0), default=None,
+                   help="front-to-back depth as a share of round, 0.2 to 2 (default: the file's, else 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -63,7 +66,8 @@ def run(args) -> int:
     if not isinstance(name, str) or not name:
         raise UserError(f"name must be a non-empty string, got {name!r}")
     try:
-        part = sketch_part(s["points"], view, depth, name, color=s.get("color"))
+        thickness = args.thickness if args.thickness is not None else s.get("thickness", 1.0)
+        part = sketch_part(s["points"], view, depth, name, color=s.get("color"), thickness=thickness)
     except UserError as e:
         raise UserError(f"{args.stroke}: {e}") from None
     ch = part.character

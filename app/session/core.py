@@ -30,6 +30,7 @@ from animesh.systems import puppet
 from animesh.systems.editing.log import EditLog, op_from_json
 from animesh.systems.editing.shape_ops import AddShape
 from animesh.systems.editing.take_ops import AddTake
+from animesh.systems.modeling.ops import empty_character
 from animesh.systems.layout import spawn_character, store_character
 from animesh.systems.takes import start_recording, stop_recording, take_data
 
@@ -153,6 +154,8 @@ class Session:
 
     def _edit(self, op) -> dict:
         self._not_recording(op.name)
+        if self.character is None and op.name == "sketch":
+            return self._first_sketch(op)
         ch = self._need_character(op.name)
         new = self.log.apply(op)
         dropped = self._store(new)
@@ -163,6 +166,14 @@ class Session:
         if dropped:
             out["live_chains_dropped"] = dropped
         return out
+
+    def _first_sketch(self, op) -> dict:
+        """``sketch`` with nothing loaded: the stroke is the first part of a new character, which
+        is then what the session has loaded (the edit log starts after it)."""
+        new = EditLog(empty_character()).apply(op)
+        self.open_log(EditLog(new))
+        return {"joints": new.skeleton.joint_count, "shapes": [s[0] for s in new.shapes()],
+                "chains": 0, "takes": 0, "new_character": new.name}
 
     def _do_load(self, target: str) -> dict:
         self._not_recording("load")

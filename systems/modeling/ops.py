@@ -2,8 +2,10 @@
 to cut, merge and copy, so ``animesh edit`` ops files, session scripts and the studio run the
 same code:
 
-- ``sketch {points, view, depth?, onto?, name?, time?, mirror?, color?}``: a part from a stroke
-  (:func:`systems.modeling.part.sketch_part`). Without ``onto`` it is a new shape; with it, the
+- ``sketch {points, view, depth?, onto?, name?, time?, mirror?, color?, thickness?}``: a part
+  from a stroke (:func:`systems.modeling.part.sketch_part`); ``thickness`` (0.2–2, default 1)
+  scales it front to back from round. On an empty character it is the first part. A part
+  drawn wholly inside the shape it goes onto is refused. Without ``onto`` it is a new shape; with it, the
   part is merged onto that joint by the motion-preserving :class:`Merge` as the character is
   posed at ``time`` (default 0): it appears where it was drawn and moves with ``onto`` from then
   on. ``onto: "nearest"`` picks the joint nearest the region the stroke encloses. ``mirror``
@@ -12,7 +14,8 @@ same code:
   symmetry plane refuses it.
 - ``mirror {part, as?}``: the mirror image of a shape (joints ``{as}{name}``, default
   ``mirror_``) as a new shape, across the symmetry plane of the rest of the character.
-- ``transform {part, scale?, move?}``: scale a shape about its root and move it (metres).
+- ``transform {part, scale?, rotate?, move?}``: scale a shape about its root, turn it about
+  its root (``rotate``: degrees about world x, y, z, applied in that order) and move it (metres).
 
 Joints of a sketched part are ``{name}_0`` … (``name`` default ``part``, made unique with ``_2``,
 ``_3`` … when taken); a part merged onto a joint has one more, ``{name}_root``, at that joint,
@@ -40,12 +43,13 @@ from animesh.systems.editing.base import (
     subtree_mask,
 )
 from animesh.systems.editing.skeleton_ops import Merge
-from animesh.systems.modeling.part import sketch_part, view_frame
+from animesh.systems.modeling.part import THICKNESS, sketch_part, view_frame
 from animesh.systems.modeling.stroke import as_points
 from animesh.systems.modeling.symmetry import Plane, choose_plane, mesh_spacing, symmetry_planes
 
 OTHER_COLOR = (0.8, 0.8, 0.8)   # for a character whose skin had no colours, beside a coloured part
 NEAREST = "nearest"             # onto: the joint nearest the stroke
+INSIDE_SHARE = 1e-3             # a part adding less than this share of its volume lies inside
 SEAM_GREY = 0.8                 # the colour systems.editing.mesh.union_skins gives new seam vertices
 
 
@@ -217,13 +221,16 @@ def _name(x, what, default):
 
 class Sketch(Op):
     """A part from a stroke, added as a shape or merged onto a joint (see the module docstring)."""
-    name, keys = "sketch", ("points", "view", "depth", "onto", "name_", "time", "mirror", "color")
-    optional = ("depth", "onto", "name_", "time", "mirror", "color")
+    name, keys = "sketch", ("points", "view", "depth", "onto", "name_", "time", "mirror", "color", "thickness")
+    optional = ("depth", "onto", "name_", "time", "mirror", "color", "thickness")
 
     def _apply(self, ch):
         t = 0.0 if self.time is None else check_number(self.time, "time")
         names = ch.skeleton.names
         prefix = _unique_prefix(names, _name(self.name_, "name", "part"))
+        thickness = 1.0 if self.thickness is None else check_number(self.thickness, "thickness", *THICKNESS, open_=False)
+        if not ch.skeleton.joint_count:
+            return self._first_part(ch, prefix, thickness)
         _, wp, wr = pose_now(ch, t)
         view = "front" if self.view is None else self.view
         depth = 0.0 if self.depth is None else self.depth
@@ -236,7 +243,7 @@ class Sketch(Op):
             twin = _unique_prefix(names + [prefix], f"{prefix}_mirror" if self.mirror is True
                                   else _name(self.mirror, "mirror", None))
         part = sketch_part(self.points, view, depth, prefix, anchor=None if onto is None else wp[onto],
-                           color=self.color)
+                           color=self.color, thickness=thickness)
         shape = Shape.of_part(part.character)
         to_bind = np.eye(4)
         if onto is not None:
@@ -246,6 +253,8 @@ class Sketch(Op):
             to_bind = bind @ np.linalg.inv(world)
             shape = shape.transformed(to_bind).with_root(f"{prefix}_root", bind[:3, 3])
         plane = self._plane(ch, part, to_bind, shape) if twin is not None else None
+        if onto is not None:
+            _refuse_inside(ch, shape, ch.skeleton.names[onto])
         new = attach(ch, shape, onto, t)
         if plane is not None:
             mirror = shape.mirrored(plane, lambda n: twin + n[len(prefix):])
@@ -258,6 +267,16 @@ class Sketch(Op):
             new = attach(new, mirror, other, t)
         return new
 
+    def _first_part(self, ch, prefix, thickness):
+        """The first part of an empty character (a session that starts with ``sketch``)."""
+        if self.onto is not None or self.mirror not in (None, False):
+            raise EditError("sketch: the character is empty: its first part has nothing to go onto or mirror across")
+        part = sketch_part(self.points, "front" if self.view is None else self.view,
+                           0.0 if self.depth is None else self.depth, prefix, color=self.color, thickness=thickness)
+        out = part.character
+        out.name = ch.name
+        return out
+
     @staticmethod
     def _plane(ch, part, to_bind, shape) -> Plane:
         if ch.skin is not None and ch.skin.vertex_count:
@@ -269,6 +288,27 @@ class Sketch(Op):
         if plane is None:
             raise EditError("mirror: the character has no symmetry plane to mirror the part across")
         return plane
+
+
+def empty_character(name: str = "creature") -> Character:
+    """A character with no joints and no skin: what a session holds before its first sketch."""
+    from animesh.components.skeleton import Skeleton
+    return Character(name, Skeleton([], np.zeros(0, np.int64), np.zeros((0, 3))), None)
+
+
+def _refuse_inside(ch: Character, shape: Shape, onto: str) -> None:
+    """EditError when the part (its mesh in bind space) lies wholly inside the character's
+    mesh: the union would not change, the part would vanish into the body."""
+    s = ch.skin
+    if s is None or not len(s.triangles) or not len(shape.triangles):
+        return
+    body = mesh_edit.closed_manifold(s.rest_vertices, s.triangles)
+    part = mesh_edit.closed_manifold(shape.vertices, shape.triangles)
+    if body is None or part is None:
+        return
+    grown = (body + part).volume() - body.volume()
+    if grown <= INSIDE_SHARE * part.volume():
+        raise EditError(f"the part lies entirely inside the shape of {onto!r}: draw it reaching out of the body")
 
 
 def nearest_joint(positions, points, frame) -> int:
@@ -362,23 +402,23 @@ class MirrorPart(Op):
 
 
 class TransformPart(Op):
-    """Scale the shape rooted at ``part`` by ``scale`` about its root and move it by ``move``
-    (x, y, z metres). Its motion is kept: rotations do not change with size or place."""
-    name, keys = "transform", ("part", "scale", "move")
-    optional = ("scale", "move")
+    """Scale the shape rooted at ``part`` by ``scale`` about its root, turn it about its root by
+    ``rotate`` (degrees about world x, y, z, in that order) and move it by ``move`` (x, y, z
+    metres). Its motion is kept: rotations do not change with size or place, and a turn
+    carries the bones' rest directions and the mesh (the joints keep their axes)."""
+    name, keys = "transform", ("part", "scale", "move", "rotate")
+    optional = ("scale", "move", "rotate")
 
     def _apply(self, ch):
         r = _shape_root(ch, self.part)
         s = 1.0 if self.scale is None else check_number(self.scale, "scale", 0.0, None)
-        move = self.move if isinstance(self.move, list) else []
-        m = np.zeros(3) if self.move is None else np.asarray(move, np.float64)
-        if m.shape != (3,) or not np.all(np.isfinite(m)):
-            raise EditError("move must be three finite numbers (x, y, z metres)")
+        m = _vector(self.move, "move", "x, y, z metres")
+        turn = _rotation(_vector(self.rotate, "rotate", "degrees about x, y, z"))
         names, parents, off, rest, mod = skeleton_arrays(ch)
         mask = subtree_mask(ch, r)
         inner = mask.copy()
         inner[r] = False
-        off[inner] *= s
+        off[inner] = s * off[inner] @ turn.T
         off[r] += m
         skin = "keep"
         if ch.skin is not None:
@@ -386,11 +426,35 @@ class TransformPart(Op):
             ib = old.inverse_bind.copy()
             bind = np.linalg.inv(ib[mask])
             centre = np.linalg.inv(old.inverse_bind[r])[:3, 3]
-            bind[:, :3, 3] = centre + s * (bind[:, :3, 3] - centre)
+            bind[:, :3, 3] = centre + s * (bind[:, :3, 3] - centre) @ turn.T
             ib[mask] = np.linalg.inv(bind)
             v = old.rest_vertices.astype(np.float64)
+            n = old.rest_normals.astype(np.float64)
             sel = mesh_edit.part_vertices(old, mask)
-            v[sel] = centre + s * (v[sel] - centre)
-            skin = Skin(v, old.rest_normals, old.triangles, old.joints, old.weights, ib, colors=old.colors,
-                        name=old.name)
+            v[sel] = centre + s * (v[sel] - centre) @ turn.T
+            n[sel] = n[sel] @ turn.T
+            skin = Skin(v, n, old.triangles, old.joints, old.weights, ib, colors=old.colors, name=old.name)
         return rebuild(ch, names, parents, off, rest, mod, skin=skin)
+
+
+def _vector(x, what, unit) -> np.ndarray:
+    if x is None:
+        return np.zeros(3)
+    v = np.asarray(x if isinstance(x, list) else [], np.float64) if not isinstance(x, str) else np.zeros(0)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise EditError(f"{what} must be three finite numbers ({unit})")
+    return v
+
+
+def _rotation(degrees) -> np.ndarray:
+    """(3, 3) the turn about world x, then y, then z by ``degrees`` (3,)."""
+    out = np.eye(3)
+    for axis, a in enumerate(np.radians(degrees)):
+        c, s_ = np.cos(a), np.sin(a)
+        i, j = [k for k in range(3) if k != axis]
+        m = np.eye(3)
+        m[i, i], m[i, j], m[j, i], m[j, j] = c, -s_, s_, c
+        if axis == 1:
+            m = m.T                     # about y: z → x is the positive turn
+        out = m @ out
+    return out

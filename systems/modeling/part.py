@@ -35,6 +35,7 @@ MAX_BOUNDARY_POINTS = 1500
 THIN = 4.5                  # outline spacing ≤ local radius / THIN
 GRADING = 1.15              # neighbouring outline spacings differ by at most this factor
 MIN_OUTLINE_POINTS = 24
+THICKNESS = (0.2, 2.0)      # front-to-back depth / round
 DEFAULT_COLOR = (0.86, 0.55, 0.42)
 
 
@@ -182,18 +183,28 @@ def _resample_by(points: np.ndarray, at: np.ndarray, h: np.ndarray) -> np.ndarra
     return np.stack([np.interp(s, arc, loop[:, 0]), np.interp(s, arc, loop[:, 1])], axis=1)
 
 
-def sketch_part(points, view="front", depth=0.0, name: str = "part", anchor=None, color=None) -> SketchedPart:
+def sketch_part(points, view="front", depth=0.0, name: str = "part", anchor=None, color=None,
+                thickness: float = 1.0) -> SketchedPart:
     """A rigged part from a stroke (N, 2) drawn in ``view`` at ``depth`` (see the module
     docstring). Joints are named ``{name}_0`` (the root), ``{name}_1`` … in depth-first order.
     anchor (3,) world point: the joint nearest it (in the plane) becomes the root. color (3,) in
-    [0, 1]. Raises StrokeError (one line) for a stroke that cannot be a part."""
+    [0, 1]. thickness: the part's depth front to back as a share of round (0.2–2; 1 round).
+    Raises StrokeError (one line) for a stroke that cannot be a part."""
     t0 = time.perf_counter()
     frame = view_frame(view, depth)
+    try:
+        thickness = float(thickness)
+    except (TypeError, ValueError):
+        raise UserError(f"thickness must be a number (0.2 to 2 of round), got {thickness!r}") from None
+    if not THICKNESS[0] <= thickness <= THICKNESS[1]:
+        raise UserError(f"thickness = {thickness:g} is outside [{THICKNESS[0]:g}, {THICKNESS[1]:g}] of round")
     stroke = clean_stroke(points)
     t1 = time.perf_counter()
     outline, dist, axis, spacing = _resolve(stroke)
     t2 = time.perf_counter()
     mesh = inflate(outline, axis, spacing, dist)
+    if thickness != 1.0:
+        mesh.vertices[:, 2] *= thickness
     t3 = time.perf_counter()
     local_anchor = None
     if anchor is not None:
