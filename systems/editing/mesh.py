@@ -20,6 +20,10 @@ import numpy as np
 
 from animesh.components.skin import Skin
 
+SEAM_BLEND_RINGS = 6          # a union's seam is smoothed over this many rings either side
+SEAM_BLEND_STEPS = 30         # umbrella steps of that smoothing, the band's rim held
+SEAM_BLEND_LAMBDA = 0.5
+
 
 @dataclass
 class MeshPiece:
@@ -381,14 +385,18 @@ def _local_union(av, at, bv, bt):
     return v, t, source
 
 
-def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None, local=True) -> tuple[Skin, np.ndarray]:
+def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None, local=True,
+                blend_rings: int | None = None) -> tuple[Skin, np.ndarray]:
     """Boolean union of two closed skins (same joint index space) by manifold3d, with the skin
     weights recomputed near the seam only: new vertices (on the intersection curve) take half
     the weights of the nearest vertex of each input; input vertices closer than
     ``seam_radius`` to a new vertex blend in the other input's nearest weights, fading to 0 at
     the radius; every other vertex keeps its weights bit for bit. ``local``: union only where
     the bounding boxes overlap (:func:`_local_union`; the whole meshes where that fails).
-    Returns (Skin, seam (V,) bool: vertices whose weights were recomputed)."""
+    ``blend_rings`` (default SEAM_BLEND_RINGS): the seam's crease is smoothed over that many
+    rings of vertices either side of the intersection curve (RigMesh blends its seams the same
+    way; :func:`blend_seam`), 0 for the bare union.
+    Returns (Skin, seam (V,) bool: vertices whose weights were recomputed or that moved)."""
     from scipy.spatial import cKDTree
 
     res = _local_union(a.rest_vertices, a.triangles, b.rest_vertices, b.triangles) if local else None
@@ -440,12 +448,48 @@ def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None, local=True) ->
                 other_j[from_b], other_w[from_b] = a.joints[k], a.weights[k]
             joints[near], weights[near] = _blend(joints[near], weights[near], other_j, other_w, alpha)
             seam[near] = True
+    rings = SEAM_BLEND_RINGS if blend_rings is None else int(blend_rings)
+    if len(new_idx) and rings > 0:
+        ov, band = blend_seam(ov, ot, ~old, rings)
+        normals[band] = _face_normals_at(ov, ot, np.nonzero(band)[0])
+        seam |= band
     cols = None
     if a.colors is not None and b.colors is not None:
         cols = np.full((len(ov), 3), 0.8, np.float32)
         cols[old] = np.concatenate([a.colors, b.colors])[match[old]]
     return Skin(rest_vertices=ov, rest_normals=normals, triangles=ot, joints=joints, weights=weights,
                 inverse_bind=inverse_bind, colors=cols, name=a.name), seam
+
+
+def blend_seam(vertices, triangles, seam, rings: int, steps: int = SEAM_BLEND_STEPS):
+    """Smooth the crease of a union along its seam: umbrella smoothing of the vertices up to
+    ``rings`` edges from a ``seam`` (V,) bool vertex, its strength fading from full on the
+    seam to 0 past the band, everything else held — the band relaxes toward a membrane
+    spanning the two parts, a fillet in place of the crease. vertices (V, 3) float32,
+    triangles (T, 3). Returns (vertices (V, 3) float32, band (V,) bool: the vertices moved)."""
+    from scipy import sparse
+    n = len(vertices)
+    t = np.asarray(triangles, np.int64)
+    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    adj = sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                            shape=(n, n)).tocsr()
+    adj.data[:] = 1.0
+    ring = np.full(n, -1, np.int64)
+    ring[np.asarray(seam, bool)] = 0
+    front = np.asarray(seam, bool)
+    for k in range(1, rings + 1):
+        front = (adj @ front.astype(np.float64) > 0) & (ring < 0)
+        ring[front] = k
+    band = ring >= 0
+    idx = np.nonzero(band)[0]
+    strength = (1.0 - ring[idx] / (rings + 1.0))[:, None]
+    deg = np.asarray(adj.sum(axis=1)).ravel()[idx][:, None]
+    sub = adj[idx]
+    v = np.asarray(vertices, np.float64).copy()
+    for _ in range(steps):
+        lap = (sub @ v) / np.maximum(deg, 1) - v[idx]
+        v[idx] += SEAM_BLEND_LAMBDA * strength * lap
+    return v.astype(np.float32), band
 
 
 class _NearTree:

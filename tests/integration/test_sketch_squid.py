@@ -88,7 +88,10 @@ def test_the_part_joins_the_skin_watertight_with_its_joints_inside(horned):
     assert pos[0, horn, 1].max() > 0.9
 
 
-def test_a_part_sketched_onto_a_moving_tentacle_appears_where_it_was_drawn(walking_squid):
+def test_a_part_sketched_onto_a_moving_tentacle_appears_where_it_was_drawn(walking_squid, monkeypatch):
+    # placement, not the seam: the bare union (blending moves the band along the seam on purpose)
+    from animesh.systems.editing import mesh as mesh_edit
+    monkeypatch.setattr(mesh_edit, "SEAM_BLEND_RINGS", 0)
     t = 1.5
     pos, rot = pose_at(walking_squid, np.array([t]))
     j = walking_squid.skeleton.index("tentacle1_7")

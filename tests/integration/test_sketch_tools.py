@@ -77,3 +77,23 @@ def test_a_part_drawn_inside_the_body_is_refused_in_one_line():
     assert "inside" in str(e.value) and "\n" not in str(e.value)
     out = EditLog(ch).run([_sketch(LEG, depth=-0.08, onto="nearest", name="leg")])  # reaching out: fine
     assert out.skeleton.joint_count > ch.skeleton.joint_count
+
+
+def test_a_leg_sketched_onto_a_body_meets_it_in_a_blended_seam():
+    from support.meshcheck import dihedral_angles, self_intersections
+    from animesh.systems.editing import mesh as mesh_edit
+    body = sketch_part(BODY, view="side", name="body").character
+    op = _sketch(LEG, depth=-0.08, onto="nearest", name="leg")
+    blended = EditLog(body).run([op]).skin
+    old = mesh_edit.SEAM_BLEND_RINGS
+    try:
+        mesh_edit.SEAM_BLEND_RINGS = 0
+        bare = EditLog(body).run([op]).skin
+    finally:
+        mesh_edit.SEAM_BLEND_RINGS = old
+    p99 = {k: np.percentile(dihedral_angles(s.rest_vertices, s.triangles), 99) for k, s in
+           (("blended", blended), ("bare", bare))}
+    assert p99["blended"] < 27.0 and p99["blended"] < 0.75 * p99["bare"]
+    m = trimesh.Trimesh(blended.rest_vertices.astype(np.float64), blended.triangles, process=False)
+    assert m.is_watertight and m.is_volume and self_intersections(blended.rest_vertices, blended.triangles) == 0
+    np.testing.assert_allclose(blended.weights.sum(axis=1), 1.0, atol=1e-5)

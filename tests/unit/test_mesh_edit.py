@@ -110,8 +110,9 @@ def test_local_union_equals_the_whole_union_and_keeps_far_triangles():
     ib = np.tile(np.eye(4), (2, 1, 1))
     res = mesh_edit._local_union(sa.rest_vertices, sa.triangles, sb.rest_vertices, sb.triangles)
     assert res is not None                       # the local path did run
-    local, _ = mesh_edit.union_skins(sa, sb, ib)
-    whole, _ = mesh_edit.union_skins(sa, sb, ib, local=False)
+    # the bare unions (the seam's blending smooths each along its own triangulation)
+    local, _ = mesh_edit.union_skins(sa, sb, ib, blend_rings=0)
+    whole, _ = mesh_edit.union_skins(sa, sb, ib, local=False, blend_rings=0)
     ok_l, ml = _closed(local.rest_vertices, local.triangles)
     ok_w, mw = _closed(whole.rest_vertices, whole.triangles)
     assert ok_l and ok_w and ml.body_count == 1
@@ -123,3 +124,27 @@ def test_local_union_equals_the_whole_union_and_keeps_far_triangles():
     kept = [tuple(np.round(x, 6).ravel()) in tri_xyz for x in np.asarray(a.vertices, np.float32)[a.faces[far]]]
     assert all(kept)
     np.testing.assert_allclose(local.weights.sum(1), 1.0, rtol=1e-6)
+
+
+def test_the_seam_is_blended_closed_and_free_of_self_intersections():
+    from support.meshcheck import dihedral_angles, self_intersections
+    a = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    b = trimesh.creation.capsule(height=1.5, radius=0.35, count=[32, 32])
+    b.apply_translation([0, 0, 1.2])
+    sa, sb = _skin(a, 0), _skin(b, 1)
+    ib = np.tile(np.eye(4), (2, 1, 1))
+    bare, seam0 = mesh_edit.union_skins(sa, sb, ib, blend_rings=0)
+    blended, seam = mesh_edit.union_skins(sa, sb, ib)
+    ok, m = _closed(blended.rest_vertices, blended.triangles)
+    assert ok and m.body_count == 1
+    assert self_intersections(blended.rest_vertices, blended.triangles) == 0
+    assert seam.sum() > seam0.sum()                  # the band reaches past the seam's own vertices
+    # the crease along the seam: the sharpest edges of the bare union are where the two meet
+    crease = lambda s: np.percentile(dihedral_angles(s.rest_vertices, s.triangles), 99.5)
+    assert crease(blended) < 0.8 * crease(bare)
+    # far from the seam nothing moved
+    far = ~seam
+    src = np.concatenate([sa.rest_vertices, sb.rest_vertices])
+    assert np.all(mesh_edit._exact_match(src, blended.rest_vertices[far]) >= 0)
+    # a fillet fills the crease a little, nothing more
+    assert 0 <= m.volume - trimesh.Trimesh(bare.rest_vertices, bare.triangles).volume < 0.03 * m.volume
