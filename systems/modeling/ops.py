@@ -5,7 +5,9 @@ same code:
 - ``sketch {points, view, depth?, onto?, name?, time?, mirror?, color?, thickness?}``: a part
   from a stroke (:func:`systems.modeling.part.sketch_part`); ``thickness`` (0.2–2, default 1)
   scales it front to back from round. On an empty character it is the first part. A part
-  drawn wholly inside the shape it goes onto is refused. Without ``onto`` it is a new shape; with it, the
+  drawn wholly inside the shape it goes onto is refused. ``depth: "surface"`` draws onto the
+  character: the drawing plane goes through the surface seen under the part's root (the
+  character as posed at ``time``), and ``onto`` defaults to the nearest joint. Without ``onto`` it is a new shape; with it, the
   part is merged onto that joint by the motion-preserving :class:`Merge` as the character is
   posed at ``time`` (default 0): it appears where it was drawn and moves with ``onto`` from then
   on. ``onto: "nearest"`` picks the joint nearest the region the stroke encloses. ``mirror``
@@ -49,6 +51,7 @@ from animesh.systems.modeling.symmetry import Plane, choose_plane, mesh_spacing,
 
 OTHER_COLOR = (0.8, 0.8, 0.8)   # for a character whose skin had no colours, beside a coloured part
 NEAREST = "nearest"             # onto: the joint nearest the stroke
+SURFACE = "surface"             # depth: on the character's surface under the stroke
 INSIDE_SHARE = 1e-3             # a part adding less than this share of its volume lies inside
 SEAM_GREY = 0.8                 # the colour systems.editing.mesh.union_skins gives new seam vertices
 
@@ -233,17 +236,27 @@ class Sketch(Op):
             return self._first_part(ch, prefix, thickness)
         _, wp, wr = pose_now(ch, t)
         view = "front" if self.view is None else self.view
-        depth = 0.0 if self.depth is None else self.depth
-        if self.onto == NEAREST:
+        on_surface = self.depth == SURFACE
+        depth = 0.0 if self.depth is None or on_surface else self.depth
+        onto_name = NEAREST if on_surface and self.onto is None else self.onto
+        if on_surface and (ch.skin is None or not len(ch.skin.triangles)):
+            raise EditError("sketch: depth \"surface\" needs a character with a mesh to draw on")
+        if onto_name == NEAREST:
             onto = nearest_joint(wp, self.points, view_frame(view, depth))
         else:
-            onto = joint(ch, self.onto, "onto") if self.onto is not None else None
+            onto = joint(ch, onto_name, "onto") if onto_name is not None else None
         twin = None
         if self.mirror not in (None, False):
             twin = _unique_prefix(names + [prefix], f"{prefix}_mirror" if self.mirror is True
                                   else _name(self.mirror, "mirror", None))
-        part = sketch_part(self.points, view, depth, prefix, anchor=None if onto is None else wp[onto],
-                           color=self.color, thickness=thickness)
+        anchor = None if onto is None else wp[onto]
+        part = sketch_part(self.points, view, depth, prefix, anchor=anchor, color=self.color, thickness=thickness)
+        if on_surface:
+            # the drawing plane through the surface under the part's root (the character as
+            # posed at t, seen along the view): the root then sits on that surface
+            depth = surface_depth(ch, wp, wr, part.character.skeleton.rest_world()[0][0], part.frame[:3, 2])
+            part = sketch_part(self.points, view, depth, prefix, anchor=anchor, color=self.color,
+                               thickness=thickness)
         shape = Shape.of_part(part.character)
         to_bind = np.eye(4)
         if onto is not None:
@@ -288,6 +301,43 @@ class Sketch(Op):
         if plane is None:
             raise EditError("mirror: the character has no symmetry plane to mirror the part across")
         return plane
+
+
+def surface_depth(ch: Character, world_pos, world_rot, point, toward_viewer) -> float:
+    """The depth (metres along the view direction, as ``view_frame`` takes it) of the first
+    surface of ``ch`` posed at (world_pos (J, 3), world_rot (J, 4)) that a ray from the viewer
+    through ``point`` (3,) meets; EditError where it meets none. ``toward_viewer`` (3,) is the
+    drawing plane's z (−view direction)."""
+    from animesh.systems.skinning import skin_vertices
+    v, _ = skin_vertices(ch.skin, world_pos, world_rot)
+    v = np.asarray(v, np.float64)
+    tri = v[ch.skin.triangles.astype(np.int64)]
+    d = -np.asarray(toward_viewer, np.float64)
+    d /= np.linalg.norm(d)
+    p = np.asarray(point, np.float64)
+    reach = float(np.ptp(v, axis=0).max() + np.abs(v - p).max()) + 1.0
+    hit = _ray_hits(p - reach * d, d, tri)
+    if not len(hit):
+        raise EditError("sketch: the stroke is not over the character's surface (depth \"surface\" "
+                        "needs a part drawn over the body)")
+    first = p - reach * d + hit.min() * d
+    return float(first @ d)
+
+
+def _ray_hits(origin, direction, tri) -> np.ndarray:
+    """Distances (H,) along a ray (origin (3,), unit direction (3,)) to the triangles (T, 3, 3)
+    it crosses (Möller–Trumbore)."""
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    h = np.cross(direction, e2)
+    det = np.einsum("ij,ij->i", e1, h)
+    ok = np.abs(det) > 1e-15
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = origin - tri[:, 0]
+    u = inv * np.einsum("ij,ij->i", s, h)
+    q = np.cross(s, e1)
+    w = inv * (q @ direction)
+    t = inv * np.einsum("ij,ij->i", e2, q)
+    return t[ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0)]
 
 
 def empty_character(name: str = "creature") -> Character:

@@ -97,3 +97,25 @@ def test_a_leg_sketched_onto_a_body_meets_it_in_a_blended_seam():
     m = trimesh.Trimesh(blended.rest_vertices.astype(np.float64), blended.triangles, process=False)
     assert m.is_watertight and m.is_volume and self_intersections(blended.rest_vertices, blended.triangles) == 0
     np.testing.assert_allclose(blended.weights.sum(axis=1), 1.0, atol=1e-5)
+
+
+def test_a_part_sketched_onto_the_surface_has_its_root_on_it():
+    from scipy.spatial import cKDTree
+    body = sketch_part(BODY, view="side", name="body").character
+    # a fin drawn over the body's flank, seen from the side; its depth is the body's surface there
+    fin = np.c_[0.05 + 0.07 * np.cos(T), 0.66 + 0.04 * np.sin(T)]
+    out = EditLog(body).run([_sketch(fin, depth="surface", name="fin")])
+    sk = out.skeleton
+    assert sk.names[sk.parent[sk.index("fin_root")]].startswith("body_")     # on the nearest joint
+    root = out.skeleton.rest_world()[0][sk.index("fin_0")]
+    v = body.skin.rest_vertices.astype(np.float64)
+    e = body.skin.triangles
+    spacing = float(np.median(np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)))
+    gap, _ = cKDTree(v).query(root)
+    assert gap <= spacing
+    # the side view looks along −x: the body's near surface is at x > 0, the root there too
+    assert root[0] > 0.5 * v[:, 0].max()
+    off = np.c_[2.0 + 0.05 * np.cos(T), 0.05 * np.sin(T)]
+    with pytest.raises(EditError) as err:
+        EditLog(body).run([_sketch(off, depth="surface", name="fin")])
+    assert "surface" in str(err.value) and "\n" not in str(err.value)
