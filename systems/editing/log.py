@@ -13,11 +13,12 @@ from animesh.systems.editing.motion_ops import PasteLayer, PasteMotion, RecordLa
 from animesh.systems.editing.shape_ops import AddShape
 from animesh.systems.editing.skeleton_ops import CopyPart, Cut, DeletePart, InsertNode, Merge, PoseBone, RemoveNode
 from animesh.systems.editing.take_ops import AddTake, RemoveTake, SetTake
+from animesh.systems.modeling.cut import CutStroke
 from animesh.systems.modeling.ops import MirrorPart, Sketch, TransformPart
 
 OPS = {cls.name: cls for cls in (PoseBone, InsertNode, RemoveNode, Cut, Merge, CopyPart, PasteMotion,
                                  PasteLayer, RecordLayer, TimeShift, DeletePart, AddTake, SetTake, RemoveTake, AddShape,
-                                 Sketch, MirrorPart, TransformPart)}
+                                 Sketch, MirrorPart, TransformPart, CutStroke)}
 # Fields an op may leave out (an op class adds its own in ``optional``).
 OPTIONAL = {"name_", "layer"}
 

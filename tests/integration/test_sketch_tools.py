@@ -119,3 +119,14 @@ def test_a_part_sketched_onto_the_surface_has_its_root_on_it():
     with pytest.raises(EditError) as err:
         EditLog(body).run([_sketch(off, depth="surface", name="fin")])
     assert "surface" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_session_cuts_with_a_stroke_and_undoes_it():
+    s = Session()
+    assert s.execute("edit", _sketch(BODY, name="body"))["ok"]
+    # the side view's screen x is world −z: the body runs along z; a stroke across its middle
+    cut = s.execute("edit", {"op": "cut_stroke", "points": [[0.013, 0.3], [0.02, 0.9]], "view": "side"})
+    assert cut["ok"], cut
+    assert len(cut["result"]["shapes"]) == 2
+    undo = s.execute("undo")
+    assert undo["ok"] and undo["result"]["undid"] == "cut_stroke"
