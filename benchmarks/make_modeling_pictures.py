@@ -1,5 +1,5 @@
 """The pictures of docs/modeling.md: a smooth shaded close-up of a sketched cat head (one
-stroke, ears and all), and a body with a leg merged onto it (the seam blended) and a fin
+stroke, ears and all), a body cut in two by a stroke (``cut_stroke``), and a body with a leg merged onto it (the seam blended) and a fin
 sketched onto its flank with ``depth: "surface"``. Both are made by the same ``sketch`` edit
 ops that ``animesh edit`` and sessions run.
 
@@ -69,7 +69,13 @@ def main(argv=None) -> int:
                                                  "name": "head", "color": list(FUR)}])
     creature = EditLog(empty_character()).run([creature_ops()[0]])
     creature = EditLog(creature).run(creature_ops()[1:])
+    # a stroke across the body (side view: screen x is world −z), the cut-off half moved away
+    body = EditLog(empty_character()).run([creature_ops()[0]])
+    cut = EditLog(body).run([{"op": "cut_stroke", "points": [[0.05, 0.3], [0.08, 0.9]], "view": "side"}])
+    part = next(s[0] for s in cut.shapes() if s[0].endswith("_root"))
+    cut = EditLog(cut).run([{"op": "transform", "part": part, "move": [0.0, 0.05, -0.25]}])
     shots = {"model_smooth": (head, Camera(eye=(1.1, 0.5, 2.3), target=(0.0, 0.15, 0.0), aspect=w / h, fov_deg=35)),
+             "model_cut": (cut, Camera(eye=(1.7, 0.8, 0.5), target=(0.0, 0.6, 0.1), aspect=w / h, fov_deg=35)),
              "model_surface": (creature, Camera(eye=(1.5, 0.75, 0.9), target=(0.0, 0.5, 0.0), aspect=w / h,
                                                 fov_deg=35))}
     for name, (ch, cam) in shots.items():
