@@ -31,6 +31,7 @@ import numpy as np
 
 from animesh.components import quat
 from animesh.components.character import Character
+from animesh.components.skeleton import Skeleton
 from animesh.components.skin import Skin
 from animesh.systems.editing import mesh as mesh_edit
 from animesh.systems.editing.base import (
@@ -48,6 +49,7 @@ from animesh.systems.editing.skeleton_ops import Merge
 from animesh.systems.modeling.part import THICKNESS, sketch_part, view_frame
 from animesh.systems.modeling.stroke import as_points
 from animesh.systems.modeling.symmetry import Plane, choose_plane, mesh_spacing, symmetry_planes
+from animesh.systems.skinning import skin_vertices
 
 OTHER_COLOR = (0.8, 0.8, 0.8)   # for a character whose skin had no colours, beside a coloured part
 NEAREST = "nearest"             # onto: the joint nearest the stroke
@@ -308,7 +310,6 @@ def surface_depth(ch: Character, world_pos, world_rot, point, toward_viewer) -> 
     surface of ``ch`` posed at (world_pos (J, 3), world_rot (J, 4)) that a ray from the viewer
     through ``point`` (3,) meets; EditError where it meets none. ``toward_viewer`` (3,) is the
     drawing plane's z (−view direction)."""
-    from animesh.systems.skinning import skin_vertices
     v, _ = skin_vertices(ch.skin, world_pos, world_rot)
     v = np.asarray(v, np.float64)
     tri = v[ch.skin.triangles.astype(np.int64)]
@@ -342,7 +343,6 @@ def _ray_hits(origin, direction, tri) -> np.ndarray:
 
 def empty_character(name: str = "creature") -> Character:
     """A character with no joints and no skin: what a session holds before its first sketch."""
-    from animesh.components.skeleton import Skeleton
     return Character(name, Skeleton([], np.zeros(0, np.int64), np.zeros((0, 3))), None)
 
 
