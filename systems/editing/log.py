@@ -10,6 +10,7 @@ from animesh.components.character import Character
 from animesh.engine.errors import UserError
 from animesh.engine.limits import MAX_EDITS, MAX_EDITS_PER_RUN, MAX_JOINTS, MAX_UNDO_BYTES, MAX_VERTICES
 from animesh.systems.editing.base import EditError, Op, json_key
+from animesh.systems.editing.cut_ops import CutStroke
 from animesh.systems.editing.motion_ops import PasteLayer, PasteMotion, RecordLayer, TimeShift
 from animesh.systems.editing.part_ops import MirrorPart, Sketch, TransformPart
 from animesh.systems.editing.shape_ops import AddShape
@@ -18,7 +19,7 @@ from animesh.systems.editing.take_ops import AddTake, RemoveTake, SetTake
 
 OPS = {cls.name: cls for cls in (PoseBone, InsertNode, RemoveNode, Cut, Merge, CopyPart, PasteMotion,
                                  PasteLayer, RecordLayer, TimeShift, DeletePart, AddTake, SetTake, RemoveTake, AddShape,
-                                 Sketch, MirrorPart, TransformPart)}
+                                 Sketch, MirrorPart, TransformPart, CutStroke)}
 # Fields an op may leave out (an op class adds its own in ``optional``).
 OPTIONAL = {"name_", "layer"}
 

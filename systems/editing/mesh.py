@@ -20,6 +20,10 @@ import numpy as np
 
 from animesh.components.skin import Skin
 
+SEAM_BLEND_RINGS = 6          # a union's seam is smoothed over this many rings either side
+SEAM_BLEND_STEPS = 30         # umbrella steps of that smoothing, the band's rim held
+SEAM_BLEND_LAMBDA = 0.5
+
 
 @dataclass
 class MeshPiece:
@@ -308,6 +312,21 @@ def _clip_to_box(v, t, lo, hi):
     return verts, tris, cap, (np.concatenate(far) if far else np.zeros((0, 3), np.int64))
 
 
+def closed_manifold(vertices, triangles, face_id=None):
+    """A manifold3d solid of the mesh (vertices (N, 3), triangles (T, 3)), or None when it is
+    not closed and consistently oriented. manifold3d 3.x reports that in ``status()``, 4.x
+    raises ``ManifoldError`` from the constructor; both read as None here."""
+    import manifold3d
+    kw = {} if face_id is None else {"face_id": np.ascontiguousarray(face_id, np.uint32)}
+    mesh = manifold3d.Mesh(vert_properties=np.ascontiguousarray(vertices, np.float32),
+                           tri_verts=np.ascontiguousarray(triangles, np.uint32), **kw)
+    try:
+        solid = manifold3d.Manifold(mesh)
+    except getattr(manifold3d, "ManifoldError", RuntimeError):
+        return None
+    return solid if solid.status() == manifold3d.Error.NoError else None
+
+
 def _local_union(av, at, bv, bt):
     """Boolean union of two closed meshes computed where their bounding boxes overlap: both are
     split at the faces of that overlap box (plus a margin), the near parts closed and unioned by
@@ -315,7 +334,6 @@ def _local_union(av, at, bv, bt):
     Returns (vertices (N, 3) float32, triangles (T, 3) int64, source (N,) int64: index into
     the stacked input vertices [av; bv], -1 for new vertices), or None when there is nothing
     to gain or the pieces do not give a closed surface (the caller unions the whole meshes)."""
-    import manifold3d
     lo = np.maximum(av.min(0), bv.min(0))
     hi = np.minimum(av.max(0), bv.max(0))
     if np.any(lo > hi):
@@ -328,27 +346,22 @@ def _local_union(av, at, bv, bt):
         return None
     # A face id per triangle keeps manifold3d from re-triangulating coplanar triangles, which
     # could drop the boundary vertices that the far triangles are stitched to.
-    mans = [manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.ascontiguousarray(s[0], np.float32),
-                                                tri_verts=np.ascontiguousarray(s[1], np.uint32),
-                                                face_id=np.arange(len(s[1]), dtype=np.uint32)))
-            for s in sides]
-    if any(m.status() != manifold3d.Error.NoError for m in mans):
+    # The two sides' face ids follow on from each other, so a union triangle's id says which
+    # input triangle (and which side) it came from whatever manifold3d does with run ids
+    # (4.x merges the runs of two meshes that were never given an original id).
+    first = len(sides[0][1])
+    mans = [closed_manifold(s[0], s[1], face_id=start + np.arange(len(s[1]), dtype=np.uint32))
+            for s, start in zip(sides, (0, first))]
+    if any(m is None for m in mans):
         return None
     out = (mans[0] + mans[1]).to_mesh()
     ov = np.asarray(out.vert_properties, np.float32)[:, :3]
     ot = np.asarray(out.tri_verts, np.int64)
-    run_id, run_at, face = np.asarray(out.run_original_id), np.asarray(out.run_index) // 3, np.asarray(out.face_id)
-    # Runs come in the operands' creation order: the smaller original id is the first mesh.
-    ids = np.unique(run_id)
-    if len(ids) > 2 or len(run_at) != len(run_id) + 1:
+    face = np.asarray(out.face_id, np.int64)
+    all_cap = np.concatenate([sides[0][2], sides[1][2]])
+    if len(face) != len(ot) or (len(face) and (face.min() < 0 or face.max() >= len(all_cap))):
         return None
-    is_cap = np.zeros(len(ot), bool)
-    for r, rid in enumerate(run_id):
-        cap = sides[0 if rid == ids[0] else 1][2]
-        f = face[run_at[r]:run_at[r + 1]]
-        if len(f) and f.max() >= len(cap):
-            return None
-        is_cap[run_at[r]:run_at[r + 1]] = cap[f]
+    is_cap = all_cap[face]
     # Which input vertex each union vertex is (manifold3d keeps input coordinates exactly).
     nv = [len(av), len(bv)]
     src = np.concatenate([np.arange(nv[0]), nv[0] + np.arange(nv[1])])
@@ -372,26 +385,26 @@ def _local_union(av, at, bv, bt):
     return v, t, source
 
 
-def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None, local=True) -> tuple[Skin, np.ndarray]:
+def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None, local=True,
+                blend_rings: int | None = None) -> tuple[Skin, np.ndarray]:
     """Boolean union of two closed skins (same joint index space) by manifold3d, with the skin
     weights recomputed near the seam only: new vertices (on the intersection curve) take half
     the weights of the nearest vertex of each input; input vertices closer than
     ``seam_radius`` to a new vertex blend in the other input's nearest weights, fading to 0 at
     the radius; every other vertex keeps its weights bit for bit. ``local``: union only where
     the bounding boxes overlap (:func:`_local_union`; the whole meshes where that fails).
-    Returns (Skin, seam (V,) bool: vertices whose weights were recomputed)."""
-    import manifold3d
+    ``blend_rings`` (default SEAM_BLEND_RINGS): the seam's crease is smoothed over that many
+    rings of vertices either side of the intersection curve (RigMesh blends its seams the same
+    way; :func:`blend_seam`), 0 for the bare union.
+    Returns (Skin, seam (V,) bool: vertices whose weights were recomputed or that moved)."""
     from scipy.spatial import cKDTree
 
     res = _local_union(a.rest_vertices, a.triangles, b.rest_vertices, b.triangles) if local else None
     if res is not None:
         ov, ot, match = res
     else:
-        def man(s):
-            return manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.ascontiguousarray(s.rest_vertices, np.float32),
-                                                       tri_verts=np.ascontiguousarray(s.triangles, np.uint32)))
-        ma, mb = man(a), man(b)
-        if ma.status() != manifold3d.Error.NoError or mb.status() != manifold3d.Error.NoError:
+        ma, mb = closed_manifold(a.rest_vertices, a.triangles), closed_manifold(b.rest_vertices, b.triangles)
+        if ma is None or mb is None:
             raise ValueError("merge needs closed (watertight, consistently oriented) meshes on both sides")
         out = (ma + mb).to_mesh()
         ov = np.asarray(out.vert_properties, np.float32)[:, :3]
@@ -435,12 +448,48 @@ def union_skins(a: Skin, b: Skin, inverse_bind, seam_radius=None, local=True) ->
                 other_j[from_b], other_w[from_b] = a.joints[k], a.weights[k]
             joints[near], weights[near] = _blend(joints[near], weights[near], other_j, other_w, alpha)
             seam[near] = True
+    rings = SEAM_BLEND_RINGS if blend_rings is None else int(blend_rings)
+    if len(new_idx) and rings > 0:
+        ov, band = blend_seam(ov, ot, ~old, rings)
+        normals[band] = _face_normals_at(ov, ot, np.nonzero(band)[0])
+        seam |= band
     cols = None
     if a.colors is not None and b.colors is not None:
         cols = np.full((len(ov), 3), 0.8, np.float32)
         cols[old] = np.concatenate([a.colors, b.colors])[match[old]]
     return Skin(rest_vertices=ov, rest_normals=normals, triangles=ot, joints=joints, weights=weights,
                 inverse_bind=inverse_bind, colors=cols, name=a.name), seam
+
+
+def blend_seam(vertices, triangles, seam, rings: int, steps: int = SEAM_BLEND_STEPS):
+    """Smooth the crease of a union along its seam: umbrella smoothing of the vertices up to
+    ``rings`` edges from a ``seam`` (V,) bool vertex, its strength fading from full on the
+    seam to 0 past the band, everything else held — the band relaxes toward a membrane
+    spanning the two parts, a fillet in place of the crease. vertices (V, 3) float32,
+    triangles (T, 3). Returns (vertices (V, 3) float32, band (V,) bool: the vertices moved)."""
+    from scipy import sparse
+    n = len(vertices)
+    t = np.asarray(triangles, np.int64)
+    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    adj = sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                            shape=(n, n)).tocsr()
+    adj.data[:] = 1.0
+    ring = np.full(n, -1, np.int64)
+    ring[np.asarray(seam, bool)] = 0
+    front = np.asarray(seam, bool)
+    for k in range(1, rings + 1):
+        front = (adj @ front.astype(np.float64) > 0) & (ring < 0)
+        ring[front] = k
+    band = ring >= 0
+    idx = np.nonzero(band)[0]
+    strength = (1.0 - ring[idx] / (rings + 1.0))[:, None]
+    deg = np.asarray(adj.sum(axis=1)).ravel()[idx][:, None]
+    sub = adj[idx]
+    v = np.asarray(vertices, np.float64).copy()
+    for _ in range(steps):
+        lap = (sub @ v) / np.maximum(deg, 1) - v[idx]
+        v[idx] += SEAM_BLEND_LAMBDA * strength * lap
+    return v.astype(np.float32), band
 
 
 class _NearTree:
