@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from animesh.engine.errors import UserError
+from animesh.systems.editing.mesh import closed_manifold
 
 
 def arc_resample(s: np.ndarray, r: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -126,11 +127,9 @@ def union(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.nd
 
     solids = []
     for k, (v, tri) in enumerate(parts):
-        mesh = m3d.Mesh(vert_properties=np.ascontiguousarray(v, dtype=np.float32),
-                        tri_verts=np.ascontiguousarray(tri, dtype=np.uint32))
-        solid = m3d.Manifold(mesh)
-        if solid.status() != m3d.Error.NoError:
-            raise UserError(f"mesh part {k} is not a closed manifold ({solid.status().name})")
+        solid = closed_manifold(v, tri)
+        if solid is None:
+            raise UserError(f"mesh part {k} is not a closed manifold")
         solids.append(solid)
     out = m3d.Manifold.batch_boolean(solids, m3d.OpType.Add).to_mesh()
     verts = np.asarray(out.vert_properties, dtype=np.float64)[:, :3]
