@@ -9,8 +9,10 @@ frames) are written as an event of its stream, once known, so ``inspect`` can sa
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
 import signal
 import sys
 import time
@@ -18,7 +20,7 @@ import time
 from animesh.app import argtypes
 from animesh.devices.body_units import UNITS
 from animesh.devices.recording import RecordingWriter
-from animesh.devices.routes import make_route, with_units
+from animesh.devices.routes import check_route, make_route, with_units
 from animesh.engine.errors import UserError
 
 
@@ -124,17 +126,32 @@ def run(args) -> int:
     def on_signal(signum, frame):
         stop["flag"] = True
 
+    # What can never work is refused before the file is made: an address this machine cannot
+    # listen on, a path that is not a serial port. (A device not there yet is waited for.)
+    problem = source.port_problem() if hasattr(source, "port_problem") else None
+    if problem is None and hasattr(source, "listen"):
+        ok, why = check_route(spec, args.port, args.listen)
+        problem = None if ok else why
+    if problem:
+        raise UserError(f"{args.device}: {problem}")
+    source.open()
     old = signal.signal(signal.SIGINT, on_signal)
     old_term = signal.signal(signal.SIGTERM, on_signal)
-    writer = RecordingWriter(args.out)
+    try:
+        writer = RecordingWriter(args.out)
+    except BaseException:
+        source.close()
+        signal.signal(signal.SIGINT, old)
+        signal.signal(signal.SIGTERM, old_term)
+        raise
     rec = Recorder(source, writer)
-    source.open()
     port = getattr(source, "port", None)
     if not args.quiet:
         where = f" on {args.listen}:{port}" if port is not None and hasattr(source, "listen") else ""
         print(f"recording {args.device}{where} to {args.out}; Ctrl-C stops", flush=True)
     t_start = time.monotonic()
     t_print = t_start
+    failed: OSError | None = None
     try:
         while not stop["flag"]:
             now = time.monotonic()
@@ -147,13 +164,27 @@ def run(args) -> int:
                 t_print = now
                 print(rec.line(), flush=True)
             time.sleep(0.005)
-    finally:
         rec.step(time.monotonic())
+    except OSError as e:  # the disk filled, the file grew past a limit
+        failed = e
+    finally:
         final = rec.line()
         source.close()
-        writer.close()
+        try:
+            writer.close()
+        except OSError as e:
+            failed = failed or e
         signal.signal(signal.SIGINT, old)
         signal.signal(signal.SIGTERM, old_term)
+    if failed is not None:
+        # Frames already written stay readable (a recording cut off at any byte keeps what came
+        # before); a file that holds none is removed rather than left as a partial file.
+        if rec.frames == 0:
+            with contextlib.suppress(OSError):
+                os.unlink(args.out)
+            raise UserError(f"cannot write {args.out}: {failed.strerror or failed}; nothing was recorded")
+        raise UserError(f"cannot write {args.out}: {failed.strerror or failed}; the frames written "
+                        "before it are kept and readable")
     if not args.quiet:
         print(final, flush=True)
         print(f"wrote {rec.frames} frames in {len(rec._states)} stream(s) to {args.out}", flush=True)

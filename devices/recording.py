@@ -48,10 +48,12 @@ import struct
 import time
 from dataclasses import dataclass, field
 
+import lz4.frame
 import numpy as np
+import zstandard
 from mcap.exceptions import McapError
-from mcap.records import Channel, Footer, Message
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Footer, Message
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
@@ -62,6 +64,7 @@ from animesh.devices.joint_sets import natural_view
 from animesh.devices.source import Topology, implausible
 from animesh.devices.timeline import play_times
 from animesh.engine.errors import FormatError, UserError
+from animesh.engine.limits import MAX_JOINTS
 
 FRAME_ENCODING = "animesh.frame/1"
 TOPOLOGY_FORMAT = "animesh.topology/1"
@@ -91,7 +94,12 @@ def topology_to_json(name: str, topology: Topology) -> dict:
 def topology_from_json(obj: dict) -> Topology:
     """Inverse of :func:`topology_to_json`; raises ValueError/KeyError/TypeError on bad input."""
     if obj.get("format") != TOPOLOGY_FORMAT:
-        raise ValueError(f"unknown topology format {obj.get('format')!r}")
+        raise ValueError(f"unknown topology format {str(obj.get('format'))[:40]!r}")
+    joints, parents = obj["joints"], obj["parents"]
+    if not isinstance(joints, list) or len(joints) > MAX_JOINTS:
+        raise ValueError(f"a topology of more than {MAX_JOINTS} joints, the limit of a skeleton")
+    if not isinstance(parents, list) or not all(isinstance(k, int) and -1 <= k < len(joints) for k in parents):
+        raise ValueError("parents must be joint indices from -1 to the joint count")
     sk = Skeleton(obj["joints"], obj["parents"], obj["offsets"], obj.get("rest_rotations"))
     if not (np.all(np.isfinite(sk.offset)) and np.all(np.isfinite(sk.rest_rotation))):
         raise ValueError("offsets and rest_rotations must be finite numbers")
@@ -283,6 +291,43 @@ class _Torn(Exception):
     pass
 
 
+# A chunk's records are inflated at most this far, whatever its compressed data says: a chunk
+# that declares 1 kB and inflates to 2 GiB is refused at its declared size plus one byte.
+MAX_CHUNK_BYTES = 256 << 20
+
+
+def _inflate(chunk: Chunk, where: str, pos: int) -> bytes:
+    """The uncompressed records of ``chunk``, never more than it declares (FormatError past that)."""
+    want = chunk.uncompressed_size
+    if want > MAX_CHUNK_BYTES:
+        raise FormatError(f"{where}: byte {pos}: a chunk of {want} bytes, over the limit of {MAX_CHUNK_BYTES}")
+    if chunk.compression in ("", "none"):
+        data = chunk.data
+    elif chunk.compression == "zstd":
+        with zstandard.ZstdDecompressor().stream_reader(chunk.data) as r:
+            data = r.read(want + 1)
+    elif chunk.compression == "lz4":
+        data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=want + 1)
+    else:
+        raise FormatError(f"{where}: byte {pos}: chunk compression {chunk.compression[:20]!r} is not zstd or lz4")
+    if len(data) != want:
+        raise FormatError(f"{where}: byte {pos}: a chunk declares {want} bytes and inflates to "
+                          f"{'more' if len(data) > want else len(data)}")
+    return data
+
+
+def _records(stream, where: str, strict):
+    """The records of an MCAP stream, chunks broken up after a bounded inflate."""
+    for record in StreamReader(stream, emit_chunks=True).records:
+        if isinstance(record, Chunk):
+            plain = Chunk(message_start_time=record.message_start_time, message_end_time=record.message_end_time,
+                          uncompressed_size=record.uncompressed_size, uncompressed_crc=record.uncompressed_crc,
+                          compression="", data=_inflate(record, where, strict.pos))
+            yield from breakup_chunk(plain)
+        else:
+            yield record
+
+
 class _StrictFile:
     """A file whose short reads raise, so a torn last record is never decoded as a short one."""
 
@@ -326,7 +371,7 @@ def read_recording(path) -> Recording:
         footer = False
         frame_count = 0
         try:
-            for record in StreamReader(strict).records:
+            for record in _records(strict, where, strict):
                 if isinstance(record, Channel):
                     parts = record.topic.split("/")
                     if len(parts) == 3 and parts[0] == "" and parts[2] in ("topology", "frames", "faults"):
@@ -387,8 +432,9 @@ def _take_message(rec, where, pos, ch, msg, topo, frames) -> None:
             obj.setdefault("stream", name)
             obj.setdefault("log_time_ns", int(msg.log_time))
             rec.events.append(obj)
-    except (ValueError, KeyError, TypeError) as e:
-        raise FormatError(f"{where}: byte {pos}: bad {role} message on stream {name!r}: {e}") from None
+    except (ValueError, KeyError, TypeError, OverflowError, RecursionError) as e:
+        what = "nested too deeply" if isinstance(e, RecursionError) else str(e)[:120]
+        raise FormatError(f"{where}: byte {pos}: bad {role} message on stream {name!r}: {what}") from None
 
 
 def frame_joint_count(frame: Frame) -> int | None:

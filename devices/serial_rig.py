@@ -15,8 +15,11 @@ once the rig answers with a HELLO.
 from __future__ import annotations
 
 import binascii
+import errno
 import json
+import os
 import struct
+import termios
 import threading
 import time
 from dataclasses import dataclass
@@ -292,6 +295,24 @@ class SerialRigSource(LiveSource):
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self._thread = None
+
+    def port_problem(self) -> str | None:
+        """Why the path can never be this rig's port (it exists and is not a terminal device:
+        ``/dev/null``, a regular file), or None. A missing path is not a problem: the rig may be
+        plugged in later."""
+        try:
+            fd = os.open(self.path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY)
+        except FileNotFoundError:
+            return None
+        except OSError as err:
+            return None if err.errno in (errno.EACCES, errno.EBUSY) else f"cannot open {self.path}: {err.strerror}"
+        try:
+            termios.tcgetattr(fd)
+        except termios.error:
+            return f"{self.path} is not a serial port"
+        finally:
+            os.close(fd)
+        return None
 
     def _open_port(self):
         import serial

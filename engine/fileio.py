@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import stat
 import tempfile
 import time
 from pathlib import Path
@@ -30,10 +31,19 @@ _LEGACY_TEMP = re.compile(r"^\.animesh-[A-Za-z0-9_]+\.tmp$")
 _LEGACY_STALE_AFTER_S = 3600.0
 
 
+MAX_JSON_BYTES = 256 << 20  # of one JSON file (a day-long session script is a few MB)
+
+
 def read_json(path, hint: str = ""):
-    """The JSON document in ``path``; FormatError naming the file (and ``hint``) otherwise."""
+    """The JSON document in ``path``; FormatError naming the file (and ``hint``) otherwise. Only a
+    regular file of at most MAX_JSON_BYTES is read (``/dev/zero`` never ends)."""
     try:
         with open(path, encoding="utf-8") as fh:
+            st = os.fstat(fh.fileno())
+            if not stat.S_ISREG(st.st_mode):
+                raise FormatError(f"{path}: not a regular file")
+            if st.st_size > MAX_JSON_BYTES:
+                raise FormatError(f"{path}: {st.st_size} bytes, over the limit of {MAX_JSON_BYTES} for a JSON file")
             return json.load(fh)
     except OSError as err:
         raise FormatError(f"{path}: cannot read: {err.strerror or err}") from None

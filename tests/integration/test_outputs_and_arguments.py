@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -183,3 +184,80 @@ def test_gltf_buffers_stay_inside_the_files_folder(worker, tmp_path):
     doc["buffers"][0]["uri"] = "bin/c.bin"
     (inner / "c.gltf").write_text(json.dumps(doc))
     assert outcome(worker.run(["inspect", "upload/c.gltf"], str(tmp_path), timeout=60)) == "ok"
+
+
+# Routes that can never work are refused before the recording file is made.
+NEVER_RECORDS = [
+    (["record", "--device", "osceleton", "--listen", "1.2.3.4", "--seconds", "1", "--out", "r.mcap"], "cannot listen"),
+    (["record", "--device", "osceleton", "--listen", "nosuch.invalid", "--seconds", "1", "--out", "r.mcap"],
+     "cannot listen"),
+    (["record", "--device", "vmc", "--listen", "::1", "--seconds", "1", "--out", "r.mcap"], "cannot listen"),
+    (["record", "--device", "serial:/dev/null", "--seconds", "1", "--out", "r.mcap"], "not a serial port"),
+    (["record", "--device", "serial:/dev/zero", "--seconds", "1", "--out", "r.mcap"], "not a serial port"),
+    (["record", "--device", "leap-playback:/dev/zero", "--seconds", "1", "--out", "r.mcap"], "not a regular file"),
+]
+
+
+@pytest.mark.parametrize("argv,needle", NEVER_RECORDS, ids=[" ".join(a[:5]) for a, _ in NEVER_RECORDS])
+def test_a_recording_that_cannot_start_leaves_no_file(worker, tmp_path, argv, needle):
+    result = worker.run(argv, str(tmp_path), timeout=60)
+    assert outcome(result) == "refused", result
+    assert needle in result["stderr"], result["stderr"]
+    assert not (tmp_path / "r.mcap").exists()
+
+
+def test_a_recording_that_runs_out_of_room_keeps_what_it_wrote(tmp_path):
+    import resource
+    import signal
+
+    def limited():  # the file may not grow past 20 kB: what a full disk does to a write
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+    shutil.copy(Path(__file__).parents[1] / "golden" / "leap_wave.mcap", tmp_path / "in.mcap")
+    r = subprocess.run([sys.executable, "-m", "animesh.app.cli", "record", "--device", "recording:in.mcap",
+                        "--out", "out.mcap", "--quiet"], cwd=tmp_path, preexec_fn=limited,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip()
+    assert len(line.splitlines()) == 1 and "cannot write out.mcap" in line and "kept" in line, line
+    from animesh.devices.recording import read_recording
+    rec = read_recording(tmp_path / "out.mcap")
+    assert sum(len(frames) for _, frames in rec.streams.values()) > 10
+
+
+def _mcap(records) -> bytes:
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import Footer, Header
+    magic = b"\x89MCAP0\r\n"
+    b = RecordBuilder()
+    Header(profile="", library="test").write(b)
+    for rec in records:
+        rec.write(b)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(b)
+    return magic + b.end() + magic
+
+
+def test_a_recording_chunk_inflates_no_further_than_it_declares(worker, tmp_path):
+    import zstandard
+    from mcap.records import Chunk
+    z = zstandard.ZstdCompressor(level=1).compressobj()
+    data = b"".join(z.compress(bytes(1 << 20)) for _ in range(64)) + z.flush()  # 64 MiB of zeros
+    (tmp_path / "bomb.mcap").write_bytes(_mcap([Chunk(message_start_time=0, message_end_time=0,
+                                                      uncompressed_size=1024, uncompressed_crc=0,
+                                                      compression="zstd", data=data)]))
+    result = worker.run(["inspect", "bomb.mcap"], str(tmp_path), timeout=60)
+    assert outcome(result) == "refused", result
+    assert "declares 1024 bytes and inflates to more" in result["stderr"]
+
+
+def test_a_recording_topology_past_the_joint_ceiling_is_one_line(worker, tmp_path):
+    from mcap.records import Channel, Message
+    topo = {"format": "animesh.topology/1", "joints": [f"j{k}" for k in range(40_000)],
+            "parents": [-1] + list(range(39_999)), "offsets": [[0, 0.01, 0]] * 40_000}
+    (tmp_path / "wide.mcap").write_bytes(_mcap([
+        Channel(id=1, schema_id=0, topic="/s/topology", message_encoding="json", metadata={}),
+        Message(channel_id=1, sequence=0, log_time=0, publish_time=0, data=json.dumps(topo).encode())]))
+    result = worker.run(["inspect", "wide.mcap"], str(tmp_path), timeout=60)
+    assert outcome(result) == "refused", result
+    assert "more than 10000 joints" in result["stderr"]
