@@ -13,7 +13,7 @@ for pkg in libegl1 libegl-mesa0 libgl1-mesa-dri libglu1-mesa; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
 done
 if [ "$want_test" = 1 ]; then
-  for pkg in liblo-tools xvfb xdotool nodejs npm; do
+  for pkg in liblo-tools xvfb xdotool chromium nodejs npm; do
     if [ "$pkg" = nodejs ] || [ "$pkg" = npm ]; then command -v "${pkg/nodejs/node}" >/dev/null 2>&1 && continue; fi
     dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
   done
@@ -36,5 +36,9 @@ if [ "$want_test" = 1 ]; then
   fi
 else
   .venv/bin/python -m pip install -q -e .
+fi
+# The audience page's three.js, vendored from the npm registry (pinned, integrity-checked).
+if command -v npm >/dev/null 2>&1; then
+  app/audience/fetch_three.sh || echo "setup: could not vendor three.js; the audience page will say so"
 fi
 echo "setup: ready (.venv)"

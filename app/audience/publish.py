@@ -1,0 +1,128 @@
+"""What a studio, a kiosk or a realtime session hands the audience server, once per frame.
+
+:class:`Audience` owns the server. ``publish(session, camera=None, performer=None)`` after a
+frame's ticks: when the session's character is another object than the one last sent (an
+edit, an undo, a new load: characters are never changed in place) the new one is encoded as
+GLB on the server's thread and sent to every page; then the joints' skinning matrices of the
+pose being shown go out as one frame message. The engine's cost is the matrices (J × 48 bytes)
+and a header: no vertex leaves the process after the GLB.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+from animesh.app.audience.protocol import frame_message, parse_listen
+from animesh.app.audience.server import AudienceServer
+from animesh.engine.errors import UserError
+from animesh.systems.fk import skin_matrices
+
+log = logging.getLogger("animesh.audience")
+STATS_EVERY = 1.0   # seconds between the server's figures copied into the session's telemetry
+
+
+def character_glb(character) -> bytes:
+    """The character in its rest pose as GLB bytes (scenes.gltf_export, no animation)."""
+    from animesh.scenes.gltf_export import glb_bytes, glb_document
+
+    doc, binary = glb_document(character, None, name=character.name)
+    return glb_bytes(doc, binary)
+
+
+def hex_colour(rgb) -> str | None:
+    if rgb is None:
+        return None
+    return "#" + "".join(f"{int(v):02x}" for v in rgb[:3])
+
+
+def caption_of(session, performer: tuple | None = None) -> dict:
+    """The caption's fields: the character, the take being recorded (or the newest take), the
+    performer's name and colour ("#rrggbb") when the caller knows them."""
+    ch = session.character
+    take = None
+    if ch is not None:
+        if session.recording:
+            take = f"recording take {len(ch.takes) + 1}"
+        elif ch.takes:
+            take = ch.takes[-1].name
+    name, colour = performer if performer is not None else (None, None)
+    return {"character": ch.name if ch is not None else None, "take": take, "performer": name,
+            "colour": hex_colour(colour) if not isinstance(colour, str) else colour}
+
+
+class Audience:
+    """``Audience(listen)`` (``"[HOST:]PORT"`` or (host, port)) starts the server; ``close()``
+    stops it. One per process; a restarted session makes a new one on the same port."""
+
+    def __init__(self, listen, max_fps: float = 60.0) -> None:
+        host, port = parse_listen(listen) if isinstance(listen, str) else listen
+        self.server = AudienceServer(host, port, max_fps=max_fps)
+        try:
+            self.host, self.port = self.server.start()
+        except OSError as e:
+            raise UserError(f"--audience {host}:{port}: cannot listen there: {e.strerror or e}") from None
+        self.generation = 0
+        self._character = None
+        self._caption: dict | None = None
+        self._last_stats = 0.0
+        self._encoder: threading.Thread | None = None
+        log.info("audience: the performance is at %s", self.server.url)
+
+    @property
+    def url(self) -> str:
+        return self.server.url
+
+    def character_changed(self, character) -> None:
+        """Send ``character`` to every page (encoded on a helper thread: never in the frame)."""
+        self._character = character
+        self.generation += 1
+        gen = self.generation
+        if character is None or character.skin is None:
+            return
+
+        def encode() -> None:
+            try:
+                self.server.set_character(gen, character_glb(character))
+            except Exception as e:  # a character the writer refuses: the pages keep the last one
+                log.warning("audience: cannot send %s: %s", character.name, f"{type(e).__name__}: {e}".splitlines()[0])
+
+        self._encoder = threading.Thread(target=encode, name="animesh-audience-glb", daemon=True)
+        self._encoder.start()
+
+    def publish(self, session, camera=None, performer: tuple | None = None) -> None:
+        """After a frame: the pose ``session`` shows now (its display pose), the camera the
+        window shows (an engine Camera or (eye, target, up, fov_deg); None: the page orbits),
+        ``performer`` (name, colour) for the caption."""
+        ch = session.character
+        if ch is not self._character:
+            self.character_changed(ch)
+        caption = caption_of(session, performer)
+        if caption != self._caption:
+            self._caption = caption
+            self.server.set_caption(caption)
+        if ch is None or session.ce is None or ch.skin is None:
+            return
+        joints = session.world.table("joints")
+        rows = joints.rows(session.ce)
+        c = joints.columns
+        mats = skin_matrices(c["display_pos"][rows], c["display_rot"][rows], c["inverse_bind"][rows])
+        if camera is not None and hasattr(camera, "eye"):
+            camera = (camera.eye, camera.target, camera.up, camera.fov_deg)
+        self.server.publish_frame(self.generation, frame_message(self.generation, session.next_tick,
+                                                                  session.time, mats, camera))
+        now = time.monotonic()
+        if now - self._last_stats >= STATS_EVERY:
+            self._last_stats = now
+            tel = session.world.resource("telemetry")
+            if tel is not None:
+                st = self.server.stats()
+                for k in ("clients", "frame_bytes_per_client_per_s", "frames_skipped", "bad_requests",
+                          "closed_sent_data", "closed_too_big", "disconnects"):
+                    tel.counters["audience_" + k] = int(st[k])
+
+    def stats(self) -> dict:
+        return self.server.stats()
+
+    def close(self) -> None:
+        self.server.stop()
