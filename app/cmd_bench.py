@@ -9,7 +9,7 @@ import time
 from animesh.app import argtypes
 
 TOPICS = ("bench_core", "bench_render", "bench_match", "bench_edit", "bench_ingest", "bench_io", "bench_session",
-          "bench_model", "bench_studio", "bench_batch", "bench_kiosk")
+          "bench_model", "bench_studio", "bench_batch", "bench_kiosk", "bench_audience")
 OPT_IN = ("bench_batch",)  # slow (it starts clusters): runs only when --only names it
 
 

@@ -11,6 +11,7 @@ import sys
 import time
 
 from animesh.app import argtypes
+from animesh.app.audience.publish import Audience, audience_listen, scene_camera
 from animesh.app.session.core import Session
 from animesh.app.session.runner import AUTOSAVE_NAME, Autosave, GifRecorder, run_commands
 from animesh.app.session.script import read_script
@@ -32,6 +33,8 @@ def add_arguments(p) -> None:
     p.add_argument("--recover", metavar="DIR", type=argtypes.input_dir(),
                    help="reopen the autosave in DIR (after a crash) and carry on")
     p.add_argument("--no-autosave", dest="autosave", action="store_false", help="do not autosave into --out")
+    p.add_argument("--audience", metavar="[HOST:]PORT", type=audience_listen,
+                   help="with --realtime: show the performance to browsers at http://HOST:PORT/ (host 127.0.0.1 unless given)")
 
 
 def _check_out(folder: str) -> None:
@@ -66,16 +69,25 @@ def run(args) -> int:
         ch = session.character
         recovered = {"from": path, "takes": [t.name for t in ch.takes], "edits": log.cursor,
                      "joints": ch.skeleton.joint_count}
+    if args.audience is not None and not args.realtime:
+        raise UserError("--audience needs --realtime (a performance is watched as it happens)")
     gif = GifRecorder(fps=args.gif_fps) if args.gif else None
     autosave = Autosave(out if args.autosave else None)
     wall = time.perf_counter()
     def say(entry):  # in real time a person is watching: one line per command, as it runs
         state = "ok" if entry["ok"] else entry["error"]
         print(f"animesh session: t {entry['t']:.2f} s {entry['do']}: {state}", file=sys.stderr, flush=True)
+    audience = Audience(args.audience) if args.audience is not None else None
+    if audience is not None:
+        print(f"animesh session: the audience view is at {audience.url}", file=sys.stderr, flush=True)
     try:
         ticks = run_commands(session, commands, gif=gif, realtime=args.realtime, autosave=autosave,
-                             on_command=say if args.realtime else None)
+                             on_command=say if args.realtime else None,
+                             on_tick=None if audience is None else
+                             lambda s: audience.publish(s, camera=scene_camera(s.character)))
     finally:
+        if audience is not None:
+            audience.close()
         session.close()
         autosave.finish()
     wall = time.perf_counter() - wall

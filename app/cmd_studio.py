@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 
 from animesh.app import argtypes
+from animesh.app.audience.publish import Audience, audience_listen
 from animesh.app.demo_output import parse_size
 from animesh.app.session.runner import AUTOSAVE_NAME
 from animesh.app.studio.controller import Studio
@@ -36,6 +37,8 @@ def add_arguments(p) -> None:
     p.add_argument("--no-autosave", dest="autosave", action="store_false", help="do not autosave into --out")
     p.add_argument("--status", metavar="FILE", type=argtypes.output_file(".json", new_folder=True), help="keep a JSON status file up to date (tests, benchmarks)")
     p.add_argument("--bench", type=argtypes.finite_float(0.1, 3600, wall_clock=True), metavar="SECONDS", help="close by itself after SECONDS, writing frame times")
+    p.add_argument("--audience", metavar="[HOST:]PORT", type=audience_listen,
+                   help="show the performance to browsers at http://HOST:PORT/ (host 127.0.0.1 unless given)")
     p.add_argument("--bench-out", metavar="FILE", type=argtypes.output_file(".json", new_folder=True), help="where --bench writes its figures (JSON)")
 
 
@@ -85,4 +88,11 @@ def run(args) -> int:
     win = StudioWindow(studio, size=size, msaa=msaa, fps=args.fps, status=args.status,
                        camera_device=args.camera_device, bench=args.bench, bench_out=args.bench_out)
     studio.reset_view()
-    return win.run()
+    if args.audience is not None:
+        win.audience = Audience(args.audience)
+        print(f"animesh studio: the audience view is at {win.audience.url}", flush=True)
+    try:
+        return win.run()
+    finally:
+        if win.audience is not None:
+            win.audience.close()

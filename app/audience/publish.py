@@ -30,6 +30,35 @@ def character_glb(character) -> bytes:
     return glb_bytes(doc, binary)
 
 
+def audience_listen(text: str) -> tuple[str, int]:
+    """argparse type of ``--audience [HOST:]PORT``: a bad value is one line, exit 2."""
+    import argparse
+
+    try:
+        return parse_listen(text)
+    except UserError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix(f"--audience {text!r}: ")) from None
+
+
+def scene_camera(character):
+    """The camera a character's scene names (meta ``show_camera`` or ``camera``: eye, target,
+    up, fov_deg) as (eye, target, up, fov_deg), or None (the page frames it and orbits)."""
+    if character is None:
+        return None
+    cam = character.meta.get("show_camera", character.meta.get("camera", {}))
+    if "eye" not in cam or "target" not in cam:
+        return None
+    return cam["eye"], cam["target"], cam.get("up", (0.0, 1.0, 0.0)), float(cam.get("fov_deg", 35.0))
+
+
+def kiosk_view(director, stages) -> tuple:
+    """(session, camera, performer) of what a kiosk's audience sees: the creature the first
+    performer drives, with their colour, else the first creature; its scene's camera."""
+    perf = next(iter(getattr(director, "performers", {}).values()), None)
+    session = (perf.stage if perf is not None else stages[0]).session
+    return session, scene_camera(session.character), (None if perf is None else (perf.id, perf.colour))
+
+
 def hex_colour(rgb) -> str | None:
     if rgb is None:
         return None

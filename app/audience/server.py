@@ -9,8 +9,9 @@ bytes is closed by websockets (1009), a handshake that is garbage or does not fi
 
 The engine thread hands over the newest frame with :meth:`AudienceServer.publish_frame` (a
 reference swap and, at most once per loop turn, a wake-up: it never waits for the network).
-Each client's sender takes the newest frame when it is ready for one, so a slow client skips
-frames, it never queues them, and no client sends faster than ``max_fps``.
+On the loop, the newest frame goes out in one write per page (websockets' ``broadcast``, no
+per-page task), at most ``max_fps`` times a second; a page whose socket still holds more than
+:data:`SLOW_CLIENT_BYTES` unsent skips it, so a slow client skips frames, it never queues them.
 """
 from __future__ import annotations
 
@@ -34,8 +35,30 @@ MISSING_VENDOR = ("the audience page's three.js is not vendored (app/audience/st
 MAX_MESSAGE = 1024          # bytes a client may send before it is closed (it should send none)
 OPEN_TIMEOUT = 5.0          # seconds for an HTTP request / WebSocket handshake to complete
 MAX_CLIENTS = 256
+SLOW_CLIENT_BYTES = 16 * 1024  # a page with this much not yet taken by the kernel skips frames
 WS_PATH = "/ws"
 mimetypes.add_type("text/javascript", ".js")
+
+
+def _connection_class(server: "AudienceServer"):
+    """websockets' server connection, reporting a request that failed before it became a page
+    (websockets drops those silently)."""
+    from websockets.asyncio.server import ServerConnection
+
+    class Connection(ServerConnection):
+        async def handshake(self, *args, **kwargs) -> None:
+            try:
+                await super().handshake(*args, **kwargs)
+            except asyncio.CancelledError:  # open_timeout: half a request and then nothing
+                server.bad_request(self.remote_address, f"no whole request within {OPEN_TIMEOUT:g} s")
+                raise
+            exc = self.protocol.handshake_exc
+            if self.request is None or exc is not None:
+                cause = exc.__cause__ if exc is not None and exc.__cause__ is not None else exc
+                server.bad_request(self.remote_address, f"{type(cause).__name__}: {cause}" if cause else
+                                   "closed before a whole request")
+
+    return Connection
 
 
 def vendor_missing() -> list[str]:
@@ -45,11 +68,11 @@ def vendor_missing() -> list[str]:
 
 @dataclass(eq=False)
 class _Client:
+    ws: object
     address: str
     connected: float = field(default_factory=time.monotonic)
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     generation: int = -1
-    seq: int = -1
     frames: int = 0
     skipped: int = 0
     frame_bytes: int = 0
@@ -74,6 +97,9 @@ class AudienceServer:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
         self._stopped: asyncio.Event | None = None
+        self._timer: asyncio.TimerHandle | None = None
+        self._sent_seq = -1
+        self._last_sent = 0.0
         self._gone_bytes = 0                    # frame bytes of clients that left (for the totals)
 
     # ------------------------------------------------------------------ life
@@ -109,8 +135,10 @@ class AudienceServer:
 
         self._stopped = asyncio.Event()
         wslog = logging.getLogger("animesh.audience.ws")
+        wslog.setLevel(logging.INFO)  # websockets logs a failed handshake at INFO: the filter counts it
         wslog.addFilter(self._log_filter)
         async with serve(self._client, self.host, self.port, process_request=self._http,
+                         create_connection=_connection_class(self),
                          max_size=MAX_MESSAGE, open_timeout=OPEN_TIMEOUT, ping_interval=10, ping_timeout=10,
                          close_timeout=2, write_limit=64 * 1024, compression=None, logger=wslog,
                          server_header="animesh-audience") as server:
@@ -142,24 +170,61 @@ class AudienceServer:
         if not self._wake_pending and loop is not None and self._clients:
             self._wake_pending = True
             try:
-                loop.call_soon_threadsafe(self._wake_all)
+                loop.call_soon_threadsafe(self._frame_due)
             except RuntimeError:  # the loop is closing
                 pass
 
     def set_character(self, generation: int, glb: bytes) -> None:
         self._character = (generation, character_message(generation, glb))
-        if self._loop is not None:
-            self._loop.call_soon_threadsafe(self._wake_all)
+        self._wake_clients()
 
     def set_caption(self, caption: dict) -> None:
         self._caption = caption_message(caption)
-        if self._loop is not None:
-            self._loop.call_soon_threadsafe(self._wake_all)
+        self._wake_clients()
 
-    def _wake_all(self) -> None:
+    def _wake_clients(self) -> None:
+        loop = self._loop
+        if loop is not None:
+            try:
+                loop.call_soon_threadsafe(lambda: [c.wake.set() for c in self._clients])
+            except RuntimeError:
+                pass
+
+    def _frame_due(self) -> None:
+        """On the loop: send the newest frame now, or when ``max_fps`` allows (one timer)."""
         self._wake_pending = False
+        if self._timer is not None:
+            return
+        wait = self._last_sent + self.min_interval - time.monotonic()
+        if wait > 0:
+            self._timer = self._loop.call_later(wait, self._send_frame)
+        else:
+            self._send_frame()
+
+    def _send_frame(self) -> None:
+        """The newest frame to every page that has its character and room in its buffer: one
+        write each (websockets' broadcast), no awaiting; a page still behind skips it."""
+        from websockets.asyncio.server import broadcast
+
+        self._timer = None
+        fr = self._frame
+        if fr is None or fr[0] == self._sent_seq:
+            return
+        seq, gen, data = fr
+        self._sent_seq, self._last_sent = seq, time.monotonic()
+        ready = []
         for c in self._clients:
-            c.wake.set()
+            if c.generation != gen:
+                continue
+            transport = c.ws.transport
+            if transport is None or transport.get_write_buffer_size() > SLOW_CLIENT_BYTES:
+                c.skipped += 1
+                continue
+            ready.append(c.ws)
+            c.frames += 1
+            c.frame_bytes += len(data)
+        if ready:
+            broadcast(ready, data)
 
     # ------------------------------------------------------------------ figures
     def stats(self) -> dict:
@@ -174,17 +239,16 @@ class AudienceServer:
                 "frame_bytes_total": self._gone_bytes + sum(c.frame_bytes for c in clients), **self.counters}
 
     # ------------------------------------------------------------------ the loop's side
-    def _log_filter(self, record: logging.LogRecord) -> bool:
-        """websockets' own records: a failed handshake (garbage, slowloris, a plain GET of /ws)
-        becomes one counted line without a traceback."""
-        msg = record.getMessage()
-        if msg.startswith("opening handshake failed"):
-            self.counters["bad_requests"] += 1
-            why = record.exc_info[1] if record.exc_info else None
-            cause = getattr(why, "__cause__", None) or why
-            log.warning("audience: dropped a client whose request failed: %s",
-                        (f"{type(cause).__name__}: {cause}" if cause else "no reason").splitlines()[0])
-            return False
+    def bad_request(self, peer, why: str) -> None:
+        """A connection that never became a page (garbage, a stalled request): counted, one line."""
+        self.counters["bad_requests"] += 1
+        where = f"{peer[0]}:{peer[1]}" if peer else "?"
+        log.warning("audience: dropped %s, its request failed: %s", where, why.splitlines()[0] if why else "?")
+
+    @staticmethod
+    def _log_filter(record: logging.LogRecord) -> bool:
+        """websockets' own records below a warning stay out of the log (each client is
+        logged once, by this module)."""
         return record.levelno >= logging.WARNING
 
     def _http(self, connection, request):
@@ -220,7 +284,7 @@ class AudienceServer:
         from websockets.exceptions import ConnectionClosed
 
         peer = ws.remote_address
-        c = _Client(address=f"{peer[0]}:{peer[1]}" if peer else "?")
+        c = _Client(ws=ws, address=f"{peer[0]}:{peer[1]}" if peer else "?")
         self.counters["connections"] += 1
         self._clients.add(c)
         reader = asyncio.create_task(self._refuse_input(ws, c))
@@ -257,31 +321,19 @@ class AudienceServer:
         await ws.close(1008, "read-only")
 
     async def _send(self, ws, c: _Client, reader: asyncio.Task) -> None:
+        """The character (again after each edit) and the caption; frames go by broadcast."""
         caption = None
-        last = 0.0
         while not reader.done():
+            c.wake.clear()
             ch = self._character
             if ch is not None and ch[0] != c.generation:
                 await ws.send(ch[1])
                 c.generation = ch[0]
+                continue
             if self._caption is not None and self._caption is not caption:
                 caption = self._caption
                 await ws.send(caption)
-            fr = self._frame
-            if fr is not None and fr[0] != c.seq and fr[1] == c.generation:
-                wait = last + self.min_interval - time.monotonic()
-                if wait > 0:  # no faster than max_fps: the newest frame then is sent
-                    await asyncio.sleep(wait)
-                    continue
-                if c.seq >= 0:
-                    c.skipped += max(fr[0] - c.seq - 1, 0)
-                c.seq = fr[0]
-                last = time.monotonic()
-                await ws.send(fr[2])  # waits only for this client's buffer to drain
-                c.frames += 1
-                c.frame_bytes += len(fr[2])
                 continue
-            c.wake.clear()
             waiter = asyncio.ensure_future(c.wake.wait())
             await asyncio.wait((waiter, reader), return_when=asyncio.FIRST_COMPLETED)
             waiter.cancel()

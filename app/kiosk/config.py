@@ -203,6 +203,10 @@ SECTIONS: dict[str, list[Key]] = {
     "status": [
         Key("listen", "address", "127.0.0.1:8377", "the status endpoint (HTTP JSON, GET /status); \"\" turns it off"),
     ],
+    "audience": [
+        Key("listen", "address", "", "the audience view for browsers (HTTP and WebSocket, docs/audience.md); "
+            "\"\" (the default) turns it off"),
+    ],
     "log": [
         Key("file", "string", "kiosk.log", "the error log, in state_dir unless absolute"),
         Key("max_bytes", "bytes", 1_000_000, "each log file is rotated at this size"),

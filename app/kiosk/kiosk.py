@@ -23,6 +23,7 @@ import time
 import numpy as np
 from PIL import Image
 
+from animesh.app.audience.publish import Audience, kiosk_view
 from animesh.app.kiosk.director import Director, Stage
 from animesh.app.kiosk.display import Display
 from animesh.app.kiosk.logs import KioskLogs
@@ -111,6 +112,7 @@ class Kiosk:
             self.status = StatusServer(*cfg.status.listen)
             self.status.start()
             self._publish(force=True)
+        self.audience = Audience(cfg.audience.listen) if cfg.audience.listen is not None else None
         self.watchdog = StallDetector(cfg.watchdog.stall_seconds, self.record) if watchdog else None
 
     # ------------------------------------------------------------------ building
@@ -229,6 +231,8 @@ class Kiosk:
                 s.step(draw=draw and last)
         self.now = s0.time
         screen = self.director.update(self.now)
+        if self.audience is not None:
+            self.audience.publish(*kiosk_view(self.director, self.stages))
         if draw:
             self.display.draw(self.director, self.now)
             self._photograph()
@@ -363,6 +367,8 @@ class Kiosk:
             r.close()
         if self.status is not None:
             self.status.stop()
+        if self.audience is not None:
+            self.audience.close()
         if self.display is not None:
             self.display.close()
         self.logs.close()

@@ -52,6 +52,7 @@ class StudioWindow(Interaction):
                  status: str | None = None, camera_device: str | None = None, bench: float | None = None,
                  bench_out: str | None = None) -> None:
         self.studio = studio
+        self.audience = None  # app.audience.publish.Audience (--audience): browsers watching
         w, h = int(size[0]), int(size[1])
         self.renderer = Renderer(w, h, headless=False)
         if self.renderer.backend != "window":
@@ -285,6 +286,8 @@ class StudioWindow(Interaction):
         imgui.new_frame()
         self._panels()
         self._prepare_view()
+        if self.audience is not None:  # the browsers see this frame's pose through this camera
+            self.audience.publish(st.session, camera=self.cam)
         self._guard(self._overlays)
         imgui.render()
         t2 = time.perf_counter()

@@ -18,7 +18,14 @@ const stateLine = document.getElementById('state');
 const captionText = document.getElementById('caption-text');
 const swatch = document.getElementById('swatch');
 
-const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
+// Software GL (SwiftShader, llvmpipe) draws without MSAA, as the engine's own renderer does.
+function softwareGL() {
+  const gl = document.createElement('canvas').getContext('webgl2');
+  const info = gl && gl.getExtension('WEBGL_debug_renderer_info');
+  const name = info ? String(gl.getParameter(info.UNMASKED_RENDERER_WEBGL)) : '';
+  return /swiftshader|llvmpipe|software/i.test(name);
+}
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: !softwareGL() });
 renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(0x12141c);
@@ -105,6 +112,7 @@ function takeCharacter(generation, glb) {
       meshes.push(o);
     });
     character = { root: gltf.scene, meshes, bones: meshes.length ? meshes[0].skeleton.bones.length : 0 };
+    state.bones = character.bones;
     scene.add(gltf.scene);
     gltf.scene.updateMatrixWorld(true);
     if (state.characters === 0 || !state.following) frameCharacter(gltf.scene);
