@@ -60,8 +60,9 @@ class LiveRig:
     holds each tick's step + publish time; :meth:`restart_server` stops the audience server
     and starts a new one on the same port (a restarted session)."""
 
-    def __init__(self, session, listen="127.0.0.1:0", camera: bool = True) -> None:
+    def __init__(self, session, listen="127.0.0.1:0", camera: bool = True, performer: tuple | None = None) -> None:
         self.session = session
+        self.performer = performer  # (name, (r, g, b)) for the caption, as a kiosk names a child
         self.audience = Audience(listen)
         self.camera = camera
         self.tick_seconds: list[float] = []
@@ -89,7 +90,8 @@ class LiveRig:
                     fut.set_result(s.execute(do, args))
                 t0 = time.perf_counter()
                 s.step()
-                self.audience.publish(s, camera=scene_camera(s.character) if self.camera else None)
+                self.audience.publish(s, camera=scene_camera(s.character) if self.camera else None,
+                                      performer=self.performer)
                 self.tick_seconds.append(time.perf_counter() - t0)
                 wait = start + s.time - time.monotonic()
                 if wait > 0:

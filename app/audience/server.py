@@ -35,6 +35,11 @@ MISSING_VENDOR = ("the audience page's three.js is not vendored (app/audience/st
 MAX_MESSAGE = 1024          # bytes a client may send before it is closed (it should send none)
 OPEN_TIMEOUT = 5.0          # seconds for an HTTP request / WebSocket handshake to complete
 MAX_CLIENTS = 256
+# A page busy drawing reads its socket late and its pong waits behind the frames it has not
+# read (Chromium answers a ping only then), so pings keep the connection alive but never time
+# it out: a page that takes no frame at all for STALLED_SECONDS is closed instead.
+PING_INTERVAL, PING_TIMEOUT = 20.0, None
+STALLED_SECONDS = 120.0
 SLOW_CLIENT_BYTES = 16 * 1024  # a page with this much not yet taken by the kernel skips frames
 WS_PATH = "/ws"
 mimetypes.add_type("text/javascript", ".js")
@@ -76,6 +81,7 @@ class _Client:
     frames: int = 0
     skipped: int = 0
     frame_bytes: int = 0
+    stuck_since: float | None = None
 
 
 class AudienceServer:
@@ -87,7 +93,7 @@ class AudienceServer:
         self.host, self.port = host, port
         self.min_interval = 1.0 / max_fps if max_fps > 0 else 0.0
         self.counters = {"connections": 0, "closed_sent_data": 0, "closed_too_big": 0, "bad_requests": 0,
-                         "refused_full": 0, "disconnects": 0, "static_served": 0}
+                         "refused_full": 0, "closed_stalled": 0, "disconnects": 0, "static_served": 0}
         self._clients: set[_Client] = set()
         self._frame: tuple | None = None        # (seq, generation, bytes): replaced, never queued
         self._seq = 0
@@ -139,7 +145,8 @@ class AudienceServer:
         wslog.addFilter(self._log_filter)
         async with serve(self._client, self.host, self.port, process_request=self._http,
                          create_connection=_connection_class(self),
-                         max_size=MAX_MESSAGE, open_timeout=OPEN_TIMEOUT, ping_interval=10, ping_timeout=10,
+                         max_size=MAX_MESSAGE, open_timeout=OPEN_TIMEOUT, ping_interval=PING_INTERVAL,
+                         ping_timeout=PING_TIMEOUT,
                          close_timeout=2, write_limit=64 * 1024, compression=None, logger=wslog,
                          server_header="animesh-audience") as server:
             self.port = server.sockets[0].getsockname()[1]
@@ -219,7 +226,14 @@ class AudienceServer:
             transport = c.ws.transport
             if transport is None or transport.get_write_buffer_size() > SLOW_CLIENT_BYTES:
                 c.skipped += 1
+                if c.stuck_since is None:
+                    c.stuck_since = self._last_sent
+                elif self._last_sent - c.stuck_since > STALLED_SECONDS and transport is not None:
+                    self.counters["closed_stalled"] += 1
+                    log.warning("audience: closed %s: it took no frame for %.0f s", c.address, STALLED_SECONDS)
+                    transport.abort()
                 continue
+            c.stuck_since = None
             ready.append(c.ws)
             c.frames += 1
             c.frame_bytes += len(data)
