@@ -18,6 +18,9 @@ import time
 from concurrent.futures import Future
 
 from animesh.app.audience.publish import Audience, scene_camera
+from animesh.app.session.core import Session
+from animesh.scenes.scene_cache import squid
+from animesh.systems.editing.log import EditLog
 
 T0 = [f"tentacle0_{k}" for k in range(12)]
 LEFT = "LeftArm,LeftForeArm,LeftHand"
@@ -41,10 +44,6 @@ def launch_chromium(playwright):
 
 def squid_session(vertices: int = 2000):
     """A Session with a squid whose left tentacle the CMU walk's left arm drives (looping)."""
-    from animesh.app.session.core import Session
-    from animesh.scenes.scene_cache import squid
-    from animesh.systems.editing.log import EditLog
-
     s = Session()
     s.open_log(EditLog(squid(vertices)))
     for do, args in (("source", {"stream": "walk", "loop": True}), ("bind", {"pairs": [f"{LEFT}={','.join(T0)}"]})):

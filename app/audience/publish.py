@@ -16,6 +16,7 @@ import time
 from animesh.app.audience.protocol import frame_message, parse_listen
 from animesh.app.audience.server import AudienceServer
 from animesh.engine.errors import UserError
+from animesh.scenes.gltf_export import glb_bytes, glb_document
 from animesh.systems.fk import skin_matrices
 
 log = logging.getLogger("animesh.audience")
@@ -24,8 +25,6 @@ STATS_EVERY = 1.0   # seconds between the server's figures copied into the sessi
 
 def character_glb(character) -> bytes:
     """The character in its rest pose as GLB bytes (scenes.gltf_export, no animation)."""
-    from animesh.scenes.gltf_export import glb_bytes, glb_document
-
     doc, binary = glb_document(character, None, name=character.name)
     return glb_bytes(doc, binary)
 

@@ -138,8 +138,11 @@ def test_garbage_clients_and_a_restarted_server_leave_the_page_moving(browser, r
         c = socket.create_connection((host, port))
         c.sendall(payload)
         junk.append(c)
-    s = wait_drawn(page, s["drawn"] + 2)
-    assert rig.audience.stats()["bad_requests"] >= 1
+    end = time.monotonic() + WAIT_MS / 1e3
+    while rig.audience.stats()["bad_requests"] < 2 and time.monotonic() < end:
+        time.sleep(0.05)  # the half request is dropped after the open timeout
+    assert rig.audience.stats()["bad_requests"] >= 2
+    s = wait_drawn(page, s["drawn"] + 2)  # the page went on meanwhile
     rig.restart_server()  # a restarted session: the page finds the new server by itself
     page.wait_for_function(f"{STATE}.connects >= 2 && {STATE}.drawn > {s['drawn'] + 2}", timeout=WAIT_MS)
     shot(page, tmp_path / "after-restart.png")
