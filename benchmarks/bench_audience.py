@@ -20,10 +20,14 @@ from animesh.benchmarks.audience_rig import LiveRig, chromium_path, launch_chrom
 BUDGET_MS = 2.0
 
 
-def _ticks(rig: LiveRig, seconds: float) -> np.ndarray:
+def _ticks(rig: LiveRig, seconds: float) -> tuple[np.ndarray, float]:
+    """The ticks' times (ms) over ``seconds``, and this process's CPU seconds per second meanwhile
+    (engine + audience server: what the viewers cost the process besides the tick)."""
     n0 = len(rig.tick_seconds)
+    c0, w0 = time.process_time(), time.monotonic()
     time.sleep(seconds)
-    return np.asarray(rig.tick_seconds[n0:], np.float64) * 1e3
+    cpu = (time.process_time() - c0) / (time.monotonic() - w0)
+    return np.asarray(rig.tick_seconds[n0:], np.float64) * 1e3, round(cpu, 3)
 
 
 def _stats(ms: np.ndarray) -> dict:
@@ -62,14 +66,14 @@ def run(quick: bool = False) -> dict:
     rig = LiveRig(squid_session(24000)).start()
     try:
         time.sleep(1.0)  # first ticks: caches warm
-        alone = _ticks(rig, seconds)
+        alone, cpu_alone = _ticks(rig, seconds)
         swarm = viewers_process(rig.url, viewers, seconds + 3.0)
         until = time.monotonic() + 60.0
         while rig.audience.stats()["clients"] < viewers and time.monotonic() < until and swarm.poll() is None:
             time.sleep(0.05)  # the viewers' process starts and connects
         time.sleep(1.0)  # they receive the character
         stats0 = rig.audience.stats()
-        crowd = _ticks(rig, seconds)
+        crowd, cpu_crowd = _ticks(rig, seconds)
         stats1 = rig.audience.stats()
         out, _ = swarm.communicate(timeout=120)
         got = json.loads(out.strip().splitlines()[-1]) if out.strip() else []
@@ -83,7 +87,8 @@ def run(quick: bool = False) -> dict:
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "tick_no_viewers": a, f"tick_{viewers}_viewers": c,
         "tick_p99_ratio": round(c["p99_ms"] / a["p99_ms"], 3) if a["p99_ms"] > 0 else None,
-        "budget_ms": BUDGET_MS,
+        "budget_ms": BUDGET_MS, "process_cpu_per_s_no_viewers": cpu_alone,
+        f"process_cpu_per_s_{viewers}_viewers": cpu_crowd,
         "viewers_connected": stats1["clients"], "viewer_errors": len(errors),
         "frame_bytes_per_client_per_s": stats1["frame_bytes_per_client_per_s"],
         "frames_per_viewer_per_s_median": round(float(np.median(frames)), 1) if frames else None,
