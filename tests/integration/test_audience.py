@@ -349,3 +349,34 @@ def test_a_new_server_takes_the_same_port_and_a_viewer_reconnects(live):
             assert read_frame(pump(s, again, ws, FRAME_MAGIC))["generation"] == 1
     finally:
         again.close()
+
+
+def test_a_kiosk_with_an_audience_address_streams_its_first_creature(tmp_path):
+    from support.kiosk_runs import kiosk_config
+
+    from animesh.app.kiosk.kiosk import Kiosk
+    from animesh.app.kiosk.visitors import VisitPlan
+
+    with socket.socket() as probe:  # a free port: the config wants a real one
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    cfg = kiosk_config(tmp_path, audience={"listen": f"127.0.0.1:{port}"})
+    k = Kiosk(cfg, plan=VisitPlan([], [], 60.0), window=False, draw=False, status=False, watchdog=False, stderr=False)
+    try:
+        got: dict = {}
+        with connect(ws_url(k.audience.url), max_size=None) as ws:
+            end = time.monotonic() + WAIT
+            while not (CHARACTER_MAGIC in got and FRAME_MAGIC in got) and time.monotonic() < end:
+                k.run_simulated(0.1)
+                try:
+                    while True:
+                        msg = ws.recv(timeout=0.05)
+                        got.setdefault(msg[:4], msg)
+                except TimeoutError:
+                    pass
+        ch = k.stages[0].session.character
+        assert len(read_frame(got[FRAME_MAGIC])["matrices"]) == ch.skeleton.joint_count
+        cap = got[CAPTION_MAGIC]
+        assert json.loads(cap[8:8 + int.from_bytes(cap[4:8], "little")])["character"] == ch.name
+    finally:
+        k.close("test over", 0)
