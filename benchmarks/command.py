@@ -11,14 +11,14 @@ import sys
 import time
 
 from animesh.app import argtypes
-from animesh.benchmarks import (bench_batch, bench_core, bench_edit, bench_ingest, bench_io, bench_kiosk, bench_match,
-                                bench_model, bench_render, bench_session, bench_studio)
+from animesh.benchmarks import (bench_audience, bench_batch, bench_core, bench_edit, bench_ingest, bench_io,
+                                bench_kiosk, bench_match, bench_model, bench_render, bench_session, bench_studio)
 
 HELP = "measure the speed budgets"
 # topic → module with run(quick: bool) -> dict of figures; in the order they run
 TOPICS = {"core": bench_core, "render": bench_render, "match": bench_match, "edit": bench_edit,
           "ingest": bench_ingest, "io": bench_io, "session": bench_session, "model": bench_model,
-          "studio": bench_studio, "batch": bench_batch, "kiosk": bench_kiosk}
+          "studio": bench_studio, "batch": bench_batch, "kiosk": bench_kiosk, "audience": bench_audience}
 OPT_IN = ("batch",)  # slow (it starts clusters): runs only when --only names it
 
 
