@@ -10,8 +10,12 @@ import numpy as np
 class Frame:
     """One frame from a source.
 
-    t_device : device timestamp in seconds (the device's own clock);
-    t_engine : engine clock time the frame arrived (set by the source or ingest);
+    t_device : device timestamp in seconds (the device's own clock), never rewritten;
+    t_engine : when the source handed the frame over, on the clock it was polled with (a live
+        source: its arrival clock; a recording: the engine time); the engine time the frame
+        plays at is ingest's business (systems.capture), not this field;
+    t_arrival : a live frame's arrival on its source's ``arrival_clock`` (seconds, monotonic),
+        NaN for a recorded frame (it plays on the engine's timeline);
     positions : (J, 3) float64 joint positions in the source's units and axes, or None;
     rotations : (J, 4) float64 local joint rotations (x, y, z, w) relative to rest, or None;
     translations : (J, 3) float64 local translations (root motion), or None;
@@ -25,6 +29,7 @@ class Frame:
     translations: np.ndarray | None = None
     confidence: np.ndarray | None = None
     tick: int = -1
+    t_arrival: float = float("nan")
 
 
 def mark_absent(positions: np.ndarray, confidence: np.ndarray | None) -> np.ndarray:

@@ -1,13 +1,15 @@
-"""The common body of the live routes: clock mapping and a queued, self-reporting Source.
+"""The common body of the live routes: a queued, self-reporting Source.
 
-- :class:`ClockMap` maps a device's timestamps onto the engine clock (``time.monotonic``).
 - :class:`LiveSource` is what every live route builds on: the reader thread calls
   :meth:`LiveSource.emit`, the engine calls :meth:`LiveSource.poll`; status, faults, the bounded
   queue and the stall/lost logic live here, so every route behaves the same when it breaks.
+  A frame keeps its device time and gains its arrival (``Frame.t_arrival``, on
+  ``arrival_clock``); the engine maps both onto engine time in one place, the ingest system
+  (systems.capture).
 
-- :class:`EngineFeed` wraps a live source for the engine loop: polls it on the wall clock,
-  conditions its frames (dropout policy, One Euro filter) and re-stamps them onto the loop's
-  simulated timeline, so a puppet samples each frame at the time it arrived.
+- :class:`EngineFeed` wraps a live source for the engine loop: polls it on its arrival clock
+  (so its stall/lost logic works whatever the engine's time) and conditions its frames
+  (dropout policy, One Euro filter). It changes no time.
 
 Nothing raises out of ``poll``. The filters themselves are in :mod:`devices.filters`.
 """
@@ -34,44 +36,24 @@ from animesh.devices.source import (
 )
 
 
-class ClockMap:
-    """Device timestamps (seconds, the device's clock) → engine time (seconds, monotonic).
+class DeviceOrder:
+    """Whether a device's timestamps come in order: a step back of less than ``reset_after``
+    seconds is out of order; a larger one is a device restart and is let through (the engine
+    maps times, systems.capture). ``reset()`` after a reconnect: anything goes next."""
 
-    The offset estimate is the smallest ``arrival - t_device`` seen (the least-delayed sample
-    is the best clock reading), allowed to creep up by ``drift`` seconds per second so a device
-    clock that runs slow is followed. The mapped time never exceeds the arrival time and never
-    goes backwards. A timestamp that is not after the previous one is out of order: ``map``
-    returns None and the caller counts a fault. A jump back or forward of more than
-    ``reset_after`` seconds is a device restart: the map starts again (``resets`` counts it)."""
-
-    def __init__(self, drift: float = 1e-3, reset_after: float = 2.0) -> None:
-        self.drift = float(drift)
+    def __init__(self, reset_after: float = 2.0) -> None:
         self.reset_after = float(reset_after)
-        self.resets = 0
         self.reset()
 
     def reset(self) -> None:
-        self._offset: float | None = None
-        self._last_device = -np.inf
-        self._last_engine = -np.inf
+        self._last = -np.inf
 
-    def map(self, t_device: float, arrival: float) -> float | None:
-        if self._offset is not None:
-            step = t_device - self._last_device
-            if step < -self.reset_after or step > self.reset_after + (arrival - self._last_engine):
-                self.resets += 1
-                self.reset()
-            elif step <= 0.0:
-                return None
-        sample = arrival - t_device
-        if self._offset is None:
-            self._offset = sample
-        else:
-            self._offset = min(self._offset + self.drift * (t_device - self._last_device), sample)
-        t_engine = min(max(t_device + self._offset, self._last_engine), arrival)
-        self._last_device = t_device
-        self._last_engine = t_engine
-        return t_engine
+    def accept(self, t_device: float) -> bool:
+        step = float(t_device) - self._last
+        if -self.reset_after <= step <= 0.0:
+            return False
+        self._last = float(t_device)
+        return True
 
 
 class LiveSource:
@@ -86,21 +68,23 @@ class LiveSource:
     - no frame for ``stall_after`` seconds → stalled; for ``lost_after`` (if not None) → lost;
     - otherwise live.
 
-    ``t_engine_is_monotonic`` (True) tells the ingest system that ``Frame.t_engine`` is a
-    ``time.monotonic()`` arrival time, not simulated time."""
+    ``t_engine_is_monotonic`` (True): ``poll(now)`` takes ``now`` on the arrival clock
+    (``time.monotonic``), so the engine consumes it through :class:`EngineFeed`.
+
+    ``clock`` (:class:`DeviceOrder`) refuses out-of-order timestamps (a fault); a device
+    restart goes through (ingest re-anchors)."""
 
     stall_after = 0.5
     lost_after: float | None = None
-    # Frames carry ``t_engine`` on time.monotonic() (the arrival, mapped from the device clock),
-    # so the engine's latency telemetry can measure device arrival → posed skin.
     t_engine_is_monotonic = True
+    arrival_clock = staticmethod(time.monotonic)
 
     def __init__(self, name: str, topology: Topology, capacity: int = 1024) -> None:
         self.name = name
         self.topology = topology
         self.status = SourceStatus(CONNECTING, "not opened")
         self._queue = BoundedQueue(capacity)
-        self.clock = ClockMap()
+        self.clock = DeviceOrder()
         self._lock = threading.Lock()
         self._link_up = False
         self._link_state, self._link_reason = CONNECTING, "not opened"
@@ -130,12 +114,12 @@ class LiveSource:
             self.fault(why)
             return False
         with self._lock:
-            t_engine = self.clock.map(float(t_device), float(arrival))
-        if t_engine is None:
+            in_order = self.clock.accept(t_device)
+        if not in_order:
             self.fault(f"out-of-order device timestamp {t_device:.6f} s")
             return False
-        self._queue.put(Frame(t_device=float(t_device), t_engine=t_engine, positions=positions,
-                              rotations=rotations, translations=translations,
+        self._queue.put(Frame(t_device=float(t_device), t_engine=float(arrival), t_arrival=float(arrival),
+                              positions=positions, rotations=rotations, translations=translations,
                               confidence=confidence))
         self._last_arrival = arrival
         return True
@@ -219,22 +203,17 @@ class LiveSource:
 class EngineFeed:
     """A live source as an engine loop consumes it (implements ``devices.source.Source``).
 
-    The engine polls with its simulated time (``clock.frame_end``) and samples live tracks at
-    that time, while live frames carry device and ``time.monotonic()`` times. This wrapper polls
-    the source on the monotonic clock (so its stall/lost logic and frame timeouts work) and
-    gives each frame ``t_device`` = its arrival moved onto the simulated timeline (the offset
-    between the two clocks measured at this poll), clamped to ``<= now`` and strictly
-    increasing; ``t_engine`` stays the monotonic arrival, for latency telemetry.
+    The engine polls with its own time; this wrapper polls the source on its arrival clock
+    (``clock``, default ``time.monotonic``; a simulation that feeds the source on its own
+    timeline passes that timeline's clock), so its stall/lost logic and frame timeouts work,
+    and says which clock that is (``arrival_clock``, what ingest maps arrivals from). Frames
+    keep their device and arrival times.
 
     Conditioning, in this order: ``dropout`` (:class:`DropoutPolicy`: "hold" or "relax"; a
     joint below ``threshold`` confidence, or NaN, holds its last good value or relaxes to the
     topology's rest) and ``smooth`` (:class:`OneEuroFilter` with its documented defaults,
-    scaled by the topology's units). Recordings should read the raw source, not this.
-
-    ``clock``: what "the monotonic clock" is (default ``time.monotonic``); a simulation that
-    feeds the source on its own timeline passes that timeline's clock."""
-
-    t_engine_is_monotonic = True
+    scaled by the topology's units), both on the arrival times. Recordings should read the raw
+    source, not this."""
 
     def __init__(self, source, smooth: bool = True, dropout: str = HOLD, relax_seconds: float = 1.0,
                  threshold: float = 0.3, clock=None) -> None:
@@ -242,9 +221,8 @@ class EngineFeed:
         self._clock = time.monotonic if clock is None else clock
         self.smooth = bool(smooth)
         self._dropout_args = (dropout, relax_seconds, threshold)
-        self._last = -np.inf
         self._joints = -1
-        self.restamped = 0  # frames whose arrival fell before the previous one or after ``now``
+        self._last = -np.inf
 
     @property
     def name(self) -> str:
@@ -257,6 +235,10 @@ class EngineFeed:
     @property
     def status(self) -> SourceStatus:
         return self.source.status
+
+    def arrival_clock(self) -> float:
+        """Now on the clock the frames' ``t_arrival`` is on."""
+        return self._clock()
 
     def open(self) -> None:
         self.source.open()
@@ -275,20 +257,18 @@ class EngineFeed:
         return self._policy, self._filter
 
     def poll(self, now: float | None = None) -> list[Frame]:
-        """now : the engine's simulated time (seconds) → frames stamped on that timeline."""
-        mono = self._clock()
-        now = mono if now is None else float(now)
-        frames = self.source.poll(mono)
+        """now : the engine's time (unused: the source is polled on the arrival clock) →
+        the conditioned frames, times untouched."""
+        frames = self.source.poll(self._clock())
         if not frames:
             return frames
-        offset = now - mono
         policy, smoother = self._conditioners()
         out = []
         for fr in frames:
-            t = min(fr.t_engine + offset, now)
-            if t <= self._last:
-                t = self._last + 1e-6
-                self.restamped += 1
+            # The filters need rising times: the arrival (several frames read at once share
+            # one), a microsecond after the previous frame's at least.
+            t = fr.t_arrival if np.isfinite(fr.t_arrival) else fr.t_device
+            t = max(t, self._last + 1e-6)
             self._last = t
             pos, rot, conf = fr.positions, fr.rotations, fr.confidence
             try:
@@ -305,7 +285,7 @@ class EngineFeed:
                 if fault is not None:
                     fault(f"conditioning: {err}")
                 continue
-            out.append(dataclasses.replace(fr, t_device=t, positions=pos, rotations=rot, confidence=conf))
+            out.append(dataclasses.replace(fr, positions=pos, rotations=rot, confidence=conf))
         return out
 
 

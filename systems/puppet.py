@@ -27,6 +27,7 @@ from animesh.engine.jit import use_parallel
 from animesh.engine.schedule import Schedule
 from animesh.engine.telemetry import Telemetry
 from animesh.engine.world import World
+from animesh.systems.capture import CAPTURE, Capture
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.kernels.fk import blend_poses_kernel, fk_kernel, skin_matrices_kernel
 from animesh.systems.kernels.resampled import sample_nodes_kernel
@@ -58,12 +59,9 @@ class Link:
     view: np.ndarray = field(default_factory=lambda: DEFAULT_VIEW.copy())
     up: np.ndarray = field(default_factory=lambda: DEFAULT_UP.copy())
     flip_y: bool = False
-    newest_engine_time: float = 0.0
-    newest_device_time: float = float("-inf")
-    consumed: int = 0
-    rejected: int = 0
-    pending_latency: list = field(default_factory=list)
-    clock_offset: float | None = None  # engine time − device time, fixed at the first frame
+    consumed: int = 0   # frames that reached the live tracks
+    rejected: int = 0   # frames of the source refused by ingest (systems.capture.Capture.rejected)
+    pending_latency: list = field(default_factory=list)  # arrivals (time.monotonic) not yet posed
 
     @property
     def bindings(self) -> np.ndarray:
@@ -139,36 +137,55 @@ def bind_link_targets(link: Link, character) -> list[str]:
 
 
 def ingest(world) -> None:
-    """Drain every source up to this tick; each valid frame becomes one row of each of its
-    link's live tracks."""
+    """Drain every source up to this tick. Each frame's engine time is mapped here, once, by
+    the source's clock (systems.capture.SourceClock); its newest frame and world pose are kept
+    in the World (the ``capture`` resource: source entity → Capture, what matching reads); each valid frame becomes one row of
+    each of its link's live tracks."""
     tel = world.resource("telemetry")
     clock = world.resource("clock")
     # A frame stamped within a millionth of a step of the tick belongs to it.
     now = clock.time + 1e-6 * clock.dt
-    for e, source in world.each("source"):
+    captures = world.resource(CAPTURE)
+    sources = world.each("source")
+    if captures is None or len(captures) > len(sources):
+        alive = {e for e, _ in sources}
+        captures = {e: c for e, c in (captures or {}).items() if e in alive}
+        world.insert_resource(CAPTURE, captures)
+    for e, source in sources:
         polled_at = time.monotonic()
-        # Live devices keep wall-clock time (stall detection, timeouts); recordings the engine's.
-        live_clock = getattr(source, "t_engine_is_monotonic", False)
-        frames = source.poll(polled_at if live_clock else now)
-        link = world.get("link", e)
-        if link is None:
+        frames = source.poll(now)
+        cap = captures.get(e)
+        if cap is None:
+            cap = captures[e] = Capture()
+        if not frames:
             continue
-        if link.clock_offset is None and frames:
-            # Track times are engine times: a device clock that starts elsewhere is shifted so
-            # the newest frame of the first poll lands on the engine time it was polled at
-            # (0 for a recording started with the engine).
-            newest = max(fr.t_device for fr in frames)
-            if np.isfinite(newest):
-                link.clock_offset = clock.time - newest
+        link = world.get("link", e)
+        relation = None
+        if cap.clock.offset is None and not np.isfinite(frames[-1].t_arrival) and np.isfinite(frames[-1].t_device):
+            # A recording plays from the engine time its first poll ran at (0 for one started
+            # with the engine): its newest frame of that poll is "now".
+            cap.clock.anchor(frames[-1].t_device, clock.time)
         for fr in frames:
-            if link.clock_offset is None or not fr.t_device > link.newest_device_time:
-                link.rejected += 1
+            if np.isfinite(fr.t_arrival):
+                if relation is None:
+                    relation = clock.frame_end - getattr(source, "arrival_clock", time.monotonic)()
+                t, shift = cap.clock.map(fr.t_device, fr.t_arrival + relation, relation)
+            else:
+                t, shift = cap.clock.map(fr.t_device, clock.time)
+            if shift and link is not None:
+                link.library.shift(shift)
+            if t is None:
+                cap.rejected += 1
                 continue
             wp, wr = source_world_pose(source.topology.skeleton, fr)
             finite = np.isfinite(wp).all(axis=1)
             if not finite.all() and (wr is not None or (fr.confidence is not None
                                                         and np.any(~finite & (np.asarray(fr.confidence) > 0)))):
-                link.rejected += 1  # NaN where the device claims to see the joint: garbage
+                cap.rejected += 1  # NaN where the device claims to see the joint: garbage
+                continue
+            cap.ring.push(fr)
+            cap.world_pos, cap.world_rot, cap.t_engine = wp, wr, t
+            if link is None:
                 continue
             for k, chain in enumerate(link.chains):
                 if not link.targets[k]:
@@ -184,11 +201,11 @@ def ingest(world) -> None:
                     except ValueError:  # a zero-length chain: an absent limb
                         continue
                     link.library.set_params(k, chain.params)
-                link.library.append(k, fr.t_device + link.clock_offset, chain.rotations(wp, wr))
-            link.newest_device_time = fr.t_device
-            link.newest_engine_time = fr.t_engine if live_clock else polled_at
-            link.pending_latency.append(link.newest_engine_time)
+                link.library.append(k, t, chain.rotations(wp, wr))
+            link.pending_latency.append(fr.t_arrival if np.isfinite(fr.t_arrival) else polled_at)
             link.consumed += 1
+        if link is not None:
+            link.rejected = cap.rejected
         if tel is not None and frames:
             tel.count("frames_ingested", len(frames))
 
@@ -296,7 +313,7 @@ def puppet_schedule(with_skin: bool = True) -> Schedule:
     """The puppet's systems with what each reads and writes (tables, ``table.column``,
     resources and object kinds; a test runs them on a World that records every access)."""
     s = Schedule()
-    s.add(ingest, "fixed", reads=("source", "link", "clock", "telemetry"), writes=("link",))
+    s.add(ingest, "fixed", reads=("source", "link", "clock", "telemetry"), writes=("link", CAPTURE))
     s.add(timeline, "fixed", reads=("clock", TIMELINE, "character"), writes=(TIMELINE,))
     s.add(record, "fixed", after=("ingest", "timeline"), reads=(TIMELINE, "link", "clock"), writes=(TIMELINE,))
     s.add(retarget, "fixed", after=("ingest", "timeline"),

@@ -104,10 +104,7 @@ class Person:
         One Euro smoothing); ``clock`` is the device clock (a simulation's own)."""
         if not self.t_engine_is_monotonic:
             return self
-        feed = EngineFeed(self, clock=clock)
-        if clock is not None:
-            feed.t_engine_is_monotonic = False  # the simulated timeline is the engine's
-        return feed
+        return EngineFeed(self, clock=clock)
 
 
 class BodyRoute:

@@ -97,6 +97,10 @@ class LiveLibrary:
         self._time_end[k] = ts + n + 1
         return True
 
+    def shift(self, seconds: float) -> None:
+        """Move every stored frame's time by ``seconds`` (the source's clock re-anchored)."""
+        self.times += seconds
+
     def newest(self, k: int):
         """(time, rotations (K+1, 4) view) of track k's newest frame, or None before the first."""
         n = int(self.count[k])

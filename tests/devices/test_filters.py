@@ -1,4 +1,4 @@
-"""ClockMap, LiveSource status logic, the One Euro filter and the dropout policy."""
+"""LiveSource status logic, the One Euro filter and the dropout policy."""
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -7,33 +7,8 @@ from hypothesis import strategies as st
 from animesh.components import quat
 from animesh.devices.filters import DropoutPolicy, OneEuroFilter
 from animesh.devices.joint_sets import KINECT_V1, skeleton
-from animesh.devices.live import ClockMap, LiveSource
+from animesh.devices.live import LiveSource
 from animesh.devices.source import CONNECTING, LIVE, LOST, STALLED, Topology
-
-
-@given(st.lists(st.tuples(st.floats(0.0, 0.05), st.floats(0.0, 0.02)), min_size=2, max_size=200),
-       st.floats(-1e5, 1e5))
-@settings(max_examples=100, deadline=None)
-def test_clockmap_monotone_and_never_after_arrival(steps, offset):
-    cm = ClockMap()
-    t_dev, last, arrival = 0.0, -np.inf, -np.inf
-    for dt, latency in steps:
-        t_dev += dt + 1e-4
-        arrival = max(arrival, t_dev + offset + latency)  # the engine clock never runs back
-        t = cm.map(t_dev, arrival)
-        assert t is not None
-        assert t <= arrival + 1e-9 and t >= last
-        last = t
-
-
-def test_clockmap_rejects_out_of_order_and_resets_on_restart():
-    cm = ClockMap()
-    assert cm.map(10.0, 100.0) == 100.0
-    assert cm.map(10.1, 100.12) == pytest.approx(100.1)  # the first sample had the least delay
-    assert cm.map(10.05, 100.13) is None  # older than the last: out of order
-    assert cm.map(10.1, 100.14) is None  # a duplicate
-    t = cm.map(0.5, 100.2)  # the device restarted its clock
-    assert cm.resets == 1 and t == pytest.approx(100.2, abs=1e-9)
 
 
 class _Manual(LiveSource):

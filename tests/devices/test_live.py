@@ -1,4 +1,4 @@
-"""EngineFeed (a live source as the engine loop consumes it) and arm_chains (which chains of a
+"""EngineFeed (a live source as the engine loop consumes it: times untouched) and arm_chains (which chains of a
 device's topology drive a two-armed puppet)."""
 import json
 import time
@@ -29,12 +29,7 @@ def _kinect_source():
     return s
 
 
-def test_live_sources_say_their_engine_times_are_monotonic():
-    assert _kinect_source().t_engine_is_monotonic is True
-    assert EngineFeed(_kinect_source()).t_engine_is_monotonic is True
-
-
-def test_feed_restamps_arrivals_onto_the_engine_timeline():
+def test_a_live_frame_keeps_its_device_time_and_gains_its_arrival():
     src = _kinect_source()
     feed = EngineFeed(src, smooth=False)
     base = time.monotonic() - 0.2
@@ -42,20 +37,17 @@ def test_feed_restamps_arrivals_onto_the_engine_timeline():
     arrivals = [base, base + 0.033, base + 0.066, base + 0.1]
     for k, a in enumerate(arrivals):
         assert src.emit(1000.0 + k, a, positions=pos + k)  # device clock: seconds since boot
-    before = time.monotonic()
-    frames = feed.poll(5.0)  # the engine's simulated time is 5 s
-    after = time.monotonic()
-    t = np.array([f.t_device for f in frames])
-    assert len(frames) == 4 and np.all(np.diff(t) > 0) and t[-1] <= 5.0
-    # Spaced as they arrived, and as far before "now" as they arrived before the poll.
-    np.testing.assert_allclose(np.diff(t), np.diff(arrivals), atol=1e-6)
-    assert 5.0 - (after - arrivals[-1]) - 1e-6 <= t[-1] <= 5.0 - (before - arrivals[-1]) + 1e-6
-    assert [f.t_engine for f in frames] == pytest.approx(arrivals)  # latency stays arrival-based
+    frames = feed.poll(5.0)  # the engine's time is 5 s: nothing here maps onto it
+    assert [f.t_device for f in frames] == [1000.0, 1001.0, 1002.0, 1003.0]
+    assert [f.t_arrival for f in frames] == pytest.approx(arrivals)
     assert frames[3].positions[0, 0] == 3.0
-    # A later poll never goes back, even if the engine's clock lags the wall clock.
-    src.emit(1004.0, time.monotonic(), positions=pos)
-    assert feed.poll(4.0)[0].t_device > t[-1]
+    assert feed.arrival_clock() == pytest.approx(time.monotonic(), abs=1.0)
     assert feed.status is src.status and feed.status.state == LIVE and feed.name == "m"
+    # A device restart (its clock back by more than two seconds) goes through; a frame a little
+    # older than the last is out of order (a fault).
+    assert src.emit(3.0, time.monotonic(), positions=pos)
+    assert not src.emit(2.5, time.monotonic(), positions=pos)
+    assert [f.t_device for f in feed.poll(6.0)] == [3.0] and src.status.faults == 1
 
 
 def test_feed_polls_its_source_on_the_wall_clock_so_stalls_show():
@@ -141,9 +133,10 @@ def test_wait_for_topology():
     assert wait_for_topology(s, timeout=0.05) is True
 
 
-def test_feed_on_a_given_clock_polls_and_stamps_on_that_clock():
+def test_feed_on_a_given_clock_polls_on_that_clock():
     """EngineFeed(clock=...): a simulation that feeds a live source on its own timeline (the
-    kiosk's soak) gets the same stall logic and stamps on that timeline, not the wall clock."""
+    kiosk's soak) gets the same stall logic on that timeline, and says it is the clock the
+    arrivals are on (what ingest maps them from)."""
     now = [100.0]
     src = _kinect_source()
     feed = EngineFeed(src, smooth=False, clock=lambda: now[0])
@@ -151,8 +144,8 @@ def test_feed_on_a_given_clock_polls_and_stamps_on_that_clock():
     for k in range(3):
         assert src.emit(7.0 + k / 30, 100.0 + k / 30, positions=pos)
     now[0] = 100.1
-    frames = feed.poll(100.1)
-    assert [f.t_device for f in frames] == pytest.approx([100.0, 100.0 + 1 / 30, 100.0 + 2 / 30])
-    assert feed.status.state == LIVE
+    frames = feed.poll(0.0)
+    assert [f.t_device for f in frames] == pytest.approx([7.0, 7.0 + 1 / 30, 7.0 + 2 / 30])
+    assert feed.arrival_clock() == 100.1 and feed.status.state == LIVE
     now[0] = 103.0  # three simulated seconds without a frame: stalled, whatever the wall clock says
-    assert feed.poll(103.0) == [] and feed.status.state == STALLED
+    assert feed.poll(0.0) == [] and feed.status.state == STALLED
