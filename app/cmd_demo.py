@@ -102,7 +102,7 @@ def overlay_subset(skeleton, pairs, mode: str):
 def _source(args, clip):
     if args.device:
         return open_engine_source(args.device, port=args.port, listen=args.listen)
-    return ClipSource(clip, loop=True)
+    return ClipSource(clip, loop=True, lookahead=True)
 
 
 def _device_pairs(character, args, source):

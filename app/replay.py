@@ -231,7 +231,7 @@ def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt
 
 def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT):
     """The same replay through the engine loop, one tick per frame."""
-    source = ClipSource(clip)
+    source = ClipSource(clip, lookahead=True)
     world, loop, ce = build_world(character, source, pairs, with_skin=False, dt=dt)
     times = tick_times(clip, dt, joints=character.skeleton.joint_count)
     joints = world.table("joints")

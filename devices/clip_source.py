@@ -6,6 +6,12 @@ that it has not returned yet, and after the last frame the status turns ``lost``
 ``"end of stream"`` (unless ``loop=True``: the timeline then repeats with period
 ``duration + frame step`` and timestamps keep rising). A poll that lags two or more loops behind
 skips whole missed loops (keeping the last one or two) and counts their frames in ``status.dropped``.
+
+A recording knows its next frame: each poll that returned the frames due also returns the first
+frame not yet due (``ahead`` is then 1, else 0), once, with ``lookahead=True`` (what the engine's
+stream sources use: replay --loop, a session's ``source``), so the engine's live track holds the
+frame after ``now`` and the tick path interpolates between frames exactly as the batch path does
+(a sparse stream, 11 keys a second, is not held frame to frame).
 """
 from __future__ import annotations
 
@@ -51,8 +57,12 @@ class _Replay:
     topology: Topology
     status: SourceStatus
 
-    def __init__(self, name: str, times: np.ndarray, loop: bool, start: float, step: float | None) -> None:
+    def __init__(self, name: str, times: np.ndarray, loop: bool, start: float, step: float | None,
+                 lookahead: bool = False) -> None:
         self.name = name
+        self.lookahead = bool(lookahead)
+        self.ahead = 0             # frames ahead of ``now`` in the last poll's answer (0 or 1)
+        self._ahead_until = -np.inf  # the local time the frame sent ahead is due at
         self.status = SourceStatus(state=CONNECTING, reason="not opened")
         self.loop = bool(loop)
         self.start = float(start)
@@ -65,6 +75,8 @@ class _Replay:
     def open(self) -> None:
         self._next = 0
         self._loops = 0
+        self.ahead = 0
+        self._ahead_until = -np.inf
         if len(self._times) == 0:
             self.status.state, self.status.reason = LOST, "empty stream: no frames"
         else:
@@ -77,12 +89,15 @@ class _Replay:
     def poll(self, now: float | None = None) -> list[Frame]:
         """The frames due by ``now`` (engine seconds; None: ``time.monotonic()``, the clock a
         recording route starts on, as a live source's poll takes it)."""
+        self.ahead = 0
         if self.status.state != LIVE:
             return []
         now = time.monotonic() if now is None else now
         local = float(now) - self.start
         n = len(self._times)
         out: list[Frame] = []
+        if local < self._ahead_until:
+            return out  # the frame sent ahead is not due yet: nothing new
         if self.loop:
             behind = local - (self._times[self._next] + self._loops * self._period)
             if behind >= 2 * self._period:
@@ -104,6 +119,18 @@ class _Replay:
             if self._next >= n and not self.loop:
                 self.status.state, self.status.reason = LOST, "end of stream"
                 break
+        if self.lookahead and self.status.state == LIVE and n:
+            if self._next >= n:  # a looping stream: its next frame opens the next loop
+                self._next = 0
+                self._loops += 1
+            shift = self._loops * self._period
+            out.append(self._make(self._next, shift, float(now)))
+            self._ahead_until = self._times[self._next] + shift
+            self._next += 1
+            self.ahead = 1
+            if self._next >= n and self.loop:  # the next poll's frames open the next loop
+                self._next = 0
+                self._loops += 1
         self.status.frames += len(out)
         return out
 
@@ -118,9 +145,10 @@ class ClipSource(_Replay):
 
     ``start`` is the engine time at which clip time 0 plays."""
 
-    def __init__(self, clip: Clip, name: str | None = None, loop: bool = False, start: float = 0.0) -> None:
+    def __init__(self, clip: Clip, name: str | None = None, loop: bool = False, start: float = 0.0,
+                 lookahead: bool = False) -> None:
         super().__init__(name or clip.name or "clip", clip.times - (clip.times[0] if len(clip.times) else 0.0),
-                         loop, start, clip.meta.get("frame_time"))
+                         loop, start, clip.meta.get("frame_time"), lookahead)
         self.clip = clip
         self.topology = topology_from_clip(clip)
 
@@ -137,7 +165,7 @@ class RecordingSource(_Replay):
     timeline ``t_device - t_device[0]`` from engine time ``start``."""
 
     def __init__(self, path_or_recording, stream: str | None = None, loop: bool = False,
-                 start: float = 0.0) -> None:
+                 start: float = 0.0, lookahead: bool = False) -> None:
         rec = path_or_recording if isinstance(path_or_recording, Recording) \
             else read_recording(os.fspath(path_or_recording))
         if not rec.streams:
@@ -148,7 +176,7 @@ class RecordingSource(_Replay):
             raise UserError(f"{rec.path or 'recording'}: no stream {stream!r} (streams: {', '.join(rec.streams)})")
         topology, frames = rec.streams[stream]
         t = np.array([f.t_device for f in frames], dtype=np.float64)
-        super().__init__(stream, t - (t[0] if len(t) else 0.0), loop, start, None)
+        super().__init__(stream, t - (t[0] if len(t) else 0.0), loop, start, None, lookahead)
         self.recording = rec
         self.topology = topology
         self._frames = frames
@@ -157,6 +185,7 @@ class RecordingSource(_Replay):
     def _make(self, i: int, shift: float, now: float) -> Frame:
         f = self._frames[i]
         copy = lambda a: None if a is None else a.copy()  # noqa: E731
-        return dataclasses.replace(f, t_device=f.t_device + shift, t_engine=now, positions=copy(f.positions),
+        return dataclasses.replace(f, t_device=f.t_device + shift, t_engine=now, t_arrival=float("nan"),
+                                   positions=copy(f.positions),
                                    rotations=copy(f.rotations), translations=copy(f.translations),
                                    confidence=copy(f.confidence))

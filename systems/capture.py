@@ -103,11 +103,19 @@ class Capture:
     claims to see)."""
 
     clock: SourceClock = field(default_factory=SourceClock)
-    ring: CaptureRing = field(default_factory=lambda: CaptureRing(capacity=64))
+    ring: CaptureRing = field(default_factory=lambda: CaptureRing(capacity=1))  # the newest only: bounded memory
     world_pos: np.ndarray | None = None
     world_rot: np.ndarray | None = None
     t_engine: float = float("nan")
     rejected: int = 0
+
+    def keep(self, frame: Frame, world_pos: np.ndarray, world_rot: np.ndarray | None, t_engine: float) -> None:
+        """Make ``frame`` (its world pose, its engine time) the newest; the pose is copied into
+        arrays kept from frame to frame (a steady tick allocates nothing that stays)."""
+        self.ring.push(frame)
+        self.world_pos = _into(self.world_pos, world_pos)
+        self.world_rot = None if world_rot is None else _into(self.world_rot, world_rot)
+        self.t_engine = float(t_engine)
 
     @property
     def latest(self) -> Frame | None:
@@ -116,6 +124,13 @@ class Capture:
     @property
     def total(self) -> int:
         return self.ring.total
+
+
+def _into(buf: np.ndarray | None, value: np.ndarray) -> np.ndarray:
+    if buf is None or buf.shape != value.shape:
+        return np.array(value, dtype=np.float64)
+    buf[...] = value
+    return buf
 
 
 def capture_of(world, source_entity: int) -> Capture | None:

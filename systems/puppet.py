@@ -161,10 +161,13 @@ def ingest(world) -> None:
             continue
         link = world.get("link", e)
         relation = None
-        if cap.clock.offset is None and not np.isfinite(frames[-1].t_arrival) and np.isfinite(frames[-1].t_device):
+        if cap.clock.offset is None and not np.isfinite(frames[-1].t_arrival):
             # A recording plays from the engine time its first poll ran at (0 for one started
-            # with the engine): its newest frame of that poll is "now".
-            cap.clock.anchor(frames[-1].t_device, clock.time)
+            # with the engine): the newest frame due by then is "now" (a recording also sends
+            # the frame after it ahead, ``ahead``, so ticks between frames interpolate).
+            due = frames[max(len(frames) - 1 - int(getattr(source, "ahead", 0)), 0)]
+            if np.isfinite(due.t_device):
+                cap.clock.anchor(due.t_device, clock.time)
         for fr in frames:
             if np.isfinite(fr.t_arrival):
                 if relation is None:
@@ -183,8 +186,7 @@ def ingest(world) -> None:
                                                         and np.any(~finite & (np.asarray(fr.confidence) > 0)))):
                 cap.rejected += 1  # NaN where the device claims to see the joint: garbage
                 continue
-            cap.ring.push(fr)
-            cap.world_pos, cap.world_rot, cap.t_engine = wp, wr, t
+            cap.keep(fr, wp, wr, t)
             if link is None:
                 continue
             for k, chain in enumerate(link.chains):
@@ -316,7 +318,8 @@ def puppet_schedule(with_skin: bool = True) -> Schedule:
     s.add(ingest, "fixed", reads=("source", "link", "clock", "telemetry"), writes=("link", CAPTURE))
     s.add(timeline, "fixed", reads=("clock", TIMELINE, "character"), writes=(TIMELINE,))
     s.add(record, "fixed", after=("ingest", "timeline"), reads=(TIMELINE, "link", "clock"), writes=(TIMELINE,))
-    s.add(retarget, "fixed", after=("ingest", "timeline"),
+    # record keeps what the live tracks showed at this tick; retarget then poses from them.
+    s.add(retarget, "fixed", after=("ingest", "timeline", "record"),
           reads=(TIMELINE, "character", "motion", "bindings", "joints", "link"), writes=("joints.animation",))
     s.add(fk, "fixed", after=("retarget",), reads=("joints",),
           writes=("joints.world_pos", "joints.world_rot", "joints.prev_pos", "joints.prev_rot", "joints.fresh"))

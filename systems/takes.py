@@ -115,7 +115,8 @@ def timeline(world) -> None:
 
 def record(world) -> None:
     """System (fixed, after ingest and timeline): one row per recorded chain at this tick —
-    the newest live frame's rotations (identity before the chain's first frame)."""
+    the live track's rotations at this tick's engine time, as the retarget system samples
+    them (between frames: interpolated; identity before the chain's first frame)."""
     tl: Timeline = world.resource("timeline")
     rec = tl.recording
     if rec is None:
@@ -124,12 +125,11 @@ def record(world) -> None:
     if link is None:
         return
     t = tl.playhead - rec.start_time
+    now = float(tl.engine_array[0])
     for i, k in enumerate(rec.chains):
-        newest = link.library.newest(k)
-        if newest is None:
+        q = link.library.sample(k, now)
+        if q is None:
             q = quat.identity(int(link.library.nk[k]))
-        else:
-            q = newest[1]
         rec.append(i, t, q)
     rec.rows += 1
 

@@ -203,7 +203,7 @@ class Session:
         self._not_recording("source")
         if stream is not None:
             clip = load_stream(stream)
-            src = ClipSource(clip, loop=loop, start=self.time)
+            src = ClipSource(clip, loop=loop, start=self.time, lookahead=True)
             src.open()
         else:
             src = open_engine_source(device, port=port, listen=listen, what="source")

@@ -101,6 +101,27 @@ class LiveLibrary:
         """Move every stored frame's time by ``seconds`` (the source's clock re-anchored)."""
         self.times += seconds
 
+    def sample(self, k: int, t: float):
+        """Track k's rotations (K+1, 4) at time ``t``: between the two frames that bracket it,
+        slerped in time as the sampling kernel does (held at the ends), or None before its
+        first frame. What the recorder keeps of a tick, so a take from a sparse stream is as
+        smooth as the stream."""
+        n = int(self.count[k])
+        if n == 0:
+            return None
+        ts, rs, nk = int(self.time_start[k]), int(self.rot_start[k]), int(self.nk[k])
+        times = self.times[ts:ts + n]
+        if n == 1 or t <= times[0]:
+            return self.rots[rs:rs + nk].copy()
+        if t >= times[-1]:
+            return self.rots[rs + (n - 1) * nk:rs + n * nk].copy()
+        f = int(np.searchsorted(times, t, side="right")) - 1
+        span = times[f + 1] - times[f]
+        alpha = 0.0 if span <= 0.0 else (t - times[f]) / span
+        a = self.rots[rs + f * nk:rs + (f + 1) * nk]
+        b = self.rots[rs + (f + 1) * nk:rs + (f + 2) * nk]
+        return quat.slerp(a, b, alpha)
+
     def newest(self, k: int):
         """(time, rotations (K+1, 4) view) of track k's newest frame, or None before the first."""
         n = int(self.count[k])

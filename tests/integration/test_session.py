@@ -81,14 +81,17 @@ def test_the_saved_project_replays_both_takes_as_the_session_showed_them(two_tak
     assert [t.name for t in ch.takes] == ["take 1", "take 2"] and log.cursor == 2
     playheads = np.array([p for _, p, _, _ in seen])
     pos, rot = pose_at(ch, playheads)
-    np.testing.assert_allclose(pos, np.array([p for *_, p, _ in seen]), atol=1e-9)
-    same_rotations(rot, np.array([r for *_, r in seen]), 1e-9)
+    # The take keeps each tick's chain rotations sampled in time between the stream's frames;
+    # the live path slerps along the chain first, then in time: equal to second order in the
+    # step between frames (here 4e-9 m, 1.3e-8 in a quaternion component).
+    np.testing.assert_allclose(pos, np.array([p for *_, p, _ in seen]), atol=1e-8)
+    same_rotations(rot, np.array([r for *_, r in seen]), 1e-7)
     # `animesh pose` of the project at some of those playhead times agrees too.
     pick = playheads[[3, 40, 100]]
     rc, out, err = run_cli("pose", str(path), "--times", ",".join(repr(float(x)) for x in pick), "--json")
     assert rc == 0, err
     got = np.array(json.loads(out)["positions"])
-    np.testing.assert_allclose(got, np.array([seen[i][2] for i in (3, 40, 100)]), atol=1e-9)
+    np.testing.assert_allclose(got, np.array([seen[i][2] for i in (3, 40, 100)]), atol=1e-8)
 
 
 def test_a_take_recorded_before_a_cut_drives_both_halves_and_a_merged_part_keeps_it(small_squid):
