@@ -1,5 +1,11 @@
 """Schedule: systems are plain functions ``f(world)``; stages run in a fixed order and, inside a
-stage, systems run in the order their ``after=`` declarations imply (DESIGN §2)."""
+stage, systems run in the order their ``after=`` declarations imply (DESIGN §2).
+
+What a system declares is used: two systems of one stage that touch the same table, column,
+resource or object kind, one of them writing it, must be ordered by ``after=`` (directly or
+through others); otherwise the schedule refuses to build (:class:`AmbiguousOrder`), as bevy
+reports ambiguities, instead of ordering them by name. A table and one of its columns
+(``joints`` and ``joints.animation``) overlap; two different columns do not."""
 from __future__ import annotations
 
 import time
@@ -9,6 +15,25 @@ from typing import Callable
 from animesh.engine.telemetry import Telemetry
 
 STAGES = ("startup", "ingest", "fixed", "interpolate", "skin", "render")
+
+
+class AmbiguousOrder(ValueError):
+    """Two systems of a stage touch the same data (one writing) with no order between them."""
+
+
+def _overlap(a: str, b: str) -> bool:
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
+def conflicts(a: "SystemSpec", b: "SystemSpec") -> list[str]:
+    """What ``a`` and ``b`` both touch with at least one of them writing it (sorted)."""
+    out = set()
+    for w, other in ((a.writes, b.reads + b.writes), (b.writes, a.reads + a.writes)):
+        for x in w:
+            for y in other:
+                if _overlap(x, y):
+                    out.add(x if len(x) >= len(y) else y)
+    return sorted(out)
 
 
 @dataclass
@@ -65,7 +90,27 @@ class Schedule:
         if len(out) != len(specs):
             cyc = sorted(n for n in specs if n not in [o.name for o in out])
             raise ValueError(f"cycle in after= among {', '.join(cyc)}")
+        self._check_ambiguity(stage, out)
         return out
+
+    def _check_ambiguity(self, stage: str, ordered: list[SystemSpec]) -> None:
+        """Refuse two systems that touch the same data (one writing) with no order between them."""
+        before: dict[str, set[str]] = {}
+        for spec in ordered:  # topological: every system's predecessors are known by now
+            preds = {a for a in spec.after if a in before}
+            for a in list(preds):
+                preds |= before[a]
+            before[spec.name] = preds
+        names = [s.name for s in ordered]
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                if a in before[b] or b in before[a]:
+                    continue
+                touched = conflicts(self.systems[a], self.systems[b])
+                if touched:
+                    raise AmbiguousOrder(
+                        f"systems {a!r} and {b!r} in stage {stage} both touch {', '.join(touched)} "
+                        f"(one writes it) with no order between them: give one of them after=(the other,)")
 
     def run_stage(self, world, stage: str) -> None:
         for spec in self.order(stage):
