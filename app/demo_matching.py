@@ -28,6 +28,7 @@ from animesh.engine.jit import prepare
 from animesh.scenes.scene_cache import squid
 from animesh.systems import match_system as ms
 from animesh.systems import puppet
+from animesh.systems.capture import ensure_capture
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.layout import skinned_mesh, spawn_character
 from animesh.systems.render.renderer import Camera, Renderer, display_available
@@ -77,7 +78,7 @@ class MatchingSession:
         self.world.apply_commands()
         source.open()
         self.state = ms.start_matching(self.world, self.se, self.ce, top=top, mirror=mirror)
-        self.tap = ms.tap_source(source)
+        self.tap = ensure_capture(self.world, self.se)  # the newest frame ingest captured
         self.shown: list[dict] = []
         self.selected: dict | None = None
         self.selections: list[dict] = []

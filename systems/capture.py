@@ -125,6 +125,8 @@ class Capture:
     def total(self) -> int:
         return self.ring.total
 
+    frames = total  # frames captured in all (what a reader compares to see a new one)
+
 
 def _into(buf: np.ndarray | None, value: np.ndarray) -> np.ndarray:
     if buf is None or buf.shape != value.shape:
@@ -136,3 +138,16 @@ def _into(buf: np.ndarray | None, value: np.ndarray) -> np.ndarray:
 def capture_of(world, source_entity: int) -> Capture | None:
     """The Capture ingest keeps for ``source_entity`` (None before its first poll)."""
     return (world.resource(CAPTURE) or {}).get(source_entity)
+
+
+def ensure_capture(world, source_entity: int) -> Capture:
+    """The Capture of ``source_entity``, made now if ingest has not polled it yet (a reader
+    that keeps it from setup on: the kiosk's chooser, the demo)."""
+    captures = world.resource(CAPTURE)
+    if captures is None:
+        captures = {}
+        world.insert_resource(CAPTURE, captures)
+    cap = captures.get(source_entity)
+    if cap is None:
+        cap = captures[source_entity] = Capture()
+    return cap

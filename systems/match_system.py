@@ -6,11 +6,10 @@ World layout: resource ``"matching"`` (a :class:`LiveMatch`, a ``MatchState`` th
 which source entity and character entity it pairs, and ``active``), resource
 ``"match_results"`` (a :class:`MatchResults`, replaced every tick the system ranks).
 
-The ingest system (``systems.puppet.ingest``) drains each source's frames into its link's live
-tracks and keeps no pose; before a source is linked its frames are dropped. So matching *taps*
-the source: its ``poll`` is wrapped once (:func:`tap_source`) to remember the newest frame it
-returned, and the ``match`` system, which runs once per frame after the ticks, turns that frame into world
-positions with ``systems.live.source_world_pose``. The tap changes nothing that ingest sees.
+The ingest system (``systems.puppet.ingest``) keeps each source's newest frame and its world
+pose in the World (the ``capture`` resource, systems.capture); the ``match`` system, which runs
+once per frame after the ticks, declares that it reads it and ranks only when a new frame
+arrived there (or the character changed). Nothing wraps the source.
 
 Screen space: the source's positions are taken in its own axes and the target's in the world's,
 both seen with the state's view (default front, as ``animesh match``): a source whose topology
@@ -35,9 +34,9 @@ from animesh.systems.matching.ranking import (
     character_positions,
     source_view_for,
 )
+from animesh.systems.capture import CAPTURE
 from animesh.systems.puppet import Link, link_source
 from animesh.systems.retarget.chains import DEFAULT_UP, DEFAULT_VIEW
-from animesh.systems.retarget.live import source_world_pose
 
 KERNELS = ("rank_entries",)  # what the match system adds to a frame (engine.jit names)
 
@@ -45,39 +44,7 @@ RESOURCE = "matching"
 RESULTS = "match_results"
 
 __all__ = ["LiveMatch", "MatchResults", "start_matching", "stop_matching", "match", "cycle", "select",
-           "select_pairs", "add_matching", "tap_source", "rank_newest", "RESOURCE", "RESULTS"]
-
-
-class _Tap:
-    """The newest frame a tapped source returned, and how many it returned in all."""
-
-    def __init__(self) -> None:
-        self.latest = None
-        self.frames = 0
-
-
-def tap_source(source) -> _Tap:
-    """Wrap ``source.poll`` (once) so the newest frame it returns is kept; returns the tap."""
-    tap = getattr(source, "_match_tap", None)
-    if isinstance(tap, _Tap):
-        return tap
-    tap = _Tap()
-    poll = source.poll
-
-    def tapped(now):
-        frames = poll(now)
-        if frames:
-            tap.latest = frames[-1]
-            tap.frames += len(frames)
-        return frames
-
-    try:
-        source.poll = tapped
-        source._match_tap = tap
-    except AttributeError:
-        raise UserError(f"source {getattr(source, 'name', source)!r} cannot be observed for matching "
-                        f"(its poll cannot be wrapped)") from None
-    return tap
+           "select_pairs", "add_matching", "rank_newest", "RESOURCE", "RESULTS"]
 
 
 class LiveMatch(MatchState):
@@ -103,6 +70,7 @@ class LiveMatch(MatchState):
         self.active = True
         self.bind_view, self.bind_up = bind_view, bind_up
         self.tick_seconds: deque = deque(maxlen=4096)
+        self.ranked_frames = -1   # the source's capture count at the last ranking
         self._target_key = None
         super().__init__(ch.skeleton.parent, character_positions(ch), sk.parent,
                          target_names=ch.skeleton.names, source_names=sk.names,
@@ -111,15 +79,18 @@ class LiveMatch(MatchState):
 
     @staticmethod
     def _key(character) -> tuple:
+        """What the ranked hierarchy depends on, by value (no object identity)."""
         sk = character.skeleton
-        return (id(sk), sk.joint_count, character.modeling.tobytes(), sk.offset.tobytes())
+        return (tuple(sk.names), sk.parent.tobytes(), character.modeling.tobytes(), sk.offset.tobytes())
 
-    def follow_target(self, character) -> None:
-        """Rebuild the target's hierarchy (cached) only when its skeleton or modeling changed."""
+    def follow_target(self, character) -> bool:
+        """Rebuild the target's hierarchy only when its skeleton or modeling changed; True then."""
         key = self._key(character)
-        if key != self._target_key:
-            self.set_target(character.skeleton.parent, character_positions(character), character.skeleton.names)
-            self._target_key = key
+        if key == self._target_key:
+            return False
+        self.set_target(character.skeleton.parent, character_positions(character), character.skeleton.names)
+        self._target_key = key
+        return True
 
 
 @dataclass
@@ -145,8 +116,8 @@ class MatchResults:
 
 
 def start_matching(world, source: int, character: int, *, mirror: bool | None = None, **kw) -> LiveMatch:
-    """Turn matching on for ``source`` → ``character``: taps the source and inserts the
-    ``"matching"`` resource; returns it. ``mirror``: rank the source as seen in a mirror (the
+    """Turn matching on for ``source`` → ``character``: inserts the ``"matching"`` resource;
+    returns it. ``mirror``: rank the source as seen in a mirror (the
     paper's "looking in a mirror"); None decides from the device's forward axis and the view
     (:func:`systems.views.needs_mirror`: a Kinect already shows its performer mirrored); other
     keyword arguments: see LiveMatch; ``source_view`` "device" (the default) looks at the source
@@ -156,7 +127,6 @@ def start_matching(world, source: int, character: int, *, mirror: bool | None = 
     sv, mirror = source_view_for(getattr(topo, "view", None), kw.pop("source_view", "device"), mirror,
                                  topo.forward if topo is not None else None, kw.get("view"))
     state = LiveMatch(world, source, character, mirror=mirror, source_view=sv, **kw)
-    tap_source(world.get("source", source))
     world.insert_resource(RESOURCE, state)
     return state
 
@@ -195,24 +165,23 @@ def match(world) -> None:
 
 
 def rank_newest(world, state: LiveMatch):
-    """Rank the newest frame of ``state``'s source against its character (following an edited
-    character); returns that frame's device time, or None when there is no source, character
-    or frame yet. What :func:`match` does for the ``"matching"`` resource, for any LiveMatch
+    """Rank the newest captured frame of ``state``'s source against its character (following
+    an edited character) when a frame arrived since the last ranking or the character changed;
+    returns that frame's device time, or None when there is no source, character or frame yet,
+    or nothing new. What :func:`match` does for the ``"matching"`` resource, for any LiveMatch
     (several performers, each with their own)."""
-    source = world.get("source", state.source)
     character = world.get("character", state.character)
-    if source is None or character is None:
-        return None
-    tap = tap_source(source)
-    frame = tap.latest
-    if frame is None:
+    cap = (world.resource(CAPTURE) or {}).get(state.source)
+    if character is None or cap is None or cap.latest is None:
         return None
     t0 = time.perf_counter()
-    state.follow_target(character)
-    wp, _ = source_world_pose(source.topology.skeleton, frame)
-    state.rank_frame(wp)
+    changed = state.follow_target(character)
+    if cap.total == state.ranked_frames and not changed:
+        return None
+    state.ranked_frames = cap.total
+    state.rank_frame(cap.world_pos)
     state.tick_seconds.append(time.perf_counter() - t0)
-    return float(frame.t_device)
+    return float(cap.latest.t_device)
 
 
 def cycle(world, step: int = 1) -> Match | None:
@@ -270,7 +239,7 @@ def select(world, strategy: str = "stop", *, stop: bool = True) -> Link:
 def add_matching(schedule) -> None:
     """Register :func:`match` in ``schedule`` (stage ``interpolate``: once per frame, after the
     frame's ticks ingested the source)."""
-    schedule.add(match, "interpolate", after=("ingest",), reads=("source", "character", "clock", RESOURCE),
+    schedule.add(match, "interpolate", after=("ingest",), reads=(CAPTURE, "character", "clock", RESOURCE),
                  writes=(RESULTS, RESOURCE))
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from animesh.app.kiosk.bodies import Gesture, Stillness, metres
 from animesh.engine.errors import UserError
 from animesh.systems import match_system as ms
+from animesh.systems.capture import ensure_capture
 from animesh.systems.matching.ranking import bindable_pairs
 from animesh.systems.matching.views import needs_mirror
 
@@ -70,7 +71,7 @@ class Chooser:
         joints = sorted({j for b in self.drive for j in person.bmap.part_joints(b)})
         self.still = Stillness(joints, still)
         self.gesture = Gesture(person.bmap, gesture, step)
-        self.tap = ms.tap_source(stage.world.get("source", slot.se))
+        self.tap = ensure_capture(stage.world, slot.se)  # the newest frame ingest captured
         self.options: list[Option] = []
         self.current: Option | None = None
         self.progress = 0.0

@@ -19,7 +19,7 @@ from animesh.app.kiosk import pictures as pics
 from animesh.app.kiosk.bodies import metres
 from animesh.app.kiosk.config import parse_chord
 from animesh.engine.errors import UserError
-from animesh.systems import match_system as ms
+from animesh.systems.capture import capture_of
 from animesh.systems.layout import display_joints, skinned_mesh
 from animesh.systems.render.renderer import Camera, Renderer
 
@@ -258,8 +258,8 @@ class Display:
         ``of`` children on that creature stands that far from its middle."""
         session = perf.stage.session
         slot = session.performers.get(perf.id)
-        src = session.world.get("source", slot.se) if slot is not None else None
-        frame = ms.tap_source(src).latest if src is not None else None  # smoothed, dropouts held
+        cap = capture_of(session.world, slot.se) if slot is not None else None
+        frame = cap.latest if cap is not None else None  # smoothed, dropouts held
         if frame is None or frame.positions is None:
             frame = perf.person.raw
         if frame is None or frame.positions is None:

@@ -145,7 +145,6 @@ class KioskSession(Session):
             raise UserError(f"join: nobody is tracked as {person!r}") from None
         se = self.world.spawn(objects={"source": src})
         self.world.apply_commands()
-        ms.tap_source(src)
         self.performers[performer] = Slot(se, person)
         return {"performer": performer, "source": getattr(src, "name", person)}
 

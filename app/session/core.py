@@ -224,7 +224,6 @@ class Session:
         self.world.resources.pop(ms.RESOURCE, None)
         self.se = self.world.spawn(objects={"source": src})
         self.world.apply_commands()
-        ms.tap_source(src)
         return self.se
 
     def _do_match(self, view=None, source_joints=None, extend: bool = False, top: int = 8,

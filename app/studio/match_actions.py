@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from animesh.systems import match_system as ms
+from animesh.systems.capture import capture_of
 from animesh.systems.matching.ranking import bindable_pairs
-from animesh.systems.retarget.live import source_world_pose
 
 # What the studio says when a clicked candidate has left the live ranking.
 STALE_CANDIDATE = "that candidate is no longer among the best: match again or pick another"
@@ -135,12 +135,11 @@ class MatchActions:
     # ------------------------------------------------------------------ the held pose and the pedal
     def source_pose(self) -> np.ndarray | None:
         """(J, 3) world positions of the newest source frame, or None."""
-        src = self.session.source
-        tap = getattr(src, "_match_tap", None) if src is not None else None
-        if tap is None or tap.latest is None:
+        se = self.session.se
+        cap = capture_of(self.session.world, se) if se is not None else None
+        if cap is None or cap.latest is None:
             return None
-        wp, _ = source_world_pose(src.topology.skeleton, tap.latest)
-        wp = np.asarray(wp, np.float64)
+        wp = np.array(cap.world_pos, np.float64)
         return wp if np.all(np.isfinite(wp)) else None
 
     def _check_dwell(self) -> None:

@@ -74,8 +74,6 @@ def test_each_performer_ranks_on_their_own_without_the_worlds_matching(small_squ
     for _ in range(12):
         s.step()
     states = [ms.LiveMatch(s.world, s.performers[p].se, s.ce, top=4) for p in ("p1", "p2")]
-    for st in states:
-        ms.tap_source(s.world.get("source", st.source))
     s.step()
     assert all(ms.rank_newest(s.world, st) is not None for st in states)
     assert all(st.matches for st in states)
