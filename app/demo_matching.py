@@ -28,9 +28,10 @@ from animesh.engine.jit import prepare
 from animesh.scenes.scene_cache import squid
 from animesh.systems import match_system as ms
 from animesh.systems import puppet
+from animesh.systems.build import build_world
 from animesh.systems.capture import ensure_capture
 from animesh.systems.fk import forward_kinematics
-from animesh.systems.layout import skinned_mesh, spawn_character
+from animesh.systems.layout import skinned_mesh
 from animesh.systems.render.renderer import Camera, Renderer, display_available
 from animesh.systems.retarget.live import source_world_pose
 
@@ -70,13 +71,8 @@ class MatchingSession:
         self.source = source
         self.strategy = strategy
         self.script = list(SCRIPT) if script else []
-        sched = puppet.puppet_schedule(with_skin=with_skin)
-        ms.add_matching(sched)
-        self.world, self.loop = puppet.make_world(dt=dt, schedule=sched)
-        self.ce = spawn_character(self.world, character)
-        self.se = self.world.spawn(objects={"source": source})
-        self.world.apply_commands()
-        source.open()
+        self.world, self.loop, self.ce, self.se = build_world(character, source, dt=dt, with_skin=with_skin,
+                                                              matching=True)
         self.state = ms.start_matching(self.world, self.se, self.ce, top=top, mirror=mirror)
         self.tap = ensure_capture(self.world, self.se)  # the newest frame ingest captured
         self.shown: list[dict] = []

@@ -20,9 +20,8 @@ from animesh.engine.errors import UserError
 from animesh.engine.fileio import atomic_write
 from animesh.engine.telemetry import Telemetry
 from animesh.scenes.loaders import check_chain
-from animesh.systems import puppet
+from animesh.systems.build import build_world as build
 from animesh.systems.fk import forward_kinematics
-from animesh.systems.layout import spawn_character
 from animesh.systems.retarget import chains as retarget
 from animesh.systems.retarget.chains import first_seen
 from animesh.systems.retarget.joints import is_joint_pair, joint_map
@@ -217,15 +216,9 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
 
 
 def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt=DEFAULT_DT, rest="auto"):
-    """A World with one character driven by one source, and its Loop: ``(world, loop, entity)``."""
-    world, loop = puppet.make_world(dt=dt, with_skin=with_skin)
-    ce = spawn_character(world, character)
-    se = world.spawn(objects={"source": source})
-    world.apply_commands()
-    source.open()
-    puppet.link_source(world, se, ce, source, pairs,
-                       view=retarget.DEFAULT_VIEW if view is None else view,
-                       up=retarget.DEFAULT_UP if up is None else up, rest=rest)
+    """A World with one character driven by one source, and its Loop: ``(world, loop, entity)``
+    (systems.build.build_world, the one builder)."""
+    world, loop, ce, _ = build(character, source, pairs, dt=dt, with_skin=with_skin, view=view, up=up, rest=rest)
     return world, loop, ce
 
 

@@ -27,6 +27,7 @@ from animesh.scenes.loaders import load_stream, load_target, parse_bind
 from animesh.scenes.project import open_project, save_project
 from animesh.systems import match_system as ms
 from animesh.systems import puppet
+from animesh.systems.build import build_world
 from animesh.systems.editing.log import EditLog, op_from_json
 from animesh.systems.editing.shape_ops import AddShape
 from animesh.systems.editing.take_ops import AddTake
@@ -53,9 +54,7 @@ class Session:
     commands: dict = COMMANDS
 
     def __init__(self, dt: float = DEFAULT_DT) -> None:
-        sched = puppet.puppet_schedule(with_skin=True)
-        ms.add_matching(sched)
-        self.world, self.loop = puppet.make_world(dt=dt, schedule=sched)
+        self.world, self.loop, _, _ = build_world(dt=dt, with_skin=True, matching=True)
         self.timeline = self.world.resource(puppet.TIMELINE)
         self.dt = dt
         self.ce: int | None = None
@@ -111,6 +110,31 @@ class Session:
             rows = joints.rows(self.ce)
             self._digest.update(joints.columns["world_pos"][rows].tobytes())
             self._digest.update(joints.columns["world_rot"][rows].tobytes())
+
+    def frame(self, wall_delta: float, draw: bool = False) -> int:
+        """Advance by ``wall_delta`` seconds of wall time under the session's one pacing policy
+        (engine.clock.FixedClock): the ticks due run, at most ``max_steps`` of them; a frame
+        longer than ``max_delta`` skips the rest of its time, which is counted in telemetry
+        (``ticks_dropped``; ``clock.dropped_time`` in seconds) and which ingest re-anchors every
+        live source across (systems.capture). Returns the ticks run. The first frame runs
+        tick 0. What a window, a kiosk or a live session calls each frame; ``step`` is the
+        scripted path (one tick, never skipping)."""
+        t0 = time.perf_counter()
+        clock = self.loop.clock
+        dropped = clock.dropped_time
+        first = self._ticks == 0
+        steps = self.loop.frame(0.0 if first else max(float(wall_delta), 0.0), draw=draw)
+        skipped = clock.dropped_time - dropped
+        if skipped > 0:
+            self.loop.schedule.telemetry.count("ticks_dropped", int(round(skipped / clock.dt)))
+        self.tick_seconds += time.perf_counter() - t0
+        self._ticks = clock.tick + 1
+        if self.ce is not None and steps + first:
+            joints = self.world.table("joints")
+            rows = joints.rows(self.ce)
+            self._digest.update(joints.columns["world_pos"][rows].tobytes())
+            self._digest.update(joints.columns["world_rot"][rows].tobytes())
+        return steps + first
 
     # ------------------------------------------------------------------ commands
     def execute(self, do: str, args: dict | None = None, t: float | None = None) -> dict:
