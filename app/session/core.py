@@ -4,8 +4,8 @@ Every user action is a command applied between ticks — :meth:`Session.execute`
 and its arguments (see app.session.script.COMMANDS) — and appended to the session log with the
 tick it ran before and its result or its one-line error. A command that cannot apply (an
 unknown part, select with no candidates, an edit on a missing bone) is logged and the session
-goes on. The World is the single source of truth: the character lives in its tables
-(systems.layout), edits and takes go through the edit log (undo, redo) and are stored back.
+goes on. The edit log's current Character is the truth; the World is its projection, rebuilt
+by :meth:`Session.project` after every edit, undo and redo (docs/design-live.md).
 """
 from __future__ import annotations
 
@@ -167,8 +167,16 @@ class Session:
         if self.recording:
             raise UserError(f"{what}: stop recording first")
 
+    def project(self) -> list[str]:
+        """The one step from the document to the World (docs/design-live.md, "truth"): the edit
+        log's current Character is stored into the tables and every live link re-bound to it;
+        the match target follows it by value when the match system next ranks. Returns one line
+        per live chain the edit broke."""
+        return self._store(self.log.current)
+
     def _store(self, character: Character) -> list[str]:
-        """Write the (edited) character into the World and bind the live link to it again."""
+        """Write the (edited) character into the World and bind the live link to it again
+        (what :meth:`project` does; a subclass with more links re-binds those too)."""
         store_character(self.world, self.ce, character)
         self.world.apply_commands()
         self.changes += 1
@@ -179,7 +187,7 @@ class Session:
         self._not_recording(op.name)
         ch = self._need_character(op.name)
         new = self.log.apply(op)
-        dropped = self._store(new)
+        dropped = self.project()
         out = {"joints": new.skeleton.joint_count, "shapes": [s[0] for s in new.shapes()],
                "chains": len(new.chains), "takes": len(new.takes)}
         if new.skeleton.joint_count != ch.skeleton.joint_count:
@@ -382,13 +390,15 @@ class Session:
         self._not_recording("undo")
         self._need_character("undo")
         name = self.log.ops[self.log.cursor - 1].name if self.log.cursor else None
-        dropped = self._store(self.log.undo())
+        self.log.undo()
+        dropped = self.project()
         return {"undid": name, "cursor": self.log.cursor, **({"live_chains_dropped": dropped} if dropped else {})}
 
     def _do_redo(self) -> dict:
         self._not_recording("redo")
         self._need_character("redo")
-        dropped = self._store(self.log.redo())
+        self.log.redo()
+        dropped = self.project()
         return {"redid": self.log.ops[self.log.cursor - 1].name, "cursor": self.log.cursor,
                 **({"live_chains_dropped": dropped} if dropped else {})}
 
