@@ -29,7 +29,6 @@ from animesh.app.session.script import COMMANDS, INTEGER, LIST, STRING
 from animesh.engine.clock import DEFAULT_DT
 from animesh.engine.errors import UserError
 from animesh.scenes.loaders import parse_bind
-from animesh.systems import match_system as ms
 from animesh.systems import puppet
 from animesh.systems.editing.log import EditLog
 from animesh.systems.editing.take_ops import AddTake

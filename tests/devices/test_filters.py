@@ -1,8 +1,6 @@
 """LiveSource status logic, the One Euro filter and the dropout policy."""
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from animesh.components import quat
 from animesh.devices.filters import DropoutPolicy, OneEuroFilter

@@ -5,7 +5,6 @@ import copy
 import numpy as np
 
 from animesh.app.session.core import Session
-from animesh.devices.bvh import read_bvh
 from animesh.systems import match_system as ms
 from animesh.systems.capture import capture_of
 from animesh.systems.editing.log import EditLog
