@@ -29,7 +29,6 @@ from animesh.app.session.script import COMMANDS, INTEGER, LIST, STRING
 from animesh.engine.clock import DEFAULT_DT
 from animesh.engine.errors import UserError
 from animesh.scenes.loaders import parse_bind
-from animesh.systems import match_system as ms
 from animesh.systems import puppet
 from animesh.systems.editing.log import EditLog
 from animesh.systems.editing.take_ops import AddTake
@@ -145,7 +144,6 @@ class KioskSession(Session):
             raise UserError(f"join: nobody is tracked as {person!r}") from None
         se = self.world.spawn(objects={"source": src})
         self.world.apply_commands()
-        ms.tap_source(src)
         self.performers[performer] = Slot(se, person)
         return {"performer": performer, "source": getattr(src, "name", person)}
 

@@ -4,8 +4,8 @@ Every user action is a command applied between ticks — :meth:`Session.execute`
 and its arguments (see app.session.script.COMMANDS) — and appended to the session log with the
 tick it ran before and its result or its one-line error. A command that cannot apply (an
 unknown part, select with no candidates, an edit on a missing bone) is logged and the session
-goes on. The World is the single source of truth: the character lives in its tables
-(systems.layout), edits and takes go through the edit log (undo, redo) and are stored back.
+goes on. The edit log's current Character is the truth; the World is its projection, rebuilt
+by :meth:`Session.project` after every edit, undo and redo (docs/DESIGN.md §8).
 """
 from __future__ import annotations
 
@@ -27,6 +27,7 @@ from animesh.scenes.loaders import load_stream, load_target, parse_bind
 from animesh.scenes.project import open_project, save_project
 from animesh.systems import match_system as ms
 from animesh.systems import puppet
+from animesh.systems.build import build_world
 from animesh.systems.editing.log import EditLog, op_from_json
 from animesh.systems.editing.shape_ops import AddShape
 from animesh.systems.editing.take_ops import AddTake
@@ -54,9 +55,7 @@ class Session:
     commands: dict = COMMANDS
 
     def __init__(self, dt: float = DEFAULT_DT) -> None:
-        sched = puppet.puppet_schedule(with_skin=True)
-        ms.add_matching(sched)
-        self.world, self.loop = puppet.make_world(dt=dt, schedule=sched)
+        self.world, self.loop, _, _ = build_world(dt=dt, with_skin=True, matching=True)
         self.timeline = self.world.resource(puppet.TIMELINE)
         self.dt = dt
         self.ce: int | None = None
@@ -113,6 +112,31 @@ class Session:
             self._digest.update(joints.columns["world_pos"][rows].tobytes())
             self._digest.update(joints.columns["world_rot"][rows].tobytes())
 
+    def frame(self, wall_delta: float, draw: bool = False) -> int:
+        """Advance by ``wall_delta`` seconds of wall time under the session's one pacing policy
+        (engine.clock.FixedClock): the ticks due run, at most ``max_steps`` of them; a frame
+        longer than ``max_delta`` skips the rest of its time, which is counted in telemetry
+        (``ticks_dropped``; ``clock.dropped_time`` in seconds) and which ingest re-anchors every
+        live source across (systems.capture). Returns the ticks run. The first frame runs
+        tick 0. What a window, a kiosk or a live session calls each frame; ``step`` is the
+        scripted path (one tick, never skipping)."""
+        t0 = time.perf_counter()
+        clock = self.loop.clock
+        dropped = clock.dropped_time
+        first = self._ticks == 0
+        steps = self.loop.frame(0.0 if first else max(float(wall_delta), 0.0), draw=draw)
+        skipped = clock.dropped_time - dropped
+        if skipped > 0:
+            self.loop.schedule.telemetry.count("ticks_dropped", int(round(skipped / clock.dt)))
+        self.tick_seconds += time.perf_counter() - t0
+        self._ticks = clock.tick + 1
+        if self.ce is not None and steps + first:
+            joints = self.world.table("joints")
+            rows = joints.rows(self.ce)
+            self._digest.update(joints.columns["world_pos"][rows].tobytes())
+            self._digest.update(joints.columns["world_rot"][rows].tobytes())
+        return steps + first
+
     # ------------------------------------------------------------------ commands
     def execute(self, do: str, args: dict | None = None, t: float | None = None) -> dict:
         """Apply one command now (before the next tick); returns its log entry:
@@ -144,8 +168,16 @@ class Session:
         if self.recording:
             raise UserError(f"{what}: stop recording first")
 
+    def project(self) -> list[str]:
+        """The one step from the document to the World (docs/DESIGN.md §8, "Truth"): the edit
+        log's current Character is stored into the tables and every live link re-bound to it;
+        the match target follows it by value when the match system next ranks. Returns one line
+        per live chain the edit broke."""
+        return self._store(self.log.current)
+
     def _store(self, character: Character) -> list[str]:
-        """Write the (edited) character into the World and bind the live link to it again."""
+        """Write the (edited) character into the World and bind the live link to it again
+        (what :meth:`project` does; a subclass with more links re-binds those too)."""
         store_character(self.world, self.ce, character)
         self.world.apply_commands()
         self.changes += 1
@@ -158,7 +190,7 @@ class Session:
             return self._first_sketch(op)
         ch = self._need_character(op.name)
         new = self.log.apply(op)
-        dropped = self._store(new)
+        dropped = self.project()
         out = {"joints": new.skeleton.joint_count, "shapes": [s[0] for s in new.shapes()],
                "chains": len(new.chains), "takes": len(new.takes)}
         if new.skeleton.joint_count != ch.skeleton.joint_count:
@@ -214,7 +246,7 @@ class Session:
         self._not_recording("source")
         if stream is not None:
             clip = load_stream(stream)
-            src = ClipSource(clip, loop=loop, start=self.time)
+            src = ClipSource(clip, loop=loop, start=self.time, lookahead=True)
             src.open()
         else:
             src = open_engine_source(device, port=port, listen=listen, what="source")
@@ -235,7 +267,6 @@ class Session:
         self.world.resources.pop(ms.RESOURCE, None)
         self.se = self.world.spawn(objects={"source": src})
         self.world.apply_commands()
-        ms.tap_source(src)
         return self.se
 
     def _do_match(self, view=None, source_joints=None, extend: bool = False, top: int = 8,
@@ -370,13 +401,15 @@ class Session:
         self._not_recording("undo")
         self._need_character("undo")
         name = self.log.ops[self.log.cursor - 1].name if self.log.cursor else None
-        dropped = self._store(self.log.undo())
+        self.log.undo()
+        dropped = self.project()
         return {"undid": name, "cursor": self.log.cursor, **({"live_chains_dropped": dropped} if dropped else {})}
 
     def _do_redo(self) -> dict:
         self._not_recording("redo")
         self._need_character("redo")
-        dropped = self._store(self.log.redo())
+        self.log.redo()
+        dropped = self.project()
         return {"redid": self.log.ops[self.log.cursor - 1].name, "cursor": self.log.cursor,
                 **({"live_chains_dropped": dropped} if dropped else {})}
 
