@@ -8,6 +8,7 @@ import os
 import numpy as np
 
 from animesh.app import argtypes
+from animesh.app.cmd_match import add_view_arguments, view_options, view_settings
 from animesh.app.replay import resolve_pairs
 from animesh.components.character import Character
 from animesh.engine.errors import UserError
@@ -54,6 +55,7 @@ def add_arguments_retarget(p) -> None:
     p.add_argument("--extend", action="store_true", help="with --match: extend chains along the sub-tree to a leaf")
     p.add_argument("--no-mirror", dest="mirror", action="store_false", default=None,
                    help="with --match: compare the source as the camera sees it, not as in a mirror")
+    add_view_arguments(p, "with --match: ")
     p.add_argument("--flip-y", action="store_true",
                    help="flip the y axis of the target chain bases (as replay --flip-y); stored in the project")
     p.add_argument("--out", required=True, type=argtypes.output_file(".animesh"),
@@ -66,7 +68,7 @@ def retarget_pairs(args, character, clip):
         if args.bind:
             raise UserError("give either --bind or --match, not both")
         return match_pairs_for_replay(clip, character, args.match, "extend" if args.extend else "stop",
-                                      mirror=args.mirror)
+                                      mirror=args.mirror, **view_options(args, character))
     return resolve_pairs(character, clip, [parse_bind(b) for b in args.bind])
 
 
@@ -88,6 +90,8 @@ def run_retarget(args) -> int:
         raise UserError(f"binding failed: {e}") from None
     settings = {"stream": args.stream, "match": args.match, "extend": bool(args.extend), "flip_y": bool(args.flip_y),
                 "bindings": [[list(s), list(t)] for s, t in pairs]}
+    if args.match is not None:
+        settings.update(view_settings(args))
     if onto_project or log.ops:
         op = AddTake(name_=f"retarget {os.path.basename(args.stream)}", part=bare.chains[0].target_joints[0],
                      start=0.0, duration=clip.duration, layer=None, tracks=list(bare.tracks), chains=list(bare.chains))

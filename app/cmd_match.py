@@ -24,13 +24,7 @@ def add_arguments(p) -> None:
                    help="motion file (.bvh, .mcap recording, 'walk', …) and the frame to match (default 0)")
     p.add_argument("--target", required=True, type=argtypes.input_spec("target", argtypes.TARGET_NAMES),
                    help="scene name (squid), .bvh, .glb/.gltf or .animesh")
-    p.add_argument("--source-joints", default=None, metavar="A,B,...", type=argtypes.joint_names(),
-                   help="only these source joints take part (comma-separated names)")
-    p.add_argument("--view", default="front", metavar="front|side|top|auto|X,Y,Z", type=argtypes.view(),
-                   help="camera direction for the screen-space comparison (default front)")
-    p.add_argument("--source-view", default="device", metavar="device|same|front|side|top|X,Y,Z",
-                   help="the view the source is seen from: its device's natural view where it has one "
-                        "(a Leap hand from above; default), the target's view (same), or another")
+    add_view_arguments(p)
     p.add_argument("--no-mirror", dest="mirror", action="store_false", default=None,
                    help="compare the source as the camera sees it; by default it is seen in a mirror "
                         "(its screen x negated), so that the performer's left side matches the "
@@ -39,6 +33,36 @@ def add_arguments(p) -> None:
                    help="how many candidates to list (default: the best 10, and the best of each "
                         "level of detail that has none among them)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def add_view_arguments(p, prefix: str = "") -> None:
+    """The arguments that say what is compared and from where: --source-joints, --view and
+    --source-view (``match``, and ``replay``/``retarget``/``batch`` with --match)."""
+    p.add_argument("--source-joints", default=None, metavar="A,B,...", type=argtypes.joint_names(),
+                   help=prefix + "only these source joints take part (comma-separated names)")
+    p.add_argument("--view", default="front", metavar="front|side|top|auto|X,Y,Z", type=argtypes.view(),
+                   help=prefix + "camera direction for the screen-space comparison (default front)")
+    p.add_argument("--source-view", default="device", metavar="device|same|front|side|top|X,Y,Z",
+                   help=prefix + "the view the source is seen from: its device's natural view where it has one "
+                        "(a Leap hand from above; default), the target's view (same), or another")
+
+
+def view_options(args, character) -> dict:
+    """The keyword arguments of ``match_pairs_for_replay`` that :func:`add_view_arguments` set:
+    view (``auto``: the direction that shows most of the target's bones), source_joints (a list
+    of names or None) and source_view."""
+    view = getattr(args, "view", "front")
+    if str(view).strip().lower() == "auto":
+        view, _ = suggest_view(character_positions(character), character.skeleton.parent)
+    joints = getattr(args, "source_joints", None)
+    joints = [j.strip() for j in joints.split(",") if j.strip()] if joints else None
+    return {"view": view, "source_joints": joints, "source_view": getattr(args, "source_view", "device")}
+
+
+def view_settings(args) -> dict:
+    """The same options as plain JSON values, for a project's or a batch's settings."""
+    return {"view": str(getattr(args, "view", "front")), "source_joints": getattr(args, "source_joints", None),
+            "source_view": str(getattr(args, "source_view", "device"))}
 
 
 def _split_source(spec: str) -> tuple[str, int]:

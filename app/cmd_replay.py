@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from animesh.app import argtypes
+from animesh.app.cmd_match import add_view_arguments, view_options
 from animesh.app.replay import (
     poses_digest,
     replay_batch,
@@ -33,6 +34,7 @@ def add_arguments(p) -> None:
     p.add_argument("--extend", action="store_true", help="with --match: extend chains along the sub-tree to a leaf")
     p.add_argument("--no-mirror", dest="mirror", action="store_false", default=None,
                    help="with --match: compare the source as the camera sees it, not as in a mirror")
+    add_view_arguments(p, "with --match: ")
     p.add_argument("--out", type=argtypes.output_file(), help="write the poses to this .npz")
     p.add_argument("--json", action="store_true", help="print one JSON object of figures")
     p.add_argument("--dt", type=argtypes.finite_float(1e-4, 1.0), default=1.0 / 120.0,
@@ -42,8 +44,9 @@ def add_arguments(p) -> None:
     p.add_argument("--loop", action="store_true", help="tick by tick through the engine loop instead of one batch")
 
 
-def match_pairs(clip, character, k: int, extend: bool, mirror=None):
-    return match_pairs_for_replay(clip, character, k, "extend" if extend else "stop", mirror=mirror)
+def match_pairs(clip, character, k: int, extend: bool, mirror=None, **view):
+    """The chain pairs of --match K (``view``: :func:`animesh.app.cmd_match.view_options`)."""
+    return match_pairs_for_replay(clip, character, k, "extend" if extend else "stop", mirror=mirror, **view)
 
 
 def run(args) -> int:
@@ -65,7 +68,7 @@ def run(args) -> int:
     elif args.match is not None:
         if args.bind:
             raise UserError("give either --bind or --match, not both")
-        pairs = match_pairs(clip, character, args.match, args.extend, args.mirror)
+        pairs = match_pairs(clip, character, args.match, args.extend, args.mirror, **view_options(args, character))
     else:
         pairs = resolve_pairs(character, clip, [parse_bind(b) for b in args.bind])
     character.tracks = list(character.tracks)

@@ -18,12 +18,14 @@ import tempfile
 import threading
 import time
 from collections import OrderedDict
+from types import SimpleNamespace
 from pathlib import Path
 
 import numpy as np
 from numba.core import event as numba_event
 
 from animesh.app.batch.plan import output_path, state_path
+from animesh.app.cmd_match import view_options
 from animesh.app.replay import poses_digest, replay_batch, resolve_pairs, save_poses
 from animesh.components import quat
 from animesh.engine.errors import UserError
@@ -120,7 +122,8 @@ def _replace_into(path: Path, write) -> None:
 
 def _bindings(pair: dict, character, clip):
     if pair.get("match") is not None:
-        return match_pairs_for_replay(clip, character, int(pair["match"]), "stop")
+        view = view_options(SimpleNamespace(**pair["match_view"]), character) if pair.get("match_view") else {}
+        return match_pairs_for_replay(clip, character, int(pair["match"]), "stop", **view)
     try:
         return resolve_pairs(character, clip, [parse_bind(b) for b in pair.get("binds") or []])
     except UserError as e:  # say it in the batch's own terms

@@ -75,8 +75,9 @@ def simplify_source(positions, parent, names=None, joints=None, root=None) -> So
     parent : (J,) parent array; names : J joint names (needed when ``joints`` names joints);
     joints : the joints that take part (names or indices), None for all. The induced sub-forest
     is used; if it splits, the largest part (most joints, then lowest index) and a note.
-    When the first step yields several sub-trees, the one covering most joints is the source
-    (then the longest, then the lowest root index) and a note names the others.
+    When the first step yields several sub-trees, the longest one (the sum of its branches'
+    lengths: a body's hips rather than a hand's many finger joints; then the one covering most
+    joints, then the lowest root index) is the source and a note names the others.
     root : a joint (name or index) that roots the source when it simplifies to a chain and the
     joint is one of the chain's inner nodes (None: the node nearest the centre, as DESIGN says)."""
     positions = np.asarray(positions, dtype=np.float64)
@@ -118,7 +119,7 @@ def simplify_source(positions, parent, names=None, joints=None, root=None) -> So
     def covered(k: Candidate) -> int:
         return 1 + sum(len(b.joints) - 1 for b in k.branches)
 
-    cands.sort(key=lambda k: (-covered(k), -sum(b.length for b in k.branches), k.root))
+    cands.sort(key=lambda k: (-round(sum(b.length for b in k.branches), 9), -covered(k), k.root))
     best = cands[0]
     g = keep.tolist()
     if len(cands) > 1:

@@ -32,6 +32,17 @@ source is compared as the camera sees it (a source that already is a mirror imag
 comparison of two skeletons as they stand). The squid's default bindings follow the mirror
 (``scenes.squid``: the performer's LeftArm drives tentacle0 on screen left, −X).
 
+Only entries that bind are ranked (given the target's parent array, as every caller in the
+engine gives it): each target branch of an entry must be a chain of bones, run either
+parent→child or child→parent. A branch that runs child→parent (from a hip up to the
+skeleton's root) is bound reversed: source and target chain both read tip→root, so the target
+chain runs parent→child as a binding must, and each source bone still drives the target bone
+it was paired with. A branch that runs up and then down again (through a joint both ends
+hang from) drives no joint the way it reads, and a branch of zero length has no direction:
+such entries are left out and a note counts them. Source chains bind whichever way they run
+(a path against parent→child is read from the joints' positions, see
+``systems.retarget.chains.path_indices``).
+
 Degenerate cases give notes, not exceptions:
 - a source with more branches than any candidate: its longest (projected) branches are kept, as
   many as the richest candidate has, and a note says which were dropped;
@@ -178,9 +189,71 @@ def source_vectors(source: SourceShape, proj: np.ndarray, mirror: bool = True) -
     return (v / longest if longest > 1e-12 * max(l3.max(initial=0.0), 1e-300) else np.zeros_like(v)), l2, l3
 
 
+def path_direction(parent, joints) -> int:
+    """1 when ``joints`` (indices) run parent→child, -1 when they run child→parent, 0 when
+    neither (a path that turns at a joint both ends hang from, or a single joint)."""
+    if len(joints) < 2:
+        return 0
+    down = all(int(parent[b]) == a for a, b in zip(joints[:-1], joints[1:]))
+    if down:
+        return 1
+    up = all(int(parent[a]) == b for a, b in zip(joints[:-1], joints[1:]))
+    return -1 if up else 0
+
+
+def bound_target_joints(parent, joints) -> tuple[list[int], bool]:
+    """(target joints as bound, reversed?) of a target branch ``joints`` (indices): reversed when
+    it runs child→parent, then without its first joint when other bones also leave that joint
+    and three joints or more remain (see :func:`bindable_pairs`)."""
+    parent = np.asarray(parent)
+    t = [int(j) for j in joints]
+    rev = path_direction(parent, t) == -1
+    if rev:
+        t = t[::-1]
+    if len(t) >= 3 and int(np.count_nonzero(parent == t[0])) > 1:
+        t = t[1:]
+    return t, rev
+
+
+def bindable_branches(hierarchy: Hierarchy, parent, positions) -> np.ndarray:
+    """(B,) bool per branch of ``hierarchy``: the branch can be bound (a chain of bones one way
+    or the other whose bound part, :func:`bound_target_joints`, has a length). ``positions``
+    (N, 3) the target's joint positions. Cached on the hierarchy per parent array."""
+    parent = np.asarray(parent, np.int64)
+    positions = np.asarray(positions, np.float64)
+    key = ("bindable", parent.tobytes())
+    hit = hierarchy.cache.get(key)
+    if hit is not None:
+        return hit
+    out = np.zeros(len(hierarchy.tip_pos), bool)
+    i = 0
+    for c in hierarchy.candidates:
+        for b in c.branches:
+            if path_direction(parent, b.joints) != 0:
+                t, _ = bound_target_joints(parent, b.joints)
+                p = positions[t]
+                out[i] = len(t) >= 2 and float(np.linalg.norm(p[-1] - p[0])) > 1e-9
+            i += 1
+    hierarchy.cache[key] = out
+    return out
+
+
+def _entry_mask(hierarchy: Hierarchy, ok, table, comb_off, entry_off, count: int) -> np.ndarray:
+    """(count,) bool: the entries all of whose branches are ``ok`` ((B,) bool)."""
+    ok = np.asarray(ok, bool)
+    if ok.all():
+        return np.ones(count, bool)
+    counts = np.diff(hierarchy.branch_offsets)
+    per = np.diff(entry_off)
+    cand = np.repeat(np.arange(len(counts)), per)
+    local = np.arange(count) - entry_off[cand]
+    rows = table[comb_off[counts[cand]] + local]
+    return ok[hierarchy.branch_offsets[cand][:, None] + rows].all(axis=1)
+
+
 def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None = 10,
          names_source=None, names_target=None, use_reference: bool = False,
-         every_level: bool = False, mirror: bool = True, source_view=None) -> Ranking:
+         every_level: bool = False, mirror: bool = True, source_view=None, bindable=None) -> Ranking:
     """Rank every (candidate, m-subset) entry of every level of ``hierarchy`` for ``source``.
 
     view : anything :func:`as_view` accepts; top : how many matches to materialise (None: all);
@@ -190,7 +263,9 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
     every_level : after the top entries, also the best entry of each level that has none among
     them (each keeps its global ``rank``), so that every level of detail shows;
     source_view : the view the source is projected with (None: ``view``), e.g. the device's
-    natural view (a Leap hand from above) while the target is seen from the front."""
+    natural view (a Leap hand from above) while the target is seen from the front;
+    bindable (B,) bool per hierarchy branch (:func:`bindable_branches`): given, only the entries
+    whose branches all bind are ranked (see the module docstring)."""
     t0 = time.perf_counter()
     v = as_view(view)
     proj = v.matrix()
@@ -233,6 +308,13 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
     quant = np.rint(scores / TIE).astype(np.int64)
     qssd = np.rint(ssd / TIE).astype(np.int64)
     order = np.lexsort((np.arange(len(scores)), qssd, -quant))
+    if bindable is not None and len(order):
+        mask = _entry_mask(hierarchy, bindable, table, comb_off, entry_off, len(scores))
+        if not mask.all():
+            notes.append(f"{int((~mask).sum())} of {len(scores)} candidate matches are left out: a target "
+                         f"chain of each turns at a joint both its ends hang from, or has no length, "
+                         f"and cannot be bound")
+            order = order[mask[order]]
     ndeg = int(degenerate.sum())
     if ndeg:
         notes.append(f"{ndeg} candidate sub-trees are seen entirely end-on and score 0")
@@ -257,7 +339,7 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
         for (_, t), flag in zip(pairs, eo):
             if flag:
                 notes.append(f"match {r}: target branch ending at {tname(cand.branches[t].tip)} is seen end-on")
-    return Ranking(matches, len(scores), notes, time.perf_counter() - t0, source, v, scores[order], mirror)
+    return Ranking(matches, len(order), notes, time.perf_counter() - t0, source, v, scores[order], mirror)
 
 
 # --------------------------------------------------------------------------------------------
@@ -382,7 +464,8 @@ class MatchState:
             self.cursor = 0
             return self.ranking
         self.ranking = rank(self.hierarchy, source, self.view, self.top, self.source_names, self.target_names,
-                            mirror=self.mirror, source_view=self.source_view)
+                            mirror=self.mirror, source_view=self.source_view,
+                            bindable=bindable_branches(self.hierarchy, self.target_parent, self.target_positions))
         keys = [mt.key() for mt in self.ranking.matches]
         if keep in keys:
             self.cursor = keys.index(keep)
@@ -428,7 +511,8 @@ def match_to_json(match: Match, source: SourceShape, source_names, target_names)
 __all__ = ["View", "VIEWS", "as_view", "suggest_view", "mirror_screen", "Match", "Ranking", "rank", "MatchState",
            "chains_for", "extend_to_leaf", "match_to_json", "source_vectors", "source_units", "Branch", "Candidate",
            "Hierarchy", "SourceShape", "hierarchy_for", "simplify_source", "frame_positions",
-           "character_positions", "match_pairs_for_replay", "bindable_pairs", "source_view_for"]
+           "character_positions", "match_pairs_for_replay", "bindable_pairs", "source_view_for",
+           "path_direction", "bindable_branches", "bound_target_joints", "candidate_count_phrase"]
 
 
 def frame_positions(clip, frame: int) -> np.ndarray:
@@ -485,15 +569,18 @@ def match_pairs_for_replay(clip, character, k: int, strategy: str = "stop", fram
         frame = int(np.argmax(seen)) if seen.any() else 0
     state.rank_frame(frame_positions(clip, frame))
     if not 0 <= k < len(state.matches):
-        raise UserError(f"--match {k}: there are only {len(state.matches)} candidates")
-    pairs = state.selection_chains(state.matches[k], strategy)
-    for (s, t) in pairs:
-        for sk, names, what in ((src_sk, s, "source"), (tgt_sk, t, "target")):
-            idx = [sk.index(n) for n in names]
-            if any(sk.parent[b] != a for a, b in zip(idx[:-1], idx[1:])):
-                raise UserError(f"match {k}: {what} chain {','.join(names)} runs against the skeleton's "
-                                f"parent→child direction and cannot be bound; choose another --match")
-    return bindable_pairs(pairs, tgt_sk)
+        raise UserError(f"--match {k}: {candidate_count_phrase(len(state.matches))}"
+                        + (f" (--match 0…{len(state.matches) - 1})" if state.matches else "")
+                        + ("" if state.matches or state.ranking is None or not state.ranking.notes
+                           else f"; {state.ranking.notes[-1]}"))
+    return bindable_pairs(state.selection_chains(state.matches[k], strategy), tgt_sk)
+
+
+def candidate_count_phrase(n: int) -> str:
+    """'there is only 1 candidate', 'there are only 3 candidates', 'there are no candidates'."""
+    if n == 0:
+        return "there are no candidates"
+    return "there is only 1 candidate" if n == 1 else f"there are only {n} candidates"
 
 
 def bindable_pairs(pairs, target_skeleton) -> list[tuple[list[str], list[str]]]:
@@ -503,14 +590,13 @@ def bindable_pairs(pairs, target_skeleton) -> list[tuple[list[str], list[str]]]:
     binding the root's bone would turn the whole sub-tree, the other branches, and, at the
     skeleton's root, the whole character; without it the chosen part moves and the rest of the
     sub-tree stays, as Figure 5 has it. The source chain is kept whole (the motion of its first
-    bone goes to the target chain's first bone)."""
+    bone goes to the target chain's first bone).
+
+    A target chain that runs child→parent is first reversed, and its source chain with it (see
+    the module docstring), so every returned target chain runs parent→child."""
     sk = target_skeleton
     out = []
     for s, t in pairs:
-        t = list(t)
-        if len(t) >= 3:
-            root = sk.index(t[0])
-            if len(sk.children(root)) > 1:
-                t = t[1:]
-        out.append((list(s), t))
+        idx, rev = bound_target_joints(sk.parent, [sk.index(n) for n in t])
+        out.append((list(s)[::-1] if rev else list(s), [sk.names[i] for i in idx]))
     return out

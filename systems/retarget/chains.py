@@ -90,6 +90,24 @@ def held_positions(chain_positions, names=()) -> np.ndarray:
     return p[last]
 
 
+def path_indices(skeleton, names) -> tuple[np.ndarray, bool]:
+    """Joint indices of a source path (names root→tip, each joint next to the next in the tree,
+    either way) and whether it runs parent→child throughout. A path that runs child→parent
+    somewhere (a chain a match found from a head down to the hips) is still a polyline of
+    bones: its motion is read from the joints' world positions, not their rotations."""
+    idx = np.array([skeleton.index(n) for n in names], dtype=np.int32)
+    if len(idx) < 2:
+        raise ValueError("a chain needs at least two joints")
+    down = True
+    for a, b in zip(idx[:-1], idx[1:]):
+        if skeleton.parent[b] == a:
+            continue
+        if skeleton.parent[a] != b:
+            raise ValueError(f"{skeleton.names[a]!r} → {skeleton.names[b]!r} is not a bone")
+        down = False
+    return idx, down
+
+
 def _basis_quat(basis) -> np.ndarray:
     return quat.from_matrix(basis)
 
@@ -120,13 +138,21 @@ def track_from_clip(clip: Clip, chain_names, view=DEFAULT_VIEW, up=DEFAULT_UP, r
     The rest pose is the zero-rotation pose (the offsets) of a rotation clip, or frame 0 of a
     position clip, unless ``rest_frame`` names a frame. Q_{j+1}(t) is the world rotation of
     source bone j from its rest orientation: G_j(t) · G_j(rest)^-1 for rotation clips, the
-    shortest arc between the rest and current bone directions for position clips."""
+    shortest arc between the rest and current bone directions for position clips and for a
+    path that runs child→parent somewhere (see :func:`path_indices`)."""
     sk = clip.skeleton
-    idx = sk.chain(list(chain_names))
-    if clip.world_positions is not None:
-        pos = held_positions(clip.world_positions[:, idx], chain_names)
-        r = first_seen(clip.world_positions[:, idx]) if rest_frame is None else int(rest_frame)
-        rest_pos = pos[r]
+    idx, down = path_indices(sk, list(chain_names))
+    world_positions = clip.world_positions
+    if world_positions is None and not down:
+        # A path against parent→child: its bones' directions come from the joints' positions.
+        world_positions, _ = _world_rotations(clip)
+    if world_positions is not None:
+        pos = held_positions(world_positions[:, idx], chain_names)
+        if rest_frame is None and clip.world_positions is None:
+            rest_pos = forward_kinematics(sk)[0][idx]
+        else:
+            r = first_seen(world_positions[:, idx]) if rest_frame is None else int(rest_frame)
+            rest_pos = pos[r]
         d_rest = np.diff(rest_pos, axis=0)
         d_now = np.diff(pos, axis=1)
         delta = quat.between(np.broadcast_to(d_rest, d_now.shape), d_now)

@@ -11,6 +11,7 @@ from animesh.systems.retarget.chains import (
     chain_basis,
     chain_params,
     cumulative_rotations,
+    path_indices,
 )
 
 
@@ -20,8 +21,9 @@ class LiveChain:
     def __init__(self, skeleton, chain_names, kind: str, view, up, rest=None, flip_y=False):
         self.skeleton = skeleton
         self.names = list(chain_names)
-        self.idx = skeleton.chain(self.names)
-        self.kind = kind
+        self.idx, down = path_indices(skeleton, self.names)
+        # A path against parent→child is read from positions (rotations turn the wrong bones).
+        self.kind = kind if down else "positions"
         self.view, self.up, self.flip_y = view, up, flip_y
         self.rest_pos = None
         self.rest_rot = None

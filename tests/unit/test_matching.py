@@ -163,7 +163,10 @@ def test_mixamo_hand_ranks_itself_before_its_mirror_hand():
     clip = bvh("bvhpython_test_freebvh.bvh")
     sk = clip.skeleton
     pos = frame_positions(clip, 0)
-    src = simplify_source(pos, sk.parent, sk.names)
+    # The whole body's source is its hips (the longest sub-tree): the hand is chosen by its joints.
+    hand = [sk.names[i] for i in sk.subtree(sk.index("mixamorig:LeftHand"))]
+    assert sk.names[simplify_source(pos, sk.parent, sk.names).root] == "mixamorig:Hips"
+    src = simplify_source(pos, sk.parent, sk.names, hand)
     r = rank(abstract_tree(pos, sk.parent), src, "front", top=2, mirror=False)
     assert sk.names[src.root] == "mixamorig:LeftHand"
     assert sk.names[r.matches[0].root] == "mixamorig:LeftHand"
@@ -476,7 +479,7 @@ def test_replay_match_pairs_on_the_squid_are_bindable_chains():
             squid.skeleton.chain(t)  # raises unless parent→child
 
 
-def test_replay_match_refuses_a_chain_that_runs_up_the_skeleton():
+def test_replay_match_binds_a_chain_that_runs_up_the_skeleton_reversed():
     from animesh.components.character import Character
     from animesh.systems.matching.ranking import match_pairs_for_replay
     clip = bvh("cmu_12_01_walk.bvh")
@@ -488,8 +491,19 @@ def test_replay_match_refuses_a_chain_that_runs_up_the_skeleton():
     st_.rank_frame(frame_positions(clip, 0))
     k = next(i for i, m in enumerate(st_.matches)
              if any(sk.names[m.candidate.branches[t].tip] == "Hips" for _, t in m.pairs))
-    with pytest.raises(UserError, match="runs against"):
-        match_pairs_for_replay(clip, target, k)
+    up = [i for i, (_, t) in enumerate(st_.matches[k].pairs)
+          if sk.names[st_.matches[k].candidate.branches[t].tip] == "Hips"]
+    pairs = match_pairs_for_replay(clip, target, k)
+    for s, t in pairs:
+        sk.chain(t)  # raises unless parent→child
+    for i in up:
+        s, t = pairs[i]
+        # Reversed: the source chain now ends where its branch started, the target chain runs
+        # down from the hips' side.
+        assert s[-1] == sk.names[st_.ranking.source.root]
+        assert t[0] == "Hips" or sk.parent[sk.index(t[0])] == sk.index("Hips")
+    from animesh.systems.retarget.chains import bind_clip_chains
+    bind_clip_chains(Character("cmu", sk), clip, pairs)
     with pytest.raises(UserError, match="only"):
         match_pairs_for_replay(clip, target, 10_000)
 
