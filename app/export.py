@@ -10,7 +10,7 @@ from animesh.app.argtypes import MAX_POSE_SAMPLES, check_budget
 from animesh.app.replay import motion_duration
 from animesh.components import quat
 from animesh.engine.errors import UserError
-from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb
+from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb, steps_in
 from animesh.systems.retarget.chains import animation_at
 
 MAX_EXPORT_KEYS = 1_000_000  # keys per joint: beyond this the file would not fit in memory
@@ -22,11 +22,12 @@ def export_times(duration: float, fps: float) -> np.ndarray:
         raise UserError(f"--fps must be a positive number, got {fps}")
     if not np.isfinite(duration) or duration < 0:
         raise UserError(f"--duration must be a finite number ≥ 0, got {duration}")
-    n = int(np.floor(duration * fps + 1e-6)) + 1
+    n = steps_in(duration, fps) + 1
     if n > MAX_EXPORT_KEYS:
         raise UserError(f"{duration:g} s at {fps:g} fps is {n} keys, more than {MAX_EXPORT_KEYS}: lower --fps or --duration")
     times = np.arange(n) / fps
-    if duration - times[-1] > 1e-6:
+    times[-1] = min(times[-1], duration)  # a key counted by the tolerance is the end itself
+    if duration - times[-1] > 1e-3 / fps:
         times = np.append(times, duration)
     return times
 

@@ -20,6 +20,7 @@ from animesh.engine.errors import UserError
 from animesh.engine.fileio import atomic_write
 from animesh.engine.telemetry import Telemetry
 from animesh.scenes.loaders import check_chain
+from animesh.scenes.gltf_export import steps_in
 from animesh.systems import puppet
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.layout import spawn_character
@@ -162,9 +163,13 @@ def tick_times(clip, dt: float, duration: float | None = None, joints: int = 1) 
     """Tick times (T,) from 0 over the motion; UserError when T × ``joints`` poses would not fit
     the replay budget (every tick's pose is held in memory)."""
     d = clip.duration if duration is None else duration
-    n = int(np.floor(d / dt + 1e-9)) + 1
+    # A 30 fps file's rounded frame time puts its last frame just short of a tick: the tick
+    # the rounding would drop is the one that shows the last frame.
+    n = steps_in(d, 1.0 / dt) + 1
     check_budget(n, joints, MAX_POSE_SAMPLES, f"{d:g} s of motion at --dt {dt:g}: ticks × joints",
                  "a larger --dt or a shorter stream")
+    # Ticks stay evenly spaced: the counted last one lies at most the rounding past the end
+    # (``steps_in``) and shows the last frame.
     return np.arange(n) * dt
 
 

@@ -43,6 +43,7 @@ from animesh.components.motion import Clip
 from animesh.components.skeleton import Skeleton
 from animesh.engine.errors import FormatError
 from animesh.engine.fileio import atomic_write
+from animesh.systems.retarget.joints import NAME_SEPARATORS
 
 _CHANNELS = {
     "xposition": ("Xposition", "p", 0), "yposition": ("Yposition", "p", 1),
@@ -373,6 +374,24 @@ def _matrix_to_euler(m: np.ndarray, order: str) -> np.ndarray:
     return np.rad2deg(np.stack([a, b, c], axis=-1))
 
 
+def bvh_names(names) -> list[str]:
+    """Joint names as a BVH file can carry them: every run of whitespace, of the characters
+    readers split on (braces, brackets, quotes, commas, semicolons, #) or of ``_`` becomes one ``_``
+    (``PB L Hand`` → ``PB_L_Hand``), an empty name becomes ``joint``; a name that then equals an
+    earlier one gets ``_2``, ``_3`` … Reading the file back, ``systems.retarget.joints``
+    compares names with ``_`` and spaces alike, so the joints find their namesakes again."""
+    out: list[str] = []
+    taken: set[str] = set()
+    for n in names:
+        base = NAME_SEPARATORS.sub("_", str(n)) or "joint"
+        name, k = base, 2
+        while name in taken:
+            name, k = f"{base}_{k}", k + 1
+        taken.add(name)
+        out.append(name)
+    return out
+
+
 def _fmt(v: float) -> str:
     s = f"{v:.10f}".rstrip("0")
     return s + "0" if s.endswith(".") else s
@@ -390,7 +409,8 @@ def write_bvh(path, skeleton: Skeleton, times, local_rotations, local_translatio
         written as position channels for ``position_joints`` (names; ``"root"`` means every
         skeleton root) and ignored for the other joints, whose OFFSET is the skeleton's;
     channel_order : the rotation order of every joint, e.g. ``"ZXY"`` for
-        ``Zrotation Xrotation Yrotation`` (R = Rz · Rx · Ry)."""
+        ``Zrotation Xrotation Yrotation`` (R = Rz · Rx · Ry). Names are written as
+        :func:`bvh_names` makes them."""
     order = channel_order.upper()
     if sorted(order) != ["X", "Y", "Z"]:
         raise ValueError(f"channel_order {channel_order!r} must name X, Y and Z once each")
@@ -412,6 +432,7 @@ def write_bvh(path, skeleton: Skeleton, times, local_rotations, local_translatio
     out: list[str] = ["HIERARCHY"]
     columns: list[np.ndarray] = []
     rot_cols = {}
+    names = bvh_names(skeleton.names)
 
     def emit(i: int, depth: int) -> None:
         pad = "\t" * depth
@@ -419,7 +440,7 @@ def write_bvh(path, skeleton: Skeleton, times, local_rotations, local_translatio
         if is_end[i]:
             out.extend([f"{pad}End Site", f"{pad}{{", f"{pad}\tOFFSET {off}", f"{pad}}}"])
             return
-        out.append(f"{pad}{'ROOT' if i in roots else 'JOINT'} {skeleton.names[i]}")
+        out.append(f"{pad}{'ROOT' if i in roots else 'JOINT'} {names[i]}")
         out.append(f"{pad}{{")
         out.append(f"{pad}\tOFFSET {off}")
         chans = [f"{a}rotation" for a in order]

@@ -60,6 +60,16 @@ def poses_from_clip(character: Character, clip: Clip) -> SampledPoses:
     return SampledPoses(clip.times, quat.multiply(base[None], clip.local_rotations), clip.local_translations)
 
 
+def steps_in(duration: float, rate: float) -> int:
+    """Whole steps of 1/``rate`` in ``duration``, counting the last one when rounding alone
+    leaves it short: a 30 fps file writes its frame time rounded (0.033333), and 194 of those
+    fall 0.002 frames short of 194 steps. Short by at most a ten-thousandth of the count (and
+    a thousandth of a step) counts as reached; the extra sample then lies that little past the
+    end and takes the last pose."""
+    x = float(duration) * float(rate)
+    return int(np.floor(x + max(1e-3, 1e-4 * x)))
+
+
 def resample(poses: SampledPoses, fps: float, keep_end: bool = True) -> SampledPoses:
     """Poses at ``t0 + k / fps`` up to the last time (kept as a final key when ``keep_end`` and
     off the grid), slerp / lerp between keys."""
@@ -68,9 +78,9 @@ def resample(poses: SampledPoses, fps: float, keep_end: bool = True) -> SampledP
     t = poses.times
     if len(t) < 2:
         return poses
-    n = int(np.floor((t[-1] - t[0]) * fps + 1e-6)) + 1
+    n = steps_in(t[-1] - t[0], fps) + 1
     out = t[0] + np.arange(n) / fps
-    if keep_end and t[-1] - out[-1] > 1e-6:
+    if keep_end and t[-1] - out[-1] > 1e-3 / fps:
         out = np.append(out, t[-1])
     if len(out) == len(t) and np.allclose(out, t, atol=1e-9):
         return poses

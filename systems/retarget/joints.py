@@ -37,12 +37,19 @@ MIN_JOINTS = 3  # fewer namesakes than this is a coincidence ("Hips"), not the s
 _PREFIX = re.compile(r"^(mixamorig\d*[_:]?)", re.IGNORECASE)
 
 
+# Runs of what BVH readers split names on (whitespace, braces, brackets, quotes, commas,
+# semicolons, #) and of underscores: ``devices.bvh.bvh_names`` writes each run as one "_".
+NAME_SEPARATORS = re.compile(r"[\s{}\[\]\"',;#_]+")
+
+
 def canonical_name(name: str) -> str:
     """A joint name without its namespace (``mixamorig:LeftArm`` → ``leftarm``): everything up to
-    the last ``:``, a leading ``mixamorig`` (``mixamorig_``, ``mixamorig1:``), case."""
+    the last ``:``, a leading ``mixamorig`` (``mixamorig_``, ``mixamorig1:``), case; runs of
+    :data:`NAME_SEPARATORS` read as one ``_`` (``PB L Hand`` and ``PB_L_Hand``, as a BVH file
+    writes it: ``devices.bvh.bvh_names``, are one name)."""
     n = str(name).rsplit(":", 1)[-1]
     n = _PREFIX.sub("", n) or n
-    return n.lower()
+    return NAME_SEPARATORS.sub("_", n).lower()
 
 
 def joint_map(source_skeleton, target_skeleton, min_joints: int = MIN_JOINTS) -> list[tuple[str, str]]:

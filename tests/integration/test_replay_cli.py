@@ -59,7 +59,9 @@ def test_replay_is_deterministic_and_writes_the_npz_layout(run_cli, walk_path, t
     assert wp.shape == (t, j, 3) and wr.shape == (t, j, 4)
     assert times[0] == 0.0 and np.all(np.diff(times) > 0)
     np.testing.assert_allclose(np.diff(times), 1 / 120, rtol=1e-9)
-    assert times[-1] <= walk_clip.duration + 1e-9
+    # The last tick shows the last frame: the file's rounded frame time (0.0083333) puts it a
+    # rounding short of a whole tick, which still counts (it lies that little past the end).
+    assert walk_clip.duration - 1e-9 <= times[-1] <= walk_clip.duration * (1 + 1e-4)
     np.testing.assert_allclose(np.linalg.norm(wr, axis=-1), 1.0, atol=1e-9)
     assert "tentacle0_11" in set(names.tolist()) and "mantle" in set(names.tolist())
     # The printed digest is the digest of what was written.
