@@ -23,6 +23,7 @@ from animesh.app.batch.plan import expand_motions, load_bind_map, parse_formats,
 from animesh.app.batch.report import check_golden, read_golden, write_golden, write_report
 from animesh.app.batch.runner import Progress, run_batch, scheduler_unreachable
 from animesh.app.cmd_match import add_view_arguments, view_settings
+from animesh.app.cmd_replay import add_root_motion_argument
 from animesh.engine.errors import UserError
 
 
@@ -40,6 +41,7 @@ def add_arguments(p) -> None:
     how.add_argument("--match", type=argtypes.integer(0, 9999), default=None, metavar="K",
                      help="bind the K-th match candidate of each motion's first frame")
     add_view_arguments(p, "with --match: ")
+    add_root_motion_argument(p)
     p.add_argument("--out", default=None, metavar="DIR", type=argtypes.output_dir(),
                    help="output folder (with --check it may be left out: a temporary one is used)")
     p.add_argument("--format", default="npz", metavar="npz,glb,bvh",
@@ -102,13 +104,14 @@ def run(args) -> int:
         out_dir = os.path.abspath(args.out if args.out is not None else scratch)
         os.makedirs(out_dir, exist_ok=True)
         pairs = plan_pairs(motions, targets, out_dir, formats, bind_map, args.match, args.dt, args.fps)
+        options = {"root_motion": args.root_motion}
         if args.match is not None:
-            view = view_settings(args)
-            for pair in pairs:
-                # The view options change the bindings: a resumed run redoes a pair they changed.
-                pair["match_view"] = view
-                pair["input_sha256"] = hashlib.sha256(
-                    (pair["input_sha256"] + json.dumps(view, sort_keys=True)).encode()).hexdigest()
+            options["match_view"] = view_settings(args)
+        for pair in pairs:
+            # These options change the poses: a resumed run redoes a pair they changed.
+            pair.update(options)
+            pair["input_sha256"] = hashlib.sha256(
+                (pair["input_sha256"] + json.dumps(options, sort_keys=True)).encode()).hexdigest()
         progress = Progress(len(pairs), enabled=not args.quiet)
         progress.write(f"{_n(len(pairs), 'pair')}: {_n(len(motions), 'motion')} × {_n(len(targets), 'target')}"
                        f" → {out_dir}")

@@ -9,6 +9,7 @@ import numpy as np
 
 from animesh.app import argtypes
 from animesh.app.cmd_match import add_view_arguments, view_options, view_settings
+from animesh.app.cmd_replay import add_root_motion_argument
 from animesh.app.replay import resolve_pairs
 from animesh.components.character import Character
 from animesh.engine.errors import UserError
@@ -19,6 +20,8 @@ from animesh.systems.editing.log import EditLog
 from animesh.systems.editing.take_ops import AddTake
 from animesh.systems.matching.ranking import match_pairs_for_replay
 from animesh.systems.retarget.chains import bind_clip_chains, pose_at
+from animesh.systems.retarget.root_motion import KEY as ROOT_MOTION
+from animesh.systems.retarget.root_motion import attach_root_motion, shift_positions
 
 
 def _check_out(path: str) -> None:
@@ -56,6 +59,7 @@ def add_arguments_retarget(p) -> None:
     p.add_argument("--no-mirror", dest="mirror", action="store_false", default=None,
                    help="with --match: compare the source as the camera sees it, not as in a mirror")
     add_view_arguments(p, "with --match: ")
+    add_root_motion_argument(p)
     p.add_argument("--flip-y", action="store_true",
                    help="flip the y axis of the target chain bases (as replay --flip-y); stored in the project")
     p.add_argument("--out", required=True, type=argtypes.output_file(".animesh"),
@@ -88,6 +92,10 @@ def run_retarget(args) -> int:
         bind_clip_chains(bare, clip, pairs, flip_y=args.flip_y)
     except ValueError as e:
         raise UserError(f"binding failed: {e}") from None
+    bare.meta = dict(bare.meta)
+    note = attach_root_motion(bare, clip, pairs, args.root_motion)
+    if note:
+        bare.meta.setdefault("_notes", []).append(note)
     settings = {"stream": args.stream, "match": args.match, "extend": bool(args.extend), "flip_y": bool(args.flip_y),
                 "bindings": [[list(s), list(t)] for s, t in pairs]}
     if args.match is not None:
@@ -105,6 +113,11 @@ def run_retarget(args) -> int:
         current.tracks, current.chains, current.bindings = bare.tracks, bare.chains, bare.bindings
         log = None
     current.meta = dict(current.meta, retarget=settings)
+    settings["root_motion"] = bare.meta[ROOT_MOTION]["mode"] if ROOT_MOTION in bare.meta else "off"
+    if ROOT_MOTION in bare.meta:
+        current.meta[ROOT_MOTION] = bare.meta[ROOT_MOTION]
+    else:
+        current.meta.pop(ROOT_MOTION, None)
     save_project(args.out, current, log)
     layer = f" as layer {max(c.layer for c in current.chains)}" if onto_project else ""
     print(f"wrote {args.out}: {current.skeleton.joint_count} joints, {len(bare.chains)} bound chains{layer}, "
@@ -158,6 +171,7 @@ def _times(text: str) -> np.ndarray:
 
 def pose_report(character, times) -> dict:
     pos, rot = pose_at(character, np.asarray(times, np.float64))
+    pos = shift_positions(character, np.asarray(times, np.float64), pos)  # the project's root motion
     return {"joints": list(character.skeleton.names), "times": [float(x) for x in times],
             "positions": np.round(pos, 12).tolist(), "rotations": np.round(rot, 12).tolist(),
             "shapes": character.shapes()}

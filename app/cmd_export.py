@@ -13,7 +13,8 @@ from pathlib import Path
 
 from animesh.app import argtypes
 from animesh.app.export import export_times, sample_character
-from animesh.app.replay import motion_duration, resolve_pairs
+from animesh.app.cmd_replay import add_root_motion_argument
+from animesh.app.replay import motion_duration, resolve_pairs, use_root_motion
 from animesh.engine.errors import UserError
 from animesh.scenes.gltf_export import (
     export_bvh,
@@ -42,15 +43,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds to export (default: the stream's, or as long as the project's motion lasts)")
     parser.add_argument("--channel-order", default="ZXY", type=argtypes.channel_order(),
                         help="BVH rotation channel order (default ZXY)")
+    add_root_motion_argument(parser)
 
 
-def _bind_stream(character, stream_spec: str, binds: list[str]) -> float:
+def _bind_stream(character, stream_spec: str, binds: list[str], root_motion: str | None = None) -> float:
     """Load the stream and bind it onto the character as ``animesh replay`` does (``--bind
     SRC=TGT`` or the scene's default bindings). RETARGET HOOK. Returns the stream's duration."""
 
     clip = load_stream(stream_spec)
     pairs = resolve_pairs(character, clip, [parse_bind(b) for b in binds])
     bind_clip_chains(character, clip, pairs)
+    use_root_motion(character, clip, pairs, root_motion)
     return clip.duration
 
 
@@ -75,13 +78,14 @@ def run(args) -> int:
         raise UserError(f"--fps must be positive, got {args.fps}")
     character, clip = _load_source(args.source)
     if args.stream:
-        duration = _bind_stream(character, args.stream, args.bind)
+        duration = _bind_stream(character, args.stream, args.bind, args.root_motion)
         if args.duration is not None:
             duration = args.duration
         poses = sample_character(character, export_times(duration, args.fps))
     elif clip is not None:
         poses = poses_from_clip(character, clip)
     elif character.chains:
+        use_root_motion(character, None, [], args.root_motion)
         # A project (or any target carrying bound motion): its own takes and layers, after
         # its edits, for as long as its motion lasts (or --duration).
         duration = motion_duration(character) if args.duration is None else args.duration

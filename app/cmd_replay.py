@@ -19,6 +19,7 @@ from animesh.engine.errors import UserError
 from animesh.engine.jit import prepare
 from animesh.scenes.loaders import load_stream, load_target, parse_bind
 from animesh.systems.matching.ranking import match_pairs_for_replay
+from animesh.systems.retarget.root_motion import MODES as ROOT_MOTION_MODES
 
 
 def add_arguments(p) -> None:
@@ -42,6 +43,15 @@ def add_arguments(p) -> None:
     p.add_argument("--flip-y", action="store_true",
                    help="flip the y axis of the chain bases (turns the transferred rotations the other way)")
     p.add_argument("--loop", action="store_true", help="tick by tick through the engine loop instead of one batch")
+    add_root_motion_argument(p)
+
+
+def add_root_motion_argument(p) -> None:
+    """--root-motion off|scale|copy (replay, retarget, export, batch)."""
+    p.add_argument("--root-motion", default=None, choices=ROOT_MOTION_MODES, metavar="off|scale|copy",
+                   help="the source root's (hips') travel moves the target: copied (copy), scaled by the "
+                        "ratio of hip heights (scale), or not at all (off); default copy when the joints are "
+                        "driven by name, scale for chains")
 
 
 def match_pairs(clip, character, k: int, extend: bool, mirror=None, **view):
@@ -74,10 +84,10 @@ def run(args) -> int:
     character.tracks = list(character.tracks)
     if args.loop:
         t0 = time.perf_counter()
-        res, tel = replay_loop(character, clip, pairs, args.dt)
+        res, tel = replay_loop(character, clip, pairs, args.dt, root_motion=args.root_motion)
         res["loop_seconds"] = time.perf_counter() - t0
     else:
-        res, tel = replay_batch(character, clip, pairs, args.dt, flip_y=args.flip_y)
+        res, tel = replay_batch(character, clip, pairs, args.dt, flip_y=args.flip_y, root_motion=args.root_motion)
     names = [str(n) for n in res["joint_names"]]
     digest = poses_digest(res["times"], names, res["world_positions"], res["world_rotations"])
     if args.out:

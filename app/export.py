@@ -12,6 +12,7 @@ from animesh.components import quat
 from animesh.engine.errors import UserError
 from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb, steps_in
 from animesh.systems.retarget.chains import animation_at
+from animesh.systems.retarget.root_motion import root_translations
 
 MAX_EXPORT_KEYS = 1_000_000  # keys per joint: beyond this the file would not fit in memory
 
@@ -35,13 +36,16 @@ def export_times(duration: float, fps: float) -> np.ndarray:
 def sample_character(character, times: np.ndarray) -> SampledPoses:
     """Full local rotations (rest · modeling · animation) and translations of ``character``
     driven by its own bindings at ``times`` (T,): the retarget path the World samples each tick
-    (systems.retarget.chains.animation_at)."""
+    (systems.retarget.chains.animation_at), its roots carrying its root motion
+    (systems.retarget.root_motion)."""
     sk = character.skeleton
     check_budget(len(times), sk.joint_count, MAX_POSE_SAMPLES, "keys × joints of the export",
                  "a shorter --duration or a lower --fps")
     base = quat.multiply(sk.rest_rotation, character.modeling)
     anim = np.asarray(animation_at(character, np.asarray(times, np.float64))).reshape(len(times), sk.joint_count, 4)
-    trans = np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape).copy()
+    trans = root_translations(character, times)
+    if trans is None:
+        trans = np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape).copy()
     return SampledPoses(times, quat.multiply(base[None], anim), trans)
 
 

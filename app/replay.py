@@ -27,6 +27,8 @@ from animesh.systems.layout import spawn_character
 from animesh.systems.retarget import chains as retarget
 from animesh.systems.retarget.chains import first_seen
 from animesh.systems.retarget.joints import is_joint_pair, joint_map
+from animesh.systems.retarget.root_motion import KEY as ROOT_MOTION
+from animesh.systems.retarget.root_motion import attach_root_motion, shift_positions
 
 
 def resolve_pairs(character, clip, binds):
@@ -192,16 +194,19 @@ def poses_digest(times, names, positions, rotations) -> str:
     return h.hexdigest()
 
 
-def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None, flip_y: bool = False):
+def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None, flip_y: bool = False,
+                 root_motion: str | None = None):
     """Bind ``pairs`` on ``character`` and pose every tick. Returns (result dict, telemetry).
     ``flip_y`` flips the y axis of every chain basis (DESIGN §4: the user's way to turn the
-    transferred rotations the other way round the bone)."""
+    transferred rotations the other way round the bone); ``root_motion`` off, scale, copy or
+    None (the default for the pairs; ``systems.retarget.root_motion``)."""
     tel = Telemetry()
     view = retarget.DEFAULT_VIEW if view is None else view
     up = retarget.DEFAULT_UP if up is None else up
     t0 = time.perf_counter()
     if pairs:
         retarget.bind_clip_chains(character, clip, pairs, view, up, flip_y=flip_y)
+    use_root_motion(character, clip, pairs, root_motion)
     retarget.node_pack(character)  # the tracks resampled at the bound nodes: once, as a World stores a character
     tel.record("bind", time.perf_counter() - t0)
     times = tick_times(clip, dt, motion_duration(character, clip if pairs else None), character.skeleton.joint_count)
@@ -209,6 +214,7 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
     anim = retarget.animation_at(character, times)
     t2 = time.perf_counter()
     wp, wr = forward_kinematics(character.skeleton, character.modeling, anim)
+    wp = shift_positions(character, times, wp)
     t3 = time.perf_counter()
     n = max(len(times), 1)
     for _ in range(min(n, 4096)):  # per-tick figures, amortised over the batch
@@ -219,6 +225,18 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
     loop_seconds = t3 - t1
     return {"times": times, "joint_names": np.array(character.skeleton.names),
             "world_positions": wp, "world_rotations": wr, "loop_seconds": loop_seconds}, tel
+
+
+def use_root_motion(character, clip, pairs, mode: str | None) -> None:
+    """Attach the clip's root motion for ``pairs`` (``systems.retarget.root_motion``); with no
+    pairs the character keeps its own (a project's), unless ``mode`` is off. The note joins
+    the character's notes."""
+    if pairs:
+        note = attach_root_motion(character, clip, pairs, mode)
+        if note:
+            character.meta = dict(character.meta, _notes=list(character.meta.get("_notes", [])) + [note])
+    elif mode == "off":
+        character.meta = {k: v for k, v in character.meta.items() if k != ROOT_MOTION}
 
 
 def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt=DEFAULT_DT, rest="auto"):
@@ -234,8 +252,10 @@ def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt
     return world, loop, ce
 
 
-def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT):
-    """The same replay through the engine loop, one tick per frame."""
+def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT, root_motion: str | None = None):
+    """The same replay through the engine loop, one tick per frame (the root motion added to
+    the poses the loop gives, as :func:`replay_batch` adds it)."""
+    use_root_motion(character, clip, pairs, root_motion)
     source = ClipSource(clip)
     world, loop, ce = build_world(character, source, pairs, with_skin=False, dt=dt)
     times = tick_times(clip, dt, joints=character.skeleton.joint_count)
@@ -251,4 +271,4 @@ def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT):
         wp[i], wr[i] = joints.columns["world_pos"][rows], joints.columns["world_rot"][rows]
     source.close()
     return {"times": times, "joint_names": np.array(character.skeleton.names),
-            "world_positions": wp, "world_rotations": wr}, loop.schedule.telemetry
+            "world_positions": shift_positions(character, times, wp), "world_rotations": wr}, loop.schedule.telemetry

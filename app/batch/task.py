@@ -34,6 +34,7 @@ from animesh.engine.jit import warm_up
 from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb
 from animesh.scenes.loaders import load_stream, load_target, parse_bind
 from animesh.systems.matching.ranking import match_pairs_for_replay
+from animesh.systems.retarget.root_motion import root_translations
 
 TARGET_CACHE_SIZE = 8
 LOCAL_WORKER_ENV = "ANIMESH_BATCH_LOCAL_WORKER"  # set by the runner for the workers of its own LocalCluster
@@ -141,10 +142,12 @@ def _write_outputs(pair: dict, character, res: dict, names: list[str]) -> list[s
             path.parent.mkdir(parents=True, exist_ok=True)
             save_poses(str(path), times, names, wp, wr)
         else:
-            if poses is None:  # what FK composed: local rotations, and the skeleton's offsets
+            if poses is None:  # what FK composed: local rotations, the offsets and the root motion
                 sk = character.skeleton
+                trans = root_translations(character, times)
                 poses = SampledPoses(times, local_rotations(sk.parent, wr),
-                                     np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape))
+                                     np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape)
+                                     if trans is None else trans)
             if fmt == "glb":
                 _replace_into(path, lambda tmp, poses=poses: export_glb(tmp, character, poses, fps=pair["fps"],
                                                                         name=pair["motion_name"]))
@@ -201,7 +204,7 @@ def run_pair(pair: dict) -> dict:
         clip = load_stream(pair["motion"])
         pairs = _bindings(pair, character, clip)
         character.tracks = list(character.tracks)
-        res, _ = replay_batch(character, clip, pairs, dt=pair["dt"])
+        res, _ = replay_batch(character, clip, pairs, dt=pair["dt"], root_motion=pair.get("root_motion"))
         names = [str(n) for n in res["joint_names"]]
         row.update(status="ok", frames=int(clip.frame_count), ticks=len(res["times"]),
                    duration=round(float(res["times"][-1]) if len(res["times"]) else 0.0, 6),

@@ -62,7 +62,10 @@ def _same_rotations(a, b, tol=1e-9):
 
 def _original_pose(edited):
     from animesh.systems.retarget.chains import pose_at
-    return pose_at(edited["original"], edited["poses"]["times"])
+    from animesh.systems.retarget.root_motion import shift_positions
+    times = edited["poses"]["times"]
+    pos, rot = pose_at(edited["original"], times)
+    return shift_positions(edited["original"], times, pos), rot  # with the project's root motion
 
 
 def test_the_edited_project_replays_its_own_motion(edited):

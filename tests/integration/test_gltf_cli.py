@@ -196,8 +196,10 @@ def test_fox_walk_drives_the_squid_tentacles(run_cli, tmp_path, capsys):
     # Front legs alternate in a walk, so the two tentacles swing against each other.
     axis = int(np.argmax(np.ptp(tip0, axis=0)))
     assert np.corrcoef(tip0[:, axis], tip1[:, axis])[0, 1] < -0.5
+    # The arms left unbound stay still on the body (the body moves with the walk's root motion).
     unbound = [i for i, n in enumerate(names) if n.startswith("arm")]
-    assert np.ptp(wp[:, unbound], axis=0).max() < 1e-9
+    body = wp[:, names.index("mantle")][:, None]
+    assert np.ptp(wp[:, unbound] - body, axis=0).max() < 1e-9
     capsys.readouterr()
     assert cli.main(args) == 0  # a second run, in this process: the same poses
     assert json.loads(capsys.readouterr().out)["poses_sha256"] == first["poses_sha256"]
@@ -215,7 +217,9 @@ def test_walk_drives_an_imported_fox(tmp_path, capsys):
     wp = d["world_positions"]
     size = np.ptp(wp[0], axis=0).max()
     assert np.ptp(wp[:, names.index("b_LeftHand_011")], axis=0).max() > 0.1 * size
-    assert np.ptp(wp[:, names.index("b_RightHand_08")], axis=0).max() < 1e-9 * size
+    # The unbound leg stays still on the body (the body moves with the walk's root motion).
+    body = wp[:, names.index("_rootJoint")]
+    assert np.ptp(wp[:, names.index("b_RightHand_08")] - body, axis=0).max() < 1e-9 * size
 
 
 # --------------------------------------------------------------------------- export round trip

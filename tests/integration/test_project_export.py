@@ -18,6 +18,7 @@ from animesh.scenes.loaders import load_stream
 from animesh.scenes.project import open_project
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.retarget.chains import pose_at
+from animesh.systems.retarget.root_motion import shift_positions
 
 TENTACLE0 = ",".join(f"tentacle0_{i}" for i in range(12))
 TENTACLE1 = ",".join(f"tentacle1_{i}" for i in range(12))
@@ -177,4 +178,6 @@ def test_retarget_onto_a_project_adds_a_layer_and_keeps_the_log(tmp_path, capsys
     assert np.abs(p_after[:, right] - p_before[:, right]).max() > 0.05
     # Undo of the new layer gives the first project back.
     log.undo()
-    np.testing.assert_allclose(pose_at(log.current, times)[0], p_before, atol=1e-12)
+    # (``pose`` adds the project's root motion: the walk's travel moves the whole squid.)
+    np.testing.assert_allclose(shift_positions(log.current, times, pose_at(log.current, times)[0]), p_before,
+                               atol=1e-12)

@@ -141,9 +141,12 @@ def test_tentacles_follow_the_arms_of_the_walk(small_squid, walk_clip):
         s_dir = _unit(src_wp[frame, ssk.index(b)] - src_wp[frame, ssk.index(a)])
         s_ang = np.arccos(np.clip(s_dir @ _unit(src_rest[ssk.index(b)] - src_rest[ssk.index(a)]), -1, 1))
         assert abs(np.corrcoef(t_ang, s_ang)[0, 1]) > 0.9
-    # The arms the defaults leave out (5 and 6, behind) are not bound: they do not move.
+    # The arms the defaults leave out (5 and 6, behind) are not bound: they do not move on the
+    # body (the whole squid travels with the walk's root motion).
     arm = [names.index(f"arm5_{k}") for k in range(9)] + [names.index(f"arm6_{k}") for k in range(9)]
-    np.testing.assert_allclose(wp[:, arm], np.broadcast_to(rest[arm], wp[:, arm].shape), atol=1e-12)
+    root = sq.skeleton.roots()[0]
+    np.testing.assert_allclose(wp[:, arm] - wp[:, root:root + 1],
+                               np.broadcast_to(rest[arm] - rest[root], wp[:, arm].shape), atol=1e-9)
 
 
 # ------------------------------------------------------------------ inspect --poses vs scipy

@@ -1,0 +1,75 @@
+"""The picture of docs/retargeting.md: the built-in walk retargeted onto the squid with root
+motion on (the default), so the squid walks across the floor instead of on the spot; frames of
+the project as ``animesh pose`` poses it, rendered offscreen with the project's renderer, the
+same camera for every frame. Writes ``docs/img/retarget_walk.png`` (8 frames, a 4×2 sheet).
+
+    python -m animesh.benchmarks.make_retarget_picture [--work out/retarget] [--out docs/img] [--size 320x240]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+
+from animesh.app import cli
+from animesh.app.gif import contact_sheet, write_png
+from animesh.scenes.project import open_project
+from animesh.systems.render.renderer import Camera, Renderer
+from animesh.systems.retarget.chains import pose_at
+from animesh.systems.retarget.root_motion import KEY, shift_positions
+from animesh.systems.skinning import skin_vertices
+
+
+def commands(work: str) -> list[list[str]]:
+    return [["retarget", "--stream", "walk", "--target", "squid", "--out", f"{work}/walk.animesh"]]
+
+
+def walk_frames(project: str, count: int = 8, size=(320, 240)):
+    """``count`` frames spread over the project's motion, one camera from the side that sees the whole path (the walk heads along +z)."""
+    ch, _ = open_project(project)
+    end = ch.motion_end()
+    times = np.linspace(0.0, end, count)
+    wp, wr = pose_at(ch, times)
+    wp = shift_positions(ch, times, wp)
+    lo, hi = wp.reshape(-1, 3).min(axis=0), wp.reshape(-1, 3).max(axis=0)
+    centre = (lo + hi) / 2
+    reach = float(np.max(hi - lo))
+    w, h = size
+    camera = Camera(eye=tuple(centre + np.array([1.0, 0.2, 0.15]) * reach * 1.45), target=tuple(centre),
+                    up=(0, 1, 0), aspect=w / h)
+    floor_start = wp[0, ch.skeleton.roots()[0]]
+    frames = []
+    with Renderer(w, h, headless=True) as r:
+        for i in range(count):
+            v, n = skin_vertices(ch.skin, wp[i], wr[i])
+            moved = float(np.linalg.norm((wp[i, ch.skeleton.roots()[0]] - floor_start)[[0, 2]]))
+            frames.append(r.render(v, n, ch.skin.triangles, np.zeros((0, 3)), np.zeros(0, np.int16), camera,
+                                   colors=ch.skin.colors, text=f"t = {times[i]:.2f} s  root moved {moved:.2f}"))
+        backend = r.backend
+    return frames, backend, ch.meta.get(KEY, {})
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m animesh.benchmarks.make_retarget_picture",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("--work", default=os.path.join("out", "retarget"))
+    ap.add_argument("--out", default=os.path.join("docs", "img"))
+    ap.add_argument("--size", default="320x240")
+    a = ap.parse_args(argv)
+    os.makedirs(a.work, exist_ok=True)
+    for argv_ in commands(a.work):
+        print("animesh " + " ".join(argv_))
+        if cli.main(argv_) != 0:
+            return 1
+    size = tuple(int(x) for x in a.size.lower().split("x"))
+    frames, backend, rm = walk_frames(f"{a.work}/walk.animesh", size=size)
+    os.makedirs(a.out, exist_ok=True)
+    png = write_png(os.path.join(a.out, "retarget_walk.png"), contact_sheet(frames, cols=4))
+    print(f"wrote {png} ({os.path.getsize(png) / 1e6:.2f} MB, {backend} rendering); root motion "
+          f"{rm.get('mode')} × {rm.get('scale', 0):.4g}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

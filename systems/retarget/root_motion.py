@@ -1,0 +1,137 @@
+"""Root motion: the source root's (hips') travel drives the whole target.
+
+The source's mover is its topmost joint whose local translation changes during the clip (a
+BVH's ROOT, a glTF animation's hips under a still armature node); its world position relative
+to the clip's first frame is the travel ``delta(t)`` (F, 3). The target's skeleton roots get
+``scale · delta(t)`` added to their local translations (they have no parent, so that is a
+world translation): the whole character travels rigidly, its joint rotations untouched.
+
+Modes: ``copy`` (scale 1: joint-by-joint driving of the same rig, names and units agree),
+``scale`` (the ratio of the target's hip height to the source's: each mover's rest height
+above its skeleton's lowest joint, or the skeletons' rest heights where a mover is the lowest;
+chain retargeting between bodies of any size and unit), ``off`` (nothing stored: every pose
+exactly as without root motion). The default picks ``copy`` for joint-by-joint driving and
+``scale`` for chains.
+
+The travel is stored as plain lists in ``character.meta["root_motion"]`` so a project keeps
+it and an export writes it (GLB translation channels, BVH root position channels).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from animesh.engine.errors import UserError
+from animesh.systems.fk import forward_kinematics
+from animesh.systems.retarget.joints import is_joint_pair
+
+MODES = ("off", "scale", "copy")
+KEY = "root_motion"
+
+
+def source_mover(clip) -> int:
+    """Index of the source joint whose travel is the root motion: the shallowest joint whose
+    local translation changes over the clip (positions streams: the first root)."""
+    sk = clip.skeleton
+    if clip.world_positions is not None or clip.local_translations is None:
+        return int(sk.roots()[0])
+    tr = np.asarray(clip.local_translations)
+    moving = np.nonzero(np.ptp(tr, axis=0).max(axis=1) > 1e-9)[0] if len(tr) > 1 else np.zeros(0, int)
+    if not len(moving):
+        return int(sk.roots()[0])
+    depth = np.zeros(sk.joint_count, int)
+    for j in range(sk.joint_count):
+        depth[j] = depth[sk.parent[j]] + 1 if sk.parent[j] >= 0 else 0
+    return int(moving[np.argmin(depth[moving])])
+
+
+def source_travel(clip, joint: int) -> np.ndarray:
+    """(F, 3) world position of ``joint`` relative to the clip's first frame (NaN frames of a
+    positions stream hold the last seen position)."""
+    if clip.world_positions is not None:
+        p = np.asarray(clip.world_positions[:, joint], np.float64).copy()
+        seen = np.isfinite(p).all(axis=1)
+        if not seen.any():
+            return np.zeros_like(p)
+        last = np.maximum.accumulate(np.where(seen, np.arange(len(p)), -1))
+        p = p[np.where(last < 0, int(np.argmax(seen)), last)]
+    else:
+        p = forward_kinematics(clip.skeleton, None, clip.local_rotations, clip.local_translations)[0][:, joint]
+    return p - p[0]
+
+
+def _hip_height(positions: np.ndarray, joint: int) -> float:
+    """Rest height of ``joint`` above the skeleton's lowest joint, else the skeleton's height."""
+    h = float(positions[joint, 1] - positions[:, 1].min())
+    if h > 1e-9 * max(float(np.ptp(positions, axis=0).max()), 1e-300):
+        return h
+    return float(np.ptp(positions[:, 1])) or float(np.ptp(positions, axis=0).max())
+
+
+def travel_scale(clip, character, joint: int) -> float:
+    """Target hip height over source hip height (see the module docstring)."""
+    src = forward_kinematics(clip.skeleton)[0] if clip.world_positions is None else \
+        np.nan_to_num(clip.world_positions[0])
+    tgt = forward_kinematics(character.skeleton, character.modeling)[0]
+    hs = _hip_height(np.asarray(src, np.float64), joint)
+    ht = _hip_height(np.asarray(tgt, np.float64), int(character.skeleton.roots()[0]))
+    if not (hs > 0 and ht > 0 and np.isfinite(hs) and np.isfinite(ht)):
+        return 1.0
+    return ht / hs
+
+
+def attach_root_motion(character, clip, pairs, mode: str | None = None) -> str | None:
+    """Store the clip's root travel on ``character`` for its bound ``pairs`` (None mode: copy
+    when every pair is joint by joint, else scale). Returns a one-line note, or None for off."""
+    if mode is not None and mode not in MODES:
+        raise UserError(f"--root-motion {mode!r}: use off, scale or copy")
+    # A new dict each time: a character copied from a cached one shares its meta.
+    character.meta = {k: v for k, v in character.meta.items() if k != KEY}
+    if mode == "off" or clip is None or not pairs:
+        return None
+    if mode is None:
+        mode = "copy" if all(is_joint_pair(p) for p in pairs) else "scale"
+    joint = source_mover(clip)
+    delta = source_travel(clip, joint)
+    scale = 1.0 if mode == "copy" else travel_scale(clip, character, joint)
+    times = np.asarray(clip.times, np.float64) - float(clip.times[0])
+    character.meta = dict(character.meta)
+    character.meta[KEY] = {"mode": mode, "source_joint": clip.skeleton.names[joint], "scale": float(scale),
+                           "times": times.tolist(), "travel": delta.tolist()}
+    reach = float(np.linalg.norm(delta[:, [0, 2]], axis=1).max()) * scale if len(delta) else 0.0
+    return (f"root motion {mode}: {clip.skeleton.names[joint]}'s travel × {scale:.4g} moves the target "
+            f"(up to {reach:.3g} across the floor)")
+
+
+def travel_at(character, times) -> np.ndarray | None:
+    """(T, 3) scaled world travel of the target at ``times`` (linear between the clip's frames,
+    held past its ends), or None when the character has no root motion."""
+    rm = character.meta.get(KEY)
+    if not rm:
+        return None
+    t = np.asarray(rm["times"], np.float64)
+    d = np.asarray(rm["travel"], np.float64).reshape(-1, 3) * float(rm["scale"])
+    q = np.atleast_1d(np.asarray(times, np.float64))
+    if len(t) < 2:
+        return np.repeat(d[:1], len(q), axis=0) if len(d) else np.zeros((len(q), 3))
+    return np.stack([np.interp(q, t, d[:, k]) for k in range(3)], axis=1)
+
+
+def root_translations(character, times) -> np.ndarray | None:
+    """(T, J, 3) local translations with the root motion on the skeleton's roots, or None."""
+    d = travel_at(character, times)
+    if d is None:
+        return None
+    sk = character.skeleton
+    out = np.broadcast_to(sk.offset, (len(d),) + sk.offset.shape).copy()
+    for r in sk.roots():
+        out[:, r] += d
+    return out
+
+
+def shift_positions(character, times, world_positions) -> np.ndarray:
+    """World positions (T, J, 3) with the root motion added (every joint hangs from a root, so
+    the whole pose moves by the travel); the same array when there is none."""
+    d = travel_at(character, times)
+    if d is None:
+        return world_positions
+    return world_positions + d[:, None, :]
