@@ -88,6 +88,43 @@ def rest_deltas(clip: Clip) -> np.ndarray:
     return quat.normalize(quat.multiply(wr, quat.conjugate(rest)[None]))
 
 
+REST_WARN_DEGREES = 10.0
+
+
+def rest_pose_warning(character, clip: Clip, pairs) -> str | None:
+    """One line when the stream's rest pose (its zero-rotation pose: a BVH's OFFSETs, a glTF
+    animation's node TRS) is far from the character's bind pose (its skin's inverse bind
+    matrices) at a namesake joint: the stream's nodes may rest in a frame of its motion, and
+    joint-by-joint driving, which turns each joint away from the stream's rest, is then off by
+    that much. None when they agree within REST_WARN_DEGREES, or there is no bind pose."""
+    skin = getattr(character, "skin", None)
+    if skin is None or clip.world_positions is not None:
+        return None
+    tgt, src = character.skeleton, clip.skeleton
+    bind_world = np.linalg.inv(np.asarray(skin.inverse_bind, np.float64))[:, :3, :3]
+    if len(bind_world) != tgt.joint_count:
+        return None
+    scale = np.linalg.norm(bind_world, axis=1, keepdims=True)
+    bind_rot = quat.from_matrix(bind_world / np.where(scale > 0, scale, 1.0))
+    _, src_rest = forward_kinematics(src)
+    worst, where = 0.0, ""
+    for s, t in pairs:
+        i, j = src.index(s[0]), tgt.index(t[0])
+        a, b = tgt.parent[j], src.parent[i]
+        if a < 0 or b < 0:
+            continue
+        # Compare local rotations (a constant armature transform above both cancels).
+        lt = quat.multiply(quat.conjugate(bind_rot[a]), bind_rot[j])
+        ls = quat.multiply(quat.conjugate(src_rest[b]), src_rest[i])
+        ang = float(np.degrees(2 * np.arccos(min(1.0, abs(float(np.dot(lt, ls)))))))
+        if ang > worst:
+            worst, where = ang, t[0]
+    if worst <= REST_WARN_DEGREES:
+        return None
+    return (f"the stream's rest pose is {worst:.1f}° from {character.name!r}'s bind pose at {where!r}: its "
+            f"nodes may rest in a frame of the motion, and joint-by-joint driving is off by as much")
+
+
 def bind_joint_pairs(character, clip: Clip, pairs, layer: int = 0) -> list[ChainBinding]:
     """Bind each ([source joint], [target joint]) of ``pairs`` joint by joint (module doc): a track per
     driven target joint added to ``character.tracks``, a chain binding per track added to
@@ -95,6 +132,9 @@ def bind_joint_pairs(character, clip: Clip, pairs, layer: int = 0) -> list[Chain
     src, tgt = clip.skeleton, character.skeleton
     mapping = {tgt.index(t[0]): src.index(s[0]) for s, t in pairs}
     delta = rest_deltas(clip)
+    warning = rest_pose_warning(character, clip, pairs)
+    if warning:
+        character.meta = dict(character.meta, warnings=list(character.meta.get("warnings", [])) + [warning])
     _, g_rest = forward_kinematics(tgt, character.modeling)
     driven = {j for j in mapping if tgt.children(j)}
     times = clip.times - clip.times[0]
