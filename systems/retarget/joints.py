@@ -14,8 +14,10 @@ so that its world rotation is ``D_s(t) · G_j(rest)``: each target joint turns, 
 the way its namesake turns away from the stream's rest pose, starting from the target's own
 rest pose. Two skeletons with the same rest pose then move alike; when the rest poses differ
 (a target in an A-pose driven by a T-pose stream) the target keeps its difference: its arms stay
-as far below the stream's as they are at rest. Root translation is not transferred (the engine
-animates rotations only).
+as far below the stream's as they are at rest. When the stream's rest is far from the character's bind pose
+(its skin's inverse bind matrices) and the two are one rig, the bind pose is the stream's rest
+(:func:`bind_pose_rest`); when they are not one rig, :func:`rest_pose_warning` says so in one
+line. Root translation is ``systems.retarget.root_motion``'s.
 
 Each driven joint is one two-joint chain binding (the joint and one of its children) with a
 two-node track ``[I, D_a'^-1 · D_s]`` and an identity basis, so edits, takes, the project file
@@ -77,18 +79,56 @@ def is_joint_pair(pair) -> bool:
     return len(src) == 1 and len(tgt) == 1
 
 
-def rest_deltas(clip: Clip) -> np.ndarray:
-    """(F, J, 4) world rotations of every source joint away from its rest orientation."""
+def rest_deltas(clip: Clip, rest=None) -> np.ndarray:
+    """(F, J, 4) world rotations of every source joint away from its rest orientation (``rest``
+    (J, 4) world rotations; None: the stream's own zero-rotation pose)."""
     if clip.world_positions is not None:
         raise ValueError("joint-by-joint transfer needs a stream with rotations; a positions stream "
                          "(Kinect, Leap) is bound by chains (--bind)")
     sk = clip.skeleton
     _, wr = forward_kinematics(sk, None, clip.local_rotations, clip.local_translations)
-    _, rest = forward_kinematics(sk)
+    if rest is None:
+        _, rest = forward_kinematics(sk)
     return quat.normalize(quat.multiply(wr, quat.conjugate(rest)[None]))
 
 
 REST_WARN_DEGREES = 10.0
+
+
+def bind_rotations(character) -> np.ndarray | None:
+    """(J, 4) world rotations of the character's bind pose, from its skin's inverse bind
+    matrices (scale taken out), or None without a skin."""
+    skin = getattr(character, "skin", None)
+    if skin is None:
+        return None
+    world = np.linalg.inv(np.asarray(skin.inverse_bind, np.float64))[:, :3, :3]
+    if len(world) != character.skeleton.joint_count:
+        return None
+    scale = np.linalg.norm(world, axis=1, keepdims=True)
+    return quat.from_matrix(world / np.where(scale > 0, scale, 1.0))
+
+
+def bind_pose_rest(character, clip: Clip, pairs) -> np.ndarray | None:
+    """(J, 4) world rest rotations of the stream's joints with the character's bind pose as
+    their rest, when the two are one rig (every namesake's offset agrees, to 1e-4 of the
+    skeleton's size) and the character has a bind pose; else None. Each namesake joint whose
+    parent is one too rests at the bind pose's local rotation; the others keep the stream's."""
+    bind_rot = bind_rotations(character)
+    if bind_rot is None:
+        return None
+    tgt, src = character.skeleton, clip.skeleton
+    size = max(float(np.abs(tgt.offset).max()), 1e-12)
+    rest = src.rest_rotation.copy()
+    for s, t in pairs:
+        i, j = src.index(s[0]), tgt.index(t[0])
+        if np.abs(src.offset[i] - tgt.offset[j]).max() > 1e-4 * size:
+            return None
+        a = tgt.parent[j]
+        if a >= 0 and src.parent[i] >= 0:
+            rest[i] = quat.multiply(quat.conjugate(bind_rot[a]), bind_rot[j])
+    sk = src.copy()
+    sk.rest_rotation = quat.normalize(rest)
+    return forward_kinematics(sk)[1]
 
 
 def rest_pose_warning(character, clip: Clip, pairs) -> str | None:
@@ -97,15 +137,10 @@ def rest_pose_warning(character, clip: Clip, pairs) -> str | None:
     matrices) at a namesake joint: the stream's nodes may rest in a frame of its motion, and
     joint-by-joint driving, which turns each joint away from the stream's rest, is then off by
     that much. None when they agree within REST_WARN_DEGREES, or there is no bind pose."""
-    skin = getattr(character, "skin", None)
-    if skin is None or clip.world_positions is not None:
+    bind_rot = bind_rotations(character)
+    if bind_rot is None or clip.world_positions is not None:
         return None
     tgt, src = character.skeleton, clip.skeleton
-    bind_world = np.linalg.inv(np.asarray(skin.inverse_bind, np.float64))[:, :3, :3]
-    if len(bind_world) != tgt.joint_count:
-        return None
-    scale = np.linalg.norm(bind_world, axis=1, keepdims=True)
-    bind_rot = quat.from_matrix(bind_world / np.where(scale > 0, scale, 1.0))
     _, src_rest = forward_kinematics(src)
     worst, where = 0.0, ""
     for s, t in pairs:
@@ -131,9 +166,14 @@ def bind_joint_pairs(character, clip: Clip, pairs, layer: int = 0) -> list[Chain
     ``character.chains`` (rows rebuilt by the caller). Returns the new ChainBindings."""
     src, tgt = clip.skeleton, character.skeleton
     mapping = {tgt.index(t[0]): src.index(s[0]) for s, t in pairs}
-    delta = rest_deltas(clip)
     warning = rest_pose_warning(character, clip, pairs)
-    if warning:
+    rest = bind_pose_rest(character, clip, pairs) if warning else None
+    delta = rest_deltas(clip, rest)
+    if rest is not None:
+        note = ("the stream's rest pose is not the character's bind pose: each joint is turned "
+                "relative to the bind pose (names and offsets agree)")
+        character.meta = dict(character.meta, _notes=list(character.meta.get("_notes", [])) + [note])
+    elif warning:
         character.meta = dict(character.meta, warnings=list(character.meta.get("warnings", [])) + [warning])
     _, g_rest = forward_kinematics(tgt, character.modeling)
     driven = {j for j in mapping if tgt.children(j)}
