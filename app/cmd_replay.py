@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from animesh.app import argtypes
+from animesh.app.cmd_match import add_view_arguments, view_options
 from animesh.app.replay import (
     poses_digest,
     replay_batch,
@@ -18,6 +19,7 @@ from animesh.engine.errors import UserError
 from animesh.engine.jit import prepare
 from animesh.scenes.loaders import load_stream, load_target, parse_bind
 from animesh.systems.matching.ranking import match_pairs_for_replay
+from animesh.systems.retarget.root_motion import MODES as ROOT_MOTION_MODES
 
 
 def add_arguments(p) -> None:
@@ -33,6 +35,7 @@ def add_arguments(p) -> None:
     p.add_argument("--extend", action="store_true", help="with --match: extend chains along the sub-tree to a leaf")
     p.add_argument("--no-mirror", dest="mirror", action="store_false", default=None,
                    help="with --match: compare the source as the camera sees it, not as in a mirror")
+    add_view_arguments(p, "with --match: ")
     p.add_argument("--out", type=argtypes.output_file(), help="write the poses to this .npz")
     p.add_argument("--json", action="store_true", help="print one JSON object of figures")
     p.add_argument("--dt", type=argtypes.finite_float(1e-4, 1.0), default=1.0 / 120.0,
@@ -40,10 +43,20 @@ def add_arguments(p) -> None:
     p.add_argument("--flip-y", action="store_true",
                    help="flip the y axis of the chain bases (turns the transferred rotations the other way)")
     p.add_argument("--loop", action="store_true", help="tick by tick through the engine loop instead of one batch")
+    add_root_motion_argument(p)
 
 
-def match_pairs(clip, character, k: int, extend: bool, mirror=None):
-    return match_pairs_for_replay(clip, character, k, "extend" if extend else "stop", mirror=mirror)
+def add_root_motion_argument(p) -> None:
+    """--root-motion off|scale|copy (replay, retarget, export, batch)."""
+    p.add_argument("--root-motion", default=None, choices=ROOT_MOTION_MODES, metavar="off|scale|copy",
+                   help="the source root's (hips') travel moves the target: copied (copy), scaled by the "
+                        "ratio of hip heights (scale), or not at all (off); default copy when the joints are "
+                        "driven by name, scale for chains")
+
+
+def match_pairs(clip, character, k: int, extend: bool, mirror=None, **view):
+    """The chain pairs of --match K (``view``: :func:`animesh.app.cmd_match.view_options`)."""
+    return match_pairs_for_replay(clip, character, k, "extend" if extend else "stop", mirror=mirror, **view)
 
 
 def run(args) -> int:
@@ -65,16 +78,16 @@ def run(args) -> int:
     elif args.match is not None:
         if args.bind:
             raise UserError("give either --bind or --match, not both")
-        pairs = match_pairs(clip, character, args.match, args.extend, args.mirror)
+        pairs = match_pairs(clip, character, args.match, args.extend, args.mirror, **view_options(args, character))
     else:
         pairs = resolve_pairs(character, clip, [parse_bind(b) for b in args.bind])
     character.tracks = list(character.tracks)
     if args.loop:
         t0 = time.perf_counter()
-        res, tel = replay_loop(character, clip, pairs, args.dt)
+        res, tel = replay_loop(character, clip, pairs, args.dt, root_motion=args.root_motion)
         res["loop_seconds"] = time.perf_counter() - t0
     else:
-        res, tel = replay_batch(character, clip, pairs, args.dt, flip_y=args.flip_y)
+        res, tel = replay_batch(character, clip, pairs, args.dt, flip_y=args.flip_y, root_motion=args.root_motion)
     names = [str(n) for n in res["joint_names"]]
     digest = poses_digest(res["times"], names, res["world_positions"], res["world_rotations"])
     if args.out:

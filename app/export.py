@@ -11,8 +11,9 @@ from animesh.app.replay import motion_duration
 from animesh.components import quat
 from animesh.engine.errors import UserError
 from animesh.engine.limits import MAX_EXPORT_KEYS
-from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb
+from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb, steps_in
 from animesh.systems.retarget.chains import animation_at
+from animesh.systems.retarget.root_motion import root_translations
 
 
 def export_times(duration: float, fps: float) -> np.ndarray:
@@ -21,11 +22,12 @@ def export_times(duration: float, fps: float) -> np.ndarray:
         raise UserError(f"--fps must be a positive number, got {fps}")
     if not np.isfinite(duration) or duration < 0:
         raise UserError(f"--duration must be a finite number ≥ 0, got {duration}")
-    n = int(np.floor(duration * fps + 1e-6)) + 1
+    n = steps_in(duration, fps) + 1
     if n > MAX_EXPORT_KEYS:
         raise UserError(f"{duration:g} s at {fps:g} fps is {n} keys, more than {MAX_EXPORT_KEYS}: lower --fps or --duration")
     times = np.arange(n) / fps
-    if duration - times[-1] > 1e-6:
+    times[-1] = min(times[-1], duration)  # a key counted by the tolerance is the end itself
+    if duration - times[-1] > 1e-3 / fps:
         times = np.append(times, duration)
     return times
 
@@ -33,13 +35,16 @@ def export_times(duration: float, fps: float) -> np.ndarray:
 def sample_character(character, times: np.ndarray) -> SampledPoses:
     """Full local rotations (rest · modeling · animation) and translations of ``character``
     driven by its own bindings at ``times`` (T,): the retarget path the World samples each tick
-    (systems.retarget.chains.animation_at)."""
+    (systems.retarget.chains.animation_at), its roots carrying its root motion
+    (systems.retarget.root_motion)."""
     sk = character.skeleton
     check_budget(len(times), sk.joint_count, MAX_POSE_SAMPLES, "keys × joints of the export",
                  "a shorter --duration or a lower --fps")
     base = quat.multiply(sk.rest_rotation, character.modeling)
     anim = np.asarray(animation_at(character, np.asarray(times, np.float64))).reshape(len(times), sk.joint_count, 4)
-    trans = np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape).copy()
+    trans = root_translations(character, times)
+    if trans is None:
+        trans = np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape).copy()
     return SampledPoses(times, quat.multiply(base[None], anim), trans)
 
 

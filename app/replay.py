@@ -20,11 +20,14 @@ from animesh.engine.errors import UserError
 from animesh.engine.fileio import atomic_write
 from animesh.engine.telemetry import Telemetry
 from animesh.scenes.loaders import check_chain
+from animesh.scenes.gltf_export import steps_in
 from animesh.systems.build import build_world as build
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.retarget import chains as retarget
 from animesh.systems.retarget.chains import first_seen
 from animesh.systems.retarget.joints import is_joint_pair, joint_map
+from animesh.systems.retarget.root_motion import KEY as ROOT_MOTION
+from animesh.systems.retarget.root_motion import attach_root_motion, shift_positions
 
 
 def resolve_pairs(character, clip, binds):
@@ -161,9 +164,13 @@ def tick_times(clip, dt: float, duration: float | None = None, joints: int = 1) 
     """Tick times (T,) from 0 over the motion; UserError when T × ``joints`` poses would not fit
     the replay budget (every tick's pose is held in memory)."""
     d = clip.duration if duration is None else duration
-    n = int(np.floor(d / dt + 1e-9)) + 1
+    # A 30 fps file's rounded frame time puts its last frame just short of a tick: the tick
+    # the rounding would drop is the one that shows the last frame.
+    n = steps_in(d, 1.0 / dt) + 1
     check_budget(n, joints, MAX_POSE_SAMPLES, f"{d:g} s of motion at --dt {dt:g}: ticks × joints",
                  "a larger --dt or a shorter stream")
+    # Ticks stay evenly spaced: the counted last one lies at most the rounding past the end
+    # (``steps_in``) and shows the last frame.
     return np.arange(n) * dt
 
 
@@ -186,16 +193,19 @@ def poses_digest(times, names, positions, rotations) -> str:
     return h.hexdigest()
 
 
-def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None, flip_y: bool = False):
+def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None, flip_y: bool = False,
+                 root_motion: str | None = None):
     """Bind ``pairs`` on ``character`` and pose every tick. Returns (result dict, telemetry).
     ``flip_y`` flips the y axis of every chain basis (DESIGN §4: the user's way to turn the
-    transferred rotations the other way round the bone)."""
+    transferred rotations the other way round the bone); ``root_motion`` off, scale, copy or
+    None (the default for the pairs; ``systems.retarget.root_motion``)."""
     tel = Telemetry()
     view = retarget.DEFAULT_VIEW if view is None else view
     up = retarget.DEFAULT_UP if up is None else up
     t0 = time.perf_counter()
     if pairs:
         retarget.bind_clip_chains(character, clip, pairs, view, up, flip_y=flip_y)
+    use_root_motion(character, clip, pairs, root_motion)
     retarget.node_pack(character)  # the tracks resampled at the bound nodes: once, as a World stores a character
     tel.record("bind", time.perf_counter() - t0)
     times = tick_times(clip, dt, motion_duration(character, clip if pairs else None), character.skeleton.joint_count)
@@ -203,6 +213,7 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
     anim = retarget.animation_at(character, times)
     t2 = time.perf_counter()
     wp, wr = forward_kinematics(character.skeleton, character.modeling, anim)
+    wp = shift_positions(character, times, wp)
     t3 = time.perf_counter()
     n = max(len(times), 1)
     for _ in range(min(n, 4096)):  # per-tick figures, amortised over the batch
@@ -215,6 +226,18 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
             "world_positions": wp, "world_rotations": wr, "loop_seconds": loop_seconds}, tel
 
 
+def use_root_motion(character, clip, pairs, mode: str | None) -> None:
+    """Attach the clip's root motion for ``pairs`` (``systems.retarget.root_motion``); with no
+    pairs the character keeps its own (a project's), unless ``mode`` is off. The note joins
+    the character's notes."""
+    if pairs:
+        note = attach_root_motion(character, clip, pairs, mode)
+        if note:
+            character.meta = dict(character.meta, _notes=list(character.meta.get("_notes", [])) + [note])
+    elif mode == "off":
+        character.meta = {k: v for k, v in character.meta.items() if k != ROOT_MOTION}
+
+
 def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt=DEFAULT_DT, rest="auto"):
     """A World with one character driven by one source, and its Loop: ``(world, loop, entity)``
     (systems.build.build_world, the one builder)."""
@@ -222,8 +245,10 @@ def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt
     return world, loop, ce
 
 
-def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT):
-    """The same replay through the engine loop, one tick per frame."""
+def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT, root_motion: str | None = None):
+    """The same replay through the engine loop, one tick per frame (the root motion added to
+    the poses the loop gives, as :func:`replay_batch` adds it)."""
+    use_root_motion(character, clip, pairs, root_motion)
     source = ClipSource(clip, lookahead=True)
     world, loop, ce = build_world(character, source, pairs, with_skin=False, dt=dt)
     times = tick_times(clip, dt, joints=character.skeleton.joint_count)
@@ -239,4 +264,4 @@ def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT):
         wp[i], wr[i] = joints.columns["world_pos"][rows], joints.columns["world_rot"][rows]
     source.close()
     return {"times": times, "joint_names": np.array(character.skeleton.names),
-            "world_positions": wp, "world_rotations": wr}, loop.schedule.telemetry
+            "world_positions": shift_positions(character, times, wp), "world_rotations": wr}, loop.schedule.telemetry

@@ -6,11 +6,17 @@ Several roots are allowed: after a cut the skeleton is a forest, one *shape* per
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from animesh.components import quat
+
+# Runs of what BVH readers split names on (whitespace, braces, brackets, quotes, commas,
+# semicolons, #) and of underscores: ``devices.bvh`` writes each run as one "_", and namesake
+# matching (``systems.retarget.joints``) reads them as one "_".
+NAME_SEPARATORS = re.compile(r"[\s{}\[\]\"',;#_]+")
 
 
 @dataclass

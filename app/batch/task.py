@@ -23,11 +23,13 @@ import tempfile
 import threading
 import time
 from collections import OrderedDict
+from types import SimpleNamespace
 
 import numpy as np
 from distributed import WorkerPlugin
 from numba.core import event as numba_event
 
+from animesh.app.cmd_match import view_options
 from animesh.app.replay import poses_digest, replay_batch, resolve_pairs
 from animesh.components import quat
 from animesh.engine.errors import UserError
@@ -35,6 +37,7 @@ from animesh.engine.jit import warm_up
 from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb
 from animesh.scenes.loaders import load_stream, load_target, parse_bind
 from animesh.systems.matching.ranking import match_pairs_for_replay
+from animesh.systems.retarget.root_motion import root_translations
 
 TARGET_CACHE_SIZE = 8
 MOTION_CACHE_SIZE = 64  # a motion is used once per target; a clip is a few MB at most
@@ -146,7 +149,8 @@ def local_rotations(parent: np.ndarray, world_rot: np.ndarray) -> np.ndarray:
 
 def _bindings(pair: dict, character, clip):
     if pair.get("match") is not None:
-        return match_pairs_for_replay(clip, character, int(pair["match"]), "stop")
+        view = view_options(SimpleNamespace(**pair["match_view"]), character) if pair.get("match_view") else {}
+        return match_pairs_for_replay(clip, character, int(pair["match"]), "stop", **view)
     try:
         return resolve_pairs(character, clip, [parse_bind(b) for b in pair.get("binds") or []])
     except UserError as e:  # say it in the batch's own terms
@@ -187,8 +191,10 @@ def _output_bytes(pair: dict, character, res: dict, names: list[str]) -> dict[st
             continue
         if poses is None:  # what FK composed: local rotations, and the skeleton's offsets
             sk = character.skeleton
+            trans = root_translations(character, times)
             poses = SampledPoses(times, local_rotations(sk.parent, wr),
-                                 np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape))
+                                 np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape)
+                                 if trans is None else trans)
         if fmt == "glb":
             files[fmt] = _exported(lambda tmp: export_glb(tmp, character, poses, fps=pair["fps"],
                                                           name=pair["motion_name"]))
@@ -215,7 +221,7 @@ def _log_run(what: str, key: str) -> None:
 
 def replay_options(pair: dict) -> dict:
     """The keyword arguments of ``replay_batch`` that come from the pair's settings."""
-    return {"dt": pair["dt"]}
+    return {"dt": pair["dt"], "root_motion": pair.get("root_motion")}
 
 
 def run_pair(pair: dict) -> dict:

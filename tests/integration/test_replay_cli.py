@@ -59,7 +59,9 @@ def test_replay_is_deterministic_and_writes_the_npz_layout(run_cli, walk_path, t
     assert wp.shape == (t, j, 3) and wr.shape == (t, j, 4)
     assert times[0] == 0.0 and np.all(np.diff(times) > 0)
     np.testing.assert_allclose(np.diff(times), 1 / 120, rtol=1e-9)
-    assert times[-1] <= walk_clip.duration + 1e-9
+    # The last tick shows the last frame: the file's rounded frame time (0.0083333) puts it a
+    # rounding short of a whole tick, which still counts (it lies that little past the end).
+    assert walk_clip.duration - 1e-9 <= times[-1] <= walk_clip.duration * (1 + 1e-4)
     np.testing.assert_allclose(np.linalg.norm(wr, axis=-1), 1.0, atol=1e-9)
     assert "tentacle0_11" in set(names.tolist()) and "mantle" in set(names.tolist())
     # The printed digest is the digest of what was written.
@@ -139,9 +141,12 @@ def test_tentacles_follow_the_arms_of_the_walk(small_squid, walk_clip):
         s_dir = _unit(src_wp[frame, ssk.index(b)] - src_wp[frame, ssk.index(a)])
         s_ang = np.arccos(np.clip(s_dir @ _unit(src_rest[ssk.index(b)] - src_rest[ssk.index(a)]), -1, 1))
         assert abs(np.corrcoef(t_ang, s_ang)[0, 1]) > 0.9
-    # The arms the defaults leave out (5 and 6, behind) are not bound: they do not move.
+    # The arms the defaults leave out (5 and 6, behind) are not bound: they do not move on the
+    # body (the whole squid travels with the walk's root motion).
     arm = [names.index(f"arm5_{k}") for k in range(9)] + [names.index(f"arm6_{k}") for k in range(9)]
-    np.testing.assert_allclose(wp[:, arm], np.broadcast_to(rest[arm], wp[:, arm].shape), atol=1e-12)
+    root = sq.skeleton.roots()[0]
+    np.testing.assert_allclose(wp[:, arm] - wp[:, root:root + 1],
+                               np.broadcast_to(rest[arm] - rest[root], wp[:, arm].shape), atol=1e-9)
 
 
 # ------------------------------------------------------------------ inspect --poses vs scipy
