@@ -47,9 +47,16 @@ class Character:
         ends = [self.tracks[c.track].duration - c.time_offset for c in self.chains]
         return max(max(ends, default=0.0), 0.0)
 
+    def take_start(self, take: Take) -> float:
+        """Where ``take`` begins on the timeline now: a time shift moves its chains
+        (``time_offset``) and not the ``start`` it was recorded at, so the chains say where it
+        plays; a take whose chains are gone keeps its recorded start."""
+        offsets = [-c.time_offset for c in self.chains if c.track in take.tracks]
+        return float(min(offsets)) if offsets else float(take.start)
+
     def timeline_end(self) -> float:
-        """Where the last take ends on the timeline (0 without takes)."""
-        return max((t.start + t.duration for t in self.takes), default=0.0)
+        """Where the last take ends on the timeline, as each plays now (0 without takes)."""
+        return max((self.take_start(t) + t.duration for t in self.takes), default=0.0)
 
     def shapes(self) -> list[list[str]]:
         """Joint names of each connected shape (one per root), in joint order."""

@@ -17,6 +17,7 @@ import numpy as np
 
 from animesh.app.session.core import Session, pose_rows
 from animesh.app.session.runner import Autosave
+from animesh.app.studio.candidates import ShownCandidates
 from animesh.app.studio.match_actions import MatchActions
 from animesh.app.studio.take_actions import TakeActions
 from animesh.app.studio.view import OrbitView, shape_root
@@ -77,6 +78,7 @@ class Studio(MatchActions, TakeActions):
         self.extend = False
         self.flip_y = False
         self.top = 8
+        self.shown = ShownCandidates()
         self.bind_source: list[str] | None = None
         self.bind_target: list[str] | None = None
         self.bind_pairs: list[str] = []
@@ -223,8 +225,19 @@ class Studio(MatchActions, TakeActions):
             self._redo_groups.clear()
             self.selected_joint = self.selected_take = None
             self.bind_pairs.clear()
+            self.shown.clear()
             self.reset_view()
+            self._playhead_home()
         return entry
+
+    def _playhead_home(self) -> None:
+        """A character just opened: the playhead stands at 0 until the person plays or
+        records (a first take then starts at 0, not wherever the clock ran to)."""
+        if self.timeline.playing:
+            self.session.execute("pause", {})
+        if self.playhead != 0.0:
+            self.session.execute("seek", {"t_timeline": 0.0})
+        self.write_log()
 
     def add(self, path: str, part: str | None = None) -> dict:
         return self.group([("add", {"target": path, **({"part": part} if part else {})})])

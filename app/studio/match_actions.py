@@ -63,14 +63,24 @@ class MatchActions:
         if st is not None and st.active:
             self.match()
 
-    def cycle(self, by: int = 1) -> dict:
-        return self.command("cycle", {"by": int(by)})
+    def cycle(self, by: int = 1) -> dict | None:
+        """The next (``by`` > 0) or previous candidate in the list as it is shown (the live
+        ranking's own order moves under it); a ``cycle`` command to wherever the live ranking
+        holds that candidate now."""
+        st = self.matching
+        live = [repr(m.key()) for m in st.matches] if st is not None else []
+        order = [k for k in self.shown.keys() if k in live]
+        if not order:
+            return self.command("cycle", {"by": int(by)})
+        cur = live[st.cursor] if st.cursor < len(live) else None
+        i = order.index(cur) if cur in order else (-1 if by > 0 else 0)
+        return self.cycle_to_key(order[(i + int(by)) % len(order)])
 
     def cycle_to(self, k: int) -> dict | None:
         st = self.matching
         if st is None or not st.matches:
-            return self.cycle(1)
-        return self.cycle(int(k) - st.cursor) if k != st.cursor else None
+            return self.command("cycle", {"by": 1})
+        return self.command("cycle", {"by": int(k) - st.cursor}) if k != st.cursor else None
 
     def cycle_to_key(self, key: str) -> dict | None:
         """Move the cursor to the candidate whose ``key`` (as :meth:`candidates` gives it) a
@@ -81,7 +91,15 @@ class MatchActions:
             self.message = STALE_CANDIDATE
             self.message_ok = False
             return None
-        return self.cycle_to(keys.index(key))
+        k = keys.index(key)
+        if k == st.cursor:
+            self.message, self.message_ok = f"candidate {self._shown_number(key)} is under the cursor", True
+            return None
+        return self.cycle_to(k)
+
+    def _shown_number(self, key: str) -> int:
+        keys = self.shown.keys()
+        return keys.index(key) + 1 if key in keys else 0
 
     def select(self) -> dict:
         """Bind the candidate under the cursor (with flip y: as a ``bind`` of its chains)."""

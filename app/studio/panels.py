@@ -275,29 +275,34 @@ def matching_panel(app, rect) -> None:
         imgui.text("matching: on" if on else "matching: off")
         cands = st.candidates()
         current = cands[mstate.cursor]["key"] if on and cands and mstate.cursor < len(cands) else None
-        # While the pointer is over the list its rows hold still (the live ranking reorders
-        # them every tick as the performer moves); a click picks the candidate, not the row.
-        if not app.candidates_hovered or app.shown_candidates is None:
-            app.shown_candidates = cands
+        # The rows hold their order (app.studio.candidates) and, while the pointer is over the
+        # list or a row is held, do not change at all; a click picks the candidate its row
+        # showed. Each row's ImGui id is its row number alone ("###"), so a score that changes
+        # in the label while the button is held does not make it another button.
+        shown = st.shown.update(cands)
+        app.shown_candidates = shown
         if imgui.begin_child("##candidates", (0, max(imgui.get_content_region_avail().y - 96, 60))):
-            app.candidates_hovered = imgui.is_window_hovered(imgui.HoveredFlags_.child_windows)
-            for k, c in enumerate(app.shown_candidates):
-                label = (f"{c['rank'] + 1}. {c['score']:.3f}  level {c['level']}  "
+            a, b = imgui.get_window_pos(), imgui.get_window_size()
+            over = imgui.is_mouse_hovering_rect((a.x, a.y), (a.x + b.x, a.y + b.y), False)
+            held = False
+            for k, c in enumerate(shown):
+                label = (f"{k + 1}. {c['score']:.3f}  level {c['level']}  "
                          + " + ".join(branch_label(t) for t in c["targets"])
                          + ("" if c["bindable"] else "  (runs up the skeleton: cannot bind)"))
-                clicked, _ = imgui.selectable(f"{label}##cand{k}", c["key"] == current)
+                clicked, _ = imgui.selectable(f"{label}###cand{k}", c["key"] == current)
                 ui.note(f"candidate_{k}")
+                held = held or imgui.is_item_active()
                 if clicked:
                     st.cycle_to_key(c["key"])
-                    if all(x["key"] != c["key"] for x in cands):
-                        app.shown_candidates = cands  # the row was stale: show the live ranking
                 if imgui.is_item_hovered():
                     imgui.set_tooltip("\n".join(f"{s[0]}..{s[-1]}  ->  {t[0]}..{t[-1]}"
                                                  for s, t in zip(c["sources"], c["targets"])))
                     if imgui.is_mouse_double_clicked(0):
                         st.select()
+            st.shown.frozen = over or held
+            app.candidates_hovered = st.shown.frozen
         else:
-            app.candidates_hovered = False
+            st.shown.frozen = app.candidates_hovered = False
         imgui.end_child()
         imgui.separator_text("bind by hand (B)")
         imgui.text_wrapped(f"source: {' '.join(st.bind_source) if st.bind_source else 'click a chain in the inset'}")

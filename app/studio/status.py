@@ -39,7 +39,7 @@ def window_status(win) -> dict:
     m = st.matching
     cands = st.candidates()
     out["matching"] = {"active": bool(m is not None and m.active), "cursor": m.cursor if m is not None else None,
-                       "candidates": cands, "shown": win.shown_candidates or [],
+                       "candidates": cands, "shown": win.shown_candidates or [], "frozen": st.shown.frozen,
                        "current": cands[m.cursor]["key"] if m is not None and m.active and m.cursor < len(cands)
                        else None}
     if cam is not None:

@@ -34,7 +34,7 @@ def lanes_of(character) -> list[Lane]:
         return out
     for t in character.takes:
         chains = [c for c in character.chains if c.track in t.tracks]
-        start = min((-c.time_offset for c in chains), default=t.start)
+        start = character.take_start(t)
         parts = sorted({c.target_joints[0] for c in chains}) or [t.part]
         out.append(Lane(t.name, t.part, parts, float(start), float(t.duration), bool(t.muted), int(t.layer),
                         [list(c.target_joints) for c in chains]))

@@ -322,3 +322,55 @@ def test_reconnect_sends_the_same_source_again_and_the_status_says_what_it_is(tm
     e = st.reconnect()
     assert e["do"] == "source" and e["ok"] and e["stream"] == "walk"
     assert [x["do"] for x in st.session.entries].count("source") == 2
+
+
+def test_the_playhead_stands_at_0_until_play_or_record_and_the_first_take_starts_at_0(tmp_path, squid_file):
+    t = 40.0
+    st = streaming(tmp_path, squid_file, t)
+    t = frames(st, 1.0, t)
+    assert st.playhead == 0.0 and not st.timeline.playing
+    assert st.command("bind", {"pairs": [f"LeftArm,LeftForeArm,LeftHand={T0}"]})["ok"]
+    st.count_in_seconds = 0.5
+    t = take(st, 1.5, t)
+    lane = st.lanes()[0]
+    assert lane.start == 0.0 and lane.duration == pytest.approx(1.0, abs=0.03)
+    # the project reopened: the playhead is home again
+    path = str(tmp_path / "one.animesh")
+    assert st.save(path)["ok"]
+    t = frames(st, 0.5, t)
+    assert st.playhead > 0.4
+    assert st.open(path)["ok"]
+    frames(st, 0.5, t)
+    assert st.playhead == 0.0
+
+
+def test_a_moved_take_loops_and_ends_where_it_plays_now_even_reopened(tmp_path, squid_file):
+    t = 0.0
+    st = streaming(tmp_path, squid_file, t)
+    st.command("bind", {"pairs": [f"LeftArm,LeftForeArm,LeftHand={T0}"]})
+    st.count_in_seconds = 0
+    st.seek(2.0)
+    t = take(st, 1.0, t)
+    lane = st.lanes()[0]
+    assert lane.start == pytest.approx(2.0, abs=1e-6)
+    end0 = lane.start + lane.duration
+    assert st.character.timeline_end() == pytest.approx(end0, abs=1e-6)
+    st.shift_take("take 1", -2.0)  # dragged back to 0
+    assert st.lanes()[0].start == pytest.approx(0.0, abs=1e-6)
+    assert st.character.timeline_end() == pytest.approx(lane.duration, abs=1e-6)
+    assert st.loop_toggle()["result"]["end"] == pytest.approx(lane.duration, abs=1e-6)
+    # playing on, the loop wraps at the moved end, never reaching the old one
+    st.seek(0.0)
+    st.command("play")
+    seen = []
+    for _ in range(int(3.5 * 30)):
+        t += 1 / 30
+        st.advance(t)
+        seen.append(st.playhead)
+    assert max(seen) <= lane.duration + 2 / 30 and min(seen[30:]) < 0.2
+    path = str(tmp_path / "moved.animesh")
+    assert st.save(path)["ok"]
+    st2 = Studio(str(tmp_path / "o2"), autosave=False)
+    st2.open(path)
+    assert st2.character.timeline_end() == pytest.approx(lane.duration, abs=1e-6)
+    assert st2.lanes()[0].start == pytest.approx(0.0, abs=1e-6)

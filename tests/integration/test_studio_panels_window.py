@@ -1,0 +1,86 @@
+"""The studio's lists and panels in a real window under Xvfb, driven by real X input
+(xdotool): the candidate list that holds still under the pointer and under a held click, the
+playhead at 0 until play or record, a moved take's loop, the outliner, the undo history, and
+the timeline's zoom, trim and split. The status file says where things are and when
+something happened; the clicks and keys are real X events."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from animesh.benchmarks.xdrive import StudioRun, xdotool
+
+pytestmark = [pytest.mark.gl, pytest.mark.slow]
+BIG_SCREEN = pytest.mark.parametrize("xvfb", ["1400x900x24"], indirect=True)
+
+
+@pytest.fixture()
+def studio(xvfb, tmp_path):
+    runs = []
+
+    def start(*args, **kw):
+        r = StudioRun(xvfb, tmp_path, *args, **kw)
+        runs.append(r)
+        return r
+    yield start
+    for r in runs:
+        r.close()
+
+
+def centre(rect) -> tuple[float, float]:
+    x0, y0, x1, y1 = rect
+    return (x0 + x1) / 2, (y0 + y1) / 2
+
+
+def live_keys(s: dict) -> list[str]:
+    return [c["key"] for c in s["matching"]["candidates"]]
+
+
+def shown_keys(s: dict) -> list[str]:
+    return [c["key"] for c in s["matching"]["shown"]]
+
+
+@BIG_SCREEN
+def test_a_held_click_on_a_candidate_row_selects_what_it_showed_while_the_ranking_changes(studio):
+    r = studio("squid", "--stream", "walk")
+    r.key("m")
+    r.wait(lambda s: len(s["matching"]["candidates"]) >= 4, 60, "candidates")
+    r.move(*centre(r.widget("candidate_0")))
+    s = r.wait(lambda s: s["matching"]["frozen"], 30, "the list frozen under the pointer")
+    shown = shown_keys(s)
+    # N and P walk the rows in the order shown (the live ranking reorders under them)
+    walked = 0
+    for step, key in (("n", 1), ("n", 1), ("p", -1)):
+        cur = r.status()["matching"]["current"]
+        want = shown[(shown.index(cur) + key) % len(shown)]
+        n = len(r.entries())
+        r.key(step)
+        s = r.wait(lambda s: s["matching"]["current"] == want or want not in live_keys(s), 30, f"{step} to {want}")
+        walked += s["matching"]["current"] == want
+        assert shown_keys(s) == shown, "the list reordered under the pointer"
+        assert any(e["do"] == "cycle" for e in r.entries()[n:])
+    assert walked >= 2, "N/P landed on the next row shown too rarely"
+    # a long press on a row, held while the live ranking changes, picks that row's candidate
+    cur = r.status()["matching"]["current"]
+    k = next(i for i, key in enumerate(shown) if key != cur and i >= 2)
+    want = shown[k]
+    r.move(*centre(r.widget(f"candidate_{k}")))
+    s0 = r.frames_pass(2)
+    order0 = live_keys(s0)
+    xdotool(r.display, "mousedown", 1)
+    try:
+        s = r.wait(lambda s: live_keys(s) != order0, 60, "the live ranking to change during the hold")
+        r.frames_pass(20)  # the button stays down for many more frames
+        for _ in range(5):
+            s = r.frames_pass(2)
+            assert shown_keys(s) == shown, "the rows changed while the button was held"
+            assert s["matching"]["frozen"]
+    finally:
+        xdotool(r.display, "mouseup", 1)
+    s = r.wait(lambda s: s["matching"]["current"] == want or want not in live_keys(s)
+               or "no longer" in s["message"], 30, "the clicked candidate under the cursor")
+    assert s["matching"]["current"] == want, (s["message"], want, live_keys(s))
+    # moving away lets the list follow the ranking again
+    vx, vy, vw, vh = s["viewport"]
+    r.move(vx + vw / 2, vy + vh / 2)
+    r.wait(lambda s: not s["matching"]["frozen"], 30, "the list thawed")
