@@ -84,3 +84,39 @@ def test_a_held_click_on_a_candidate_row_selects_what_it_showed_while_the_rankin
     vx, vy, vw, vh = s["viewport"]
     r.move(vx + vw / 2, vy + vh / 2)
     r.wait(lambda s: not s["matching"]["frozen"], 30, "the list thawed")
+
+
+@BIG_SCREEN
+def test_the_first_take_starts_at_0_and_a_moved_take_loops_over_its_new_span(studio):
+    r = studio("squid", "--stream", "walk", "--count-in", "0.5")
+    s = r.wait(lambda s: s["time"] >= 2.0, 60, "2 s of session time")
+    assert s["playhead"] == 0.0 and not s["playing"]
+    r.key("m")
+    r.wait(lambda s: s["matching"]["candidates"], 60, "candidates")
+    r.key("Return")
+    assert r.wait_entry("select")["ok"]
+    s = r.record_pass(1.5)
+    take = s["takes"][0]
+    assert take["start"] == 0.0 and take["duration"] >= 1.45
+    # drag the bar later: the loop wraps at the end of the take where it plays now
+    x, y = centre(s["lane_rects"]["take 1"])
+    r.drag(x, y, x + 90, y)
+    e = r.wait_entry("edit", lambda e: e.get("op") == "time_shift")
+    assert e["ok"] and e["seconds"] > 0.3, e
+    s = r.wait(lambda s: s["takes"][0]["start"] > 0.3, 30, "the take moved")
+    end = s["takes"][0]["start"] + s["takes"][0]["duration"]
+    r.key("l")
+    r.wait(lambda s: s["loop"] and s["playing"], 30, "loop on, playing")
+    seen = {"phase": 0, "max": 0.0}
+
+    def wrapped_twice(s):
+        p = s["playhead"]
+        if seen["phase"] == 0 and p < 0.3:
+            seen["phase"] = 1
+        elif seen["phase"] == 1:
+            seen["max"] = max(seen["max"], p)
+            if seen["max"] > 1.0 and p < 0.3:
+                return True
+        return False
+    r.wait(wrapped_twice, 60, "the loop to wrap")
+    assert end - 0.35 <= seen["max"] <= end + 0.05, (seen, end)
