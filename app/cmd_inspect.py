@@ -20,9 +20,11 @@ from animesh.scenes.loaders import (
     load_target,
     split_fragment,
 )
-from animesh.scenes.project import inspect_project
+from animesh.engine.clock import DEFAULT_DT
+from animesh.scenes.project import inspect_project, open_project
 from animesh.scenes.static_mesh import STATIC_SUFFIXES
 from animesh.systems.fk import forward_kinematics
+from animesh.systems.retarget.chains import pose_at
 
 
 def add_arguments(p) -> None:
@@ -75,6 +77,49 @@ def character_info(character) -> dict:
             "shapes": [s[0] for s in character.shapes()], "warnings": list(character.meta.get("warnings", []))}
 
 
+def op_line(op: dict) -> str:
+    """One edit-log op as one line: its name and its fields, arrays and long lists as their
+    size ("merge: part=tentacle1_6 onto=mantle time=0.5")."""
+    def short(v):
+        if isinstance(v, np.ndarray):
+            return f"array{tuple(v.shape)}"
+        if isinstance(v, (list, tuple)):
+            return f"[{len(v)} item{'' if len(v) == 1 else 's'}]" if len(v) > 4 or any(isinstance(x, (list, dict)) for x in v) \
+                else "[" + ", ".join(map(str, v)) + "]"
+        if isinstance(v, dict):
+            return f"{{{len(v)} fields}}"
+        if isinstance(v, float):
+            return f"{v:.6g}"
+        return str(v)
+    fields = " ".join(f"{k}={short(v)}" for k, v in op.items() if k != "op")
+    return f"{op.get('op', '?')}: {fields}" if fields else str(op.get("op", "?"))
+
+
+def _project_info(path) -> tuple[dict, object]:
+    """``inspect_project``'s summary with the takes as a short list (each where it plays now)
+    and the edit log one line per op (``edit_log_lines``; ``--json`` keeps the ops too)."""
+    info = inspect_project(path)
+    character, _ = open_project(path)
+    ops = info.pop("edit_log", [])
+    info["takes"] = [{"name": t.name, "part": t.part, "start": round(character.take_start(t), 6),
+                      "duration": round(float(t.duration), 6), "layer": int(t.layer), "muted": bool(t.muted)}
+                     for t in character.takes]
+    info["edit_log_lines"] = [op_line(op) for op in ops]
+    info["edit_log"] = [_brief(op) for op in ops]
+    return info, character
+
+
+def _write_project_poses(path, out: str, character) -> None:
+    """The project's own motion (every unmuted take and bound track, each where it plays now)
+    posed at the session's tick rate from 0 to where the last of it ends."""
+    end = max(character.timeline_end(), character.motion_end())
+    if end <= 0 or not character.chains:
+        raise UserError(f"{path}: has no takes or bound motion to write poses of")
+    times = np.arange(int(np.floor(end / DEFAULT_DT + 1e-9)) + 1, dtype=np.float64) * DEFAULT_DT
+    wp, wr = pose_at(character, times)
+    save_poses(out, times, character.skeleton.names, wp, wr, option="--poses")
+
+
 def run(args) -> int:
     if args.file in SCENES:  # the names every command that reads a character takes
         info, clip = character_info(load_target(args.file)), None
@@ -109,8 +154,11 @@ def run(args) -> int:
         if args.poses:
             clip = load_gltf_clip(spec)
     elif ext == ".animesh":
-        info = inspect_project(path)
-        info["edit_log"] = [_brief(op) for op in info.get("edit_log", [])]
+        info, project = _project_info(path)
+        if args.poses:
+            _write_project_poses(path, args.poses, project)
+            info["poses"] = args.poses
+            return _print(info, args.json)
     elif ext in STATIC_SUFFIXES:
         info = dict(character_info(load_target(spec)), kind="shape")
     else:
@@ -128,6 +176,19 @@ def _print(info: dict, as_json: bool) -> int:
         print(json.dumps(info, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
     else:
         for k, v in info.items():
+            if k == "edit_log" and "edit_log_lines" in info:
+                continue
+            if k == "edit_log_lines":
+                print(f"edit_log: {len(v)} ops")
+                for i, line in enumerate(v):
+                    print(f"  {i + 1:3d}. {line}")
+                continue
+            if k == "takes" and v and isinstance(v[0], dict):
+                print(f"takes: {len(v)}")
+                for t in v:
+                    print(f"  {t['name']:<14} part {t['part']:<16} start {t['start']:8.3f} s  "
+                          f"duration {t['duration']:7.3f} s  layer {t['layer']}{'  muted' if t['muted'] else ''}")
+                continue
             if isinstance(v, list) and len(v) > 12:
                 v = f"{len(v)} items: {', '.join(map(str, v[:8]))}, …"
             print(f"{k}: {v}")

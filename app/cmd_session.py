@@ -13,7 +13,7 @@ import time
 from animesh.app import argtypes
 from animesh.app.session.core import Session
 from animesh.app.session.runner import AUTOSAVE_NAME, Autosave, GifRecorder, run_commands
-from animesh.app.session.script import read_script
+from animesh.app.session.script import read_script, under_folder
 from animesh.engine.errors import UserError
 from animesh.engine.fileio import write_json
 from animesh.engine.jit import prepare
@@ -50,8 +50,9 @@ def run(args) -> int:
         raise UserError("give --script S.json (a session script) or --recover DIR")
     if not (args.gif_fps > 0 and args.gif_fps <= 120):
         raise UserError(f"--gif-fps {args.gif_fps}: must be in (0, 120]")
-    commands = read_script(args.script) if args.script else []
     out = args.out if args.recover is None or args.out != "out" else args.recover
+    # every save and export of the script writes under --out, never at the paths it names
+    commands, moved = under_folder(read_script(args.script), out) if args.script else ([], {})
     _check_out(out)
     # A script may use any of them: load them before its first tick.
     prepare(None, verbose=getattr(args, "verbose", False))
@@ -87,6 +88,8 @@ def run(args) -> int:
         summary["autosave_error"] = autosave.error
     if recovered is not None:
         summary["recovered"] = recovered
+    if moved:
+        summary["written_under_out"] = moved
     if session.character is not None:
         project = os.path.join(out, "session.animesh")
         save_project(project, session.character, session.log)

@@ -9,6 +9,7 @@ op's own fields); those are checked when the edit is applied, like any edit.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 from animesh.engine.errors import UserError
@@ -133,5 +134,40 @@ def parse_script(entries, where: str = "script", commands: dict | None = None) -
     return out
 
 
+LOGGED = ("tick", "ok", "result", "error")  # what a session log adds to each command
+
+
 def read_script(path) -> list[Command]:
-    return parse_script(read_json(path, "a session script is a JSON list of commands"), str(path))
+    """The commands of a script file: a JSON list (a script, or a studio's
+    ``session-script.json``) or a session log (``session-log.json``, an object whose
+    ``entries`` are the commands with their ticks and results: the commands are replayed)."""
+    data = read_json(path, "a session script is a JSON list of commands, or a session log")
+    if isinstance(data, dict) and isinstance(data.get("entries"), list):
+        data = [{k: v for k, v in e.items() if k not in LOGGED} for e in data["entries"]
+                if isinstance(e, dict) and "t" in e]
+    return parse_script(data, str(path))
+
+
+def under_folder(commands: list[Command], folder: str,
+                 reserved=("session.animesh", "session-log.json", "autosave.animesh")) -> tuple[list[Command], dict[str, str]]:
+    """The commands with every ``save`` and ``export`` writing into ``folder`` (the file's own
+    name; different paths with one name numbered), so replaying a session someone saved with
+    absolute paths writes nothing outside ``--out``. Returns the commands and {script path:
+    path written}. The ``reserved`` names (what the replay itself writes there) are not used."""
+    moved: dict[str, str] = {}
+    taken = {os.path.join(folder, r) for r in reserved}
+    out = []
+    for c in commands:
+        if c.do in ("save", "export") and isinstance(c.args.get("path"), str):
+            old = c.args["path"]
+            if old not in moved:
+                stem, ext = os.path.splitext(os.path.basename(old) or "file")
+                new, n = os.path.join(folder, stem + ext), 1
+                while new in taken:
+                    n += 1
+                    new = os.path.join(folder, f"{stem}-{n}{ext}")
+                moved[old] = new
+                taken.add(new)
+            c = Command(c.t, c.do, dict(c.args, path=moved[old]), c.index)
+        out.append(c)
+    return out, moved

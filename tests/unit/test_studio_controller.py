@@ -4,6 +4,7 @@ one click's edits undo as one, and the session log it writes replays to the same
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -244,11 +245,17 @@ def test_the_session_log_replays_headless_to_the_same_project(tmp_path, squid_fi
     (a, b), = moved.items()
     assert open(a, "rb").read() == open(b, "rb").read()
     # the script it writes beside the log replays with animesh session to the same project
+    # (its save writes under --out, not over the studio's file), and so does the log itself
     saved = open(a, "rb").read()
-    rc, out, err = run_cli("session", "--script", tmp_path / "o" / "session-script.json", "--out", tmp_path / "cli",
-                           "--no-autosave")
-    assert rc == 0, err
-    assert (tmp_path / "cli" / "session.animesh").read_bytes() == saved == open(a, "rb").read()
+    os.remove(a)
+    for name in ("session-script.json", "session-log.json"):
+        rc, out, err = run_cli("session", "--script", tmp_path / "o" / name, "--out", tmp_path / name,
+                               "--no-autosave")
+        assert rc == 0, err
+        assert not os.path.exists(a)
+        assert (tmp_path / name / "session.animesh").read_bytes() == saved
+        assert (tmp_path / name / "studio.animesh").read_bytes() == saved
+        assert json.loads(out.strip().splitlines()[-1])["written_under_out"] == {a: str(tmp_path / name / "studio.animesh")}
 
 
 def test_the_edit_actions_send_their_ops_and_each_undoes(tmp_path, squid_file, data_dir):
