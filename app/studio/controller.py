@@ -18,6 +18,7 @@ import numpy as np
 from animesh.app.session.core import Session, pose_rows
 from animesh.app.session.runner import Autosave
 from animesh.app.studio.candidates import ShownCandidates
+from animesh.app.studio.history import history, op_label, plural
 from animesh.app.studio.match_actions import MatchActions
 from animesh.app.studio.take_actions import TakeActions
 from animesh.app.studio.view import OrbitView, shape_root
@@ -31,6 +32,7 @@ from animesh.systems.matching.views import as_view
 LOG_NAME = "session-log.json"
 SCRIPT_NAME = "session-script.json"  # the same commands as a script: animesh session --script replays it
 ERRORS_NAME = "studio-errors.log"
+CUT_FLASH_SECONDS = 1.5       # how long a cut shows its two halves in two tints
 MAX_TICKS_PER_FRAME = 30       # 0.25 s at 120 Hz: a longer stall drops time rather than racing
 
 def script_of(entries: list[dict]) -> list[dict]:
@@ -63,6 +65,8 @@ class Studio(MatchActions, TakeActions):
         self.tool = "select"
         self.selected_joint: str | None = None
         self.selected_take: str | None = None
+        self.hidden: set[str] = set()      # parts (their root joints) the viewport does not draw
+        self.flash: tuple[list[str], float] | None = None  # the halves of a cut (roots), shown until a time
         self.show_skeleton = True
         self.count_in_seconds = 3.0
         self.count_in_end: float | None = None
@@ -132,16 +136,30 @@ class Studio(MatchActions, TakeActions):
                      f"{str(e).splitlines()[0] if str(e) else ''} (details in {ERRORS_NAME})"}
         if entry["ok"]:
             self.message, self.message_ok = self._summary(entry), True
+            self._forget_gone()
         else:
             err = entry["error"]
             self.message, self.message_ok = (err if err.startswith(do) else f"{do}: {err}"), False
         self.write_log()
         return entry
 
+    def _forget_gone(self) -> None:
+        """An edit (or its undo) removed joints or takes: the selection and the hidden parts
+        no longer name them."""
+        ch = self.character
+        names = set(ch.skeleton.names) if ch is not None else set()
+        if self.selected_joint is not None and self.selected_joint not in names:
+            self.selected_joint = None
+        if self.selected_take is not None and ch is not None and self.selected_take not in {t.name for t in ch.takes}:
+            self.selected_take = None
+        self.hidden &= names
+
     def _summary(self, entry: dict) -> str:
         do, r = entry["do"], entry.get("result", {})
         if do == "edit":
-            return f"{entry.get('op')}: done ({r.get('joints', '?')} joints, {r.get('takes', 0)} takes)"
+            op = {k: v for k, v in entry.items() if k not in ("tick", "t", "do", "ok", "result", "error")}
+            return (f"{op_label(op)}: done ({plural(r.get('joints', 0), 'joint')}, "
+                    f"{plural(r.get('takes', 0), 'take')})")
         if do == "record_stop":
             return f"recorded {r.get('take')} on {r.get('part')} ({r.get('duration', 0):.2f} s)"
         if do == "match":
@@ -149,7 +167,8 @@ class Studio(MatchActions, TakeActions):
         if do in ("save", "export"):
             return f"{do}: wrote {r.get('path')}"
         if do == "load":
-            return f"opened {r.get('character')} ({r.get('joints')} joints, {r.get('takes', 0)} takes)"
+            return (f"opened {r.get('character')} ({plural(r.get('joints', 0), 'joint')}, "
+                    f"{plural(r.get('takes', 0), 'take')})")
         return f"{do}: ok"
 
     def group(self, commands: list[tuple[str, dict]]) -> dict | None:
@@ -271,28 +290,84 @@ class Studio(MatchActions, TakeActions):
         return True
 
     def undo(self) -> dict | None:
+        """Undo the last action (all the edits one click sent); the message says what."""
         n = self._groups.pop() if self._groups else 1
+        log = self.session.log
+        labels = [lab for lab, _ in history(log)[:log.cursor][-n:]] if log is not None else []
         last = None
         for _ in range(n):
             last = self.command("undo")
             if not last["ok"]:
                 break
         self._redo_groups.append(n)
+        if last is not None and last["ok"]:
+            self.message = f"undid {', '.join(reversed(labels)) or 'nothing'}"
         return last
 
     def redo(self) -> dict | None:
+        """Redo the last undone action; the message says what."""
         n = self._redo_groups.pop() if self._redo_groups else 1
+        log = self.session.log
+        labels = [lab for lab, _ in history(log)[log.cursor:log.cursor + n]] if log is not None else []
         last = None
         for _ in range(n):
             last = self.command("redo")
             if not last["ok"]:
                 break
         self._groups.append(n)
+        if last is not None and last["ok"]:
+            self.message = f"redid {', '.join(labels) or 'nothing'}"
         return last
+
+    def jump_to(self, cursor: int) -> None:
+        """Undo or redo until ``cursor`` edits are done (a click in the History panel)."""
+        for _ in range(len(self.session.log.ops) + 1 if self.session.log is not None else 0):
+            log = self.session.log
+            if log.cursor == cursor:
+                break
+            entry = self.undo() if log.cursor > cursor else self.redo()
+            if entry is None or not entry["ok"] or self.session.log is not log:
+                break
+
+    def history(self) -> list[tuple[str, bool]]:
+        """(label, done) per edit of the project, oldest first (see app.studio.history)."""
+        return history(self.session.log)
 
     # ------------------------------------------------------------------ edits from the viewport
     def cut(self, bone: str, at: float) -> dict:
-        return self.edit("cut", bone=bone, at=round(float(at), 4), time=self.playhead)
+        """Cut ``bone``; for CUT_FLASH_SECONDS the viewport shows the two halves in two tints."""
+        before = {s[0] for s in self.character.shapes()} if self.character is not None else set()
+        entry = self.edit("cut", bone=bone, at=round(float(at), 4), time=self.playhead)
+        if entry["ok"]:
+            ch = self.character
+            sk = ch.skeleton
+            new = [s[0] for s in ch.shapes() if s[0] not in before]
+            old = sk.names[shape_root(sk.parent, sk.index(bone))] if bone in sk.names else None
+            halves = [r for r in [old] + new if r is not None]
+            self.flash = (halves, self.session.time + CUT_FLASH_SECONDS)
+        return entry
+
+    def part_of(self, joint: str | None) -> list[int]:
+        """Joint indices of the part rooted at ``joint`` (its sub-tree), [] if none."""
+        ch = self.character
+        if ch is None or joint is None or joint not in ch.skeleton.names:
+            return []
+        return list(ch.skeleton.subtree(ch.skeleton.index(joint)))
+
+    def set_hidden(self, part: str, hidden: bool) -> None:
+        """Hide or show ``part`` (its sub-tree) in the viewport: the studio's view only, no edit."""
+        if hidden:
+            self.hidden.add(part)
+        else:
+            self.hidden.discard(part)
+        self.message, self.message_ok = f"{'hid' if hidden else 'showed'} {part}", True
+
+    def flash_roots(self) -> list[str]:
+        """The roots of a cut's halves while they are shown in two tints, else []."""
+        if self.flash is None or self.session.time > self.flash[1]:
+            self.flash = None
+            return []
+        return self.flash[0]
 
     def insert_node(self, bone: str, at: float) -> dict:
         return self.edit("insert_node", bone=bone, at=round(float(at), 4))
@@ -300,8 +375,42 @@ class Studio(MatchActions, TakeActions):
     def remove_node(self, node: str) -> dict:
         return self.edit("remove_node", node=node)
 
-    def copy_part(self, part: str) -> dict:
-        return self.edit("copy", part=part, **{"as": "copy_"})
+    def copy_part(self, part: str) -> dict | None:
+        """Copy ``part`` as a new shape, set beside the original (to the right on screen, a
+        part's width and a bit away) and selected: one action, one undo."""
+        ch = self.character
+        if ch is None or part not in ch.skeleton.names:
+            self.message, self.message_ok = f"copy: no part {part!r}", False
+            return None
+        names = set(ch.skeleton.names)
+        k = 1
+        while any(f"copy{k}_{n}" in names for n in ch.skeleton.names):
+            k += 1
+        prefix = "copy_" if not any(f"copy_{n}" in names for n in ch.skeleton.names) else f"copy{k}_"
+        move = self._beside(part)
+        cmds = [("edit", {"op": "copy", "part": part, "as": prefix})]
+        if move is not None:
+            cmds.append(("edit", {"op": "transform", "part": prefix + part, "move": move}))
+        entry = self.group(cmds)
+        if entry is not None and entry["ok"]:
+            self.selected_joint = prefix + part
+        return entry
+
+    def _beside(self, part: str) -> list[float] | None:
+        """A move (3,) that sets a copy of ``part`` beside it: along the screen's right by the
+        part's width on screen plus a fifth."""
+        jp = self.joint_positions()
+        if jp is None:
+            return None
+        sk = self.character.skeleton
+        pts = jp[np.asarray(sk.subtree(sk.index(part)), np.int64)]
+        right = np.cross(self.view.direction, self.view.up)
+        right /= max(np.linalg.norm(right), 1e-12)
+        along = pts @ right
+        width = float(np.ptp(along)) if len(pts) > 1 else 0.0
+        span = float(np.ptp(jp @ right)) if len(jp) > 1 else 1.0
+        gap = max(1.2 * width, 0.15 * span, 1e-3)
+        return [round(float(x), 5) for x in right * gap]
 
     def mirror_part(self, part: str) -> dict:
         return self.edit("mirror", part=part)

@@ -17,6 +17,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from animesh.app.demo_matching import branch_label
+from animesh.app.studio import outliner
 from animesh.app.studio.view import chain_through, pick_joint
 from animesh.devices.routes import ROUTES
 from animesh.systems.matching.views import as_view
@@ -77,7 +78,11 @@ class Widgets:
     def __init__(self) -> None:
         self.rects: dict[str, list[float]] = {}
 
-    def note(self, wid: str) -> None:
+    def note(self, wid: str, visible_only: bool = False) -> None:
+        """Remember where the last item is (``visible_only``: only if a scrolled list shows
+        it, so a test never clicks where a row is hidden under another panel)."""
+        if visible_only and not imgui.is_item_visible():
+            return
         a, b = imgui.get_item_rect_min(), imgui.get_item_rect_max()
         self.rects[wid] = [round(a.x, 1), round(a.y, 1), round(b.x, 1), round(b.y, 1)]
 
@@ -86,10 +91,22 @@ class Widgets:
         self.note(wid)
         return hit
 
+    def small_button(self, label: str, wid: str, visible_only: bool = False) -> bool:
+        hit = imgui.small_button(f"{label}###{wid}")
+        self.note(wid, visible_only)
+        return hit
+
     def checkbox(self, label: str, wid: str, value: bool) -> tuple[bool, bool]:
         changed, v = imgui.checkbox(f"{label}##{wid}", value)
         self.note(wid)
         return changed, v
+
+
+def _tab(app, label: str, wid: str) -> bool:
+    """A tab of a tab bar (its rectangle noted as ``wid``); True while it is the one shown."""
+    shown = imgui.begin_tab_item(label)
+    app.ui.note(wid)
+    return bool(shown[0] if isinstance(shown, tuple) else shown)
 
 
 def _begin(title: str, rect, flags=0) -> bool:
@@ -141,53 +158,64 @@ def menu_bar(app) -> float:
 
 # ---------------------------------------------------------------------------- source
 def source_panel(app, rect) -> None:
-    st, ui = app.studio, app.ui
     if _begin("Source", rect):
-        s = st.source_status()
-        state = s["state"]
-        color = {"live": (0.4, 0.9, 0.4, 1), "stalled": (1, 0.8, 0.2, 1), "lost": (1, 0.35, 0.3, 1),
-                 "connecting": (0.6, 0.8, 1, 1)}.get(state, (0.7, 0.7, 0.7, 1))
-        imgui.text(f"route: {s['route'] or '-'}")
-        imgui.text_colored(color, f"state: {state}")
-        if s.get("reason"):
-            imgui.same_line()
-            imgui.text(f"({s['reason']})")
-        if state != "none":
-            imgui.text(f"{app.source_fps:5.1f} fps  frames {s['frames']}  drops {s['dropped']}  faults {s['faults']}")
-            if s.get("last_fault"):
-                imgui.text_wrapped(f"last fault: {s['last_fault']}")
-        _, app.stream_text = imgui.input_text("##stream", app.stream_text)
-        ui.note("stream_field")
-        imgui.same_line()
-        if ui.button("Stream", "connect_stream"):
-            st.connect_stream(app.stream_text.strip(), loop=app.stream_loop)
-        _, app.stream_loop = imgui.checkbox("loop the stream", app.stream_loop)
-        names = list(ROUTES)
-        imgui.set_next_item_width(110)
-        changed, app.route_index = imgui.combo("##route", app.route_index, names)
-        if changed:
-            app.device_text = names[app.route_index] + (":" if ROUTES[names[app.route_index]].takes_argument else "")
-        imgui.same_line()
-        imgui.set_next_item_width(max(imgui.get_content_region_avail().x - 60, 40))
-        _, app.device_text = imgui.input_text("##device", app.device_text)
-        ui.note("device_field")
-        imgui.same_line()
-        if ui.button("Device", "connect_device"):
-            st.connect_device(app.device_text.strip())
-        if ui.button("Reconnect", "reconnect"):
-            st.reconnect()
-        src = st.session.source
-        if src is not None and imgui.collapsing_header("Joints that take part"):
-            sk = src.topology.skeleton
-            chosen = set(st.source_joints or sk.names)
-            for n in sk.names:
-                changed, on = imgui.checkbox(n, n in chosen)
-                if changed:
-                    chosen = (chosen | {n}) if on else (chosen - {n})
-                    st.source_joints = [m for m in sk.names if m in chosen]
-            if ui.button("Use these (match again)", "apply_joints"):
-                st.match()
+        if imgui.begin_tab_bar("##source_tabs"):
+            if _tab(app, "Source", "tab_source"):
+                _source_panel_body(app)
+                imgui.end_tab_item()
+            if _tab(app, "Outliner", "tab_outliner"):
+                outliner.outliner_body(app)
+                imgui.end_tab_item()
+            imgui.end_tab_bar()
     imgui.end()
+
+
+def _source_panel_body(app) -> None:
+    st, ui = app.studio, app.ui
+    s = st.source_status()
+    state = s["state"]
+    color = {"live": (0.4, 0.9, 0.4, 1), "stalled": (1, 0.8, 0.2, 1), "lost": (1, 0.35, 0.3, 1),
+             "connecting": (0.6, 0.8, 1, 1)}.get(state, (0.7, 0.7, 0.7, 1))
+    imgui.text(f"route: {s['route'] or '-'}")
+    imgui.text_colored(color, f"state: {state}")
+    if s.get("reason"):
+        imgui.same_line()
+        imgui.text(f"({s['reason']})")
+    if state != "none":
+        imgui.text(f"{app.source_fps:5.1f} fps  frames {s['frames']}  drops {s['dropped']}  faults {s['faults']}")
+        if s.get("last_fault"):
+            imgui.text_wrapped(f"last fault: {s['last_fault']}")
+    _, app.stream_text = imgui.input_text("##stream", app.stream_text)
+    ui.note("stream_field")
+    imgui.same_line()
+    if ui.button("Stream", "connect_stream"):
+        st.connect_stream(app.stream_text.strip(), loop=app.stream_loop)
+    _, app.stream_loop = imgui.checkbox("loop the stream", app.stream_loop)
+    names = list(ROUTES)
+    imgui.set_next_item_width(110)
+    changed, app.route_index = imgui.combo("##route", app.route_index, names)
+    if changed:
+        app.device_text = names[app.route_index] + (":" if ROUTES[names[app.route_index]].takes_argument else "")
+    imgui.same_line()
+    imgui.set_next_item_width(max(imgui.get_content_region_avail().x - 60, 40))
+    _, app.device_text = imgui.input_text("##device", app.device_text)
+    ui.note("device_field")
+    imgui.same_line()
+    if ui.button("Device", "connect_device"):
+        st.connect_device(app.device_text.strip())
+    if ui.button("Reconnect", "reconnect"):
+        st.reconnect()
+    src = st.session.source
+    if src is not None and imgui.collapsing_header("Joints that take part"):
+        sk = src.topology.skeleton
+        chosen = set(st.source_joints or sk.names)
+        for n in sk.names:
+            changed, on = imgui.checkbox(n, n in chosen)
+            if changed:
+                chosen = (chosen | {n}) if on else (chosen - {n})
+                st.source_joints = [m for m in sk.names if m in chosen]
+        if ui.button("Use these (match again)", "apply_joints"):
+            st.match()
 
 
 # ---------------------------------------------------------------------------- matching
@@ -319,48 +347,59 @@ def matching_panel(app, rect) -> None:
 
 # ---------------------------------------------------------------------------- edit and files
 def edit_panel(app, rect) -> None:
-    st, ui = app.studio, app.ui
     if _begin("Edit", rect):
-        for wid, label in (("open", "Open"), ("add", "Add"), ("save", "Save"), ("save_as", "Save as"),
-                           ("export", "Export")):
-            if ui.button(label, wid):
-                app.file_button(wid)
-            imgui.same_line()
-        imgui.new_line()
-        for name, label in TOOLS:
-            clicked, _ = imgui.selectable(f"{label}##tool_{name}", st.tool == name)
-            ui.note(f"tool_{name}")
-            if clicked:
-                app.set_tool(name)
-        sel = st.selected_joint
-        imgui.separator()
-        imgui.text(f"selected: {sel or '-'}")
-        if ui.button("Copy part", "copy_part") and sel:
-            st.copy_part(sel)
-        imgui.same_line()
-        if ui.button("Delete part", "delete_part") and sel:
-            st.delete_part(sel)
-        imgui.same_line()
-        if ui.button("Remove node", "remove_node") and sel:
-            st.remove_node(sel)
-        if ui.button("Mirror part", "mirror_part") and sel:
-            st.mirror_part(sel)
-        if ui.button("Undo", "undo"):
-            st.undo()
-        imgui.same_line()
-        if ui.button("Redo", "redo"):
-            st.redo()
-        imgui.same_line()
-        changed, v = ui.checkbox("skeleton (K)", "skeleton", st.show_skeleton)
-        if changed:
-            st.show_skeleton = v
-        if ui.button("Frame all (F)", "frame_all"):
-            st.frame_all()
-        ch = st.character
-        if ch is not None:
-            shapes = ch.shapes()
-            imgui.text(f"{ch.skeleton.joint_count} joints, {len(shapes)} shape(s), {len(ch.takes)} take(s)")
+        if imgui.begin_tab_bar("##edit_tabs"):
+            if _tab(app, "Edit", "tab_edit"):
+                _edit_panel_body(app)
+                imgui.end_tab_item()
+            if _tab(app, "History", "tab_history"):
+                outliner.history_body(app)
+                imgui.end_tab_item()
+            imgui.end_tab_bar()
     imgui.end()
+
+
+def _edit_panel_body(app) -> None:
+    st, ui = app.studio, app.ui
+    for wid, label in (("open", "Open"), ("add", "Add"), ("save", "Save"), ("save_as", "Save as"),
+                       ("export", "Export")):
+        if ui.button(label, wid):
+            app.file_button(wid)
+        imgui.same_line()
+    imgui.new_line()
+    for name, label in TOOLS:
+        clicked, _ = imgui.selectable(f"{label}##tool_{name}", st.tool == name)
+        ui.note(f"tool_{name}")
+        if clicked:
+            app.set_tool(name)
+    sel = st.selected_joint
+    imgui.separator()
+    imgui.text(f"selected: {sel or '-'}")
+    if ui.button("Copy part", "copy_part") and sel:
+        st.copy_part(sel)
+    imgui.same_line()
+    if ui.button("Delete part", "delete_part") and sel:
+        st.delete_part(sel)
+    imgui.same_line()
+    if ui.button("Remove node", "remove_node") and sel:
+        st.remove_node(sel)
+    if ui.button("Mirror part", "mirror_part") and sel:
+        st.mirror_part(sel)
+    if ui.button("Undo", "undo"):
+        st.undo()
+    imgui.same_line()
+    if ui.button("Redo", "redo"):
+        st.redo()
+    imgui.same_line()
+    changed, v = ui.checkbox("skeleton (K)", "skeleton", st.show_skeleton)
+    if changed:
+        st.show_skeleton = v
+    if ui.button("Frame all (F)", "frame_all"):
+        st.frame_all()
+    ch = st.character
+    if ch is not None:
+        shapes = ch.shapes()
+        imgui.text(f"{ch.skeleton.joint_count} joints, {len(shapes)} shape(s), {len(ch.takes)} take(s)")
 
 
 # ---------------------------------------------------------------------------- timeline

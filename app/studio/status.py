@@ -35,7 +35,9 @@ def window_status(win) -> dict:
            "source": st.source_status(), "entries": len(st.session.entries), "project": st.project_path,
            "internal_errors": st.internal_errors, "frame_ms": frame_stats(win.frame_times),
            "last_input": win.last_input,
-           "bind_pairs": list(st.bind_pairs), "show_skeleton": st.show_skeleton}
+           "bind_pairs": list(st.bind_pairs), "show_skeleton": st.show_skeleton,
+           "history": [[label, done] for label, done in st.history()], "hidden": sorted(st.hidden),
+           "tints": [[[ch.skeleton.names[j] for j in js], list(c)] for js, c in win.part_tints()] if ch else []}
     m = st.matching
     cands = st.candidates()
     out["matching"] = {"active": bool(m is not None and m.active), "cursor": m.cursor if m is not None else None,

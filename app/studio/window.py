@@ -21,7 +21,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from animesh.app.camera_control import CameraControl
-from animesh.app.studio import dialogs, panels
+from animesh.app.studio import dialogs, display, panels
 from animesh.app.studio.controller import ERRORS_NAME, Studio
 from animesh.app.studio.files import FileDialog
 from animesh.app.studio.interact import Interaction
@@ -92,6 +92,9 @@ class StudioWindow(Interaction):
         self.inset_screen = None
         self.timeline_map = (0.0, 1.0)
         self.lane_rects: dict = {}
+        self.paint = display.PartPaint()
+        self.history_seen = -1
+        self.outliner_shown: str | None = None  # the selected joint the outliner last scrolled to
         self.shown_candidates: list | None = None
         self.candidates_hovered = False
         self.last_drag_dx = 0.0
@@ -367,6 +370,9 @@ class StudioWindow(Interaction):
             return
         scr = self.cam.project(jp, vw, vh)
         self.visible = np.all(np.isfinite(scr), axis=1)
+        hidden = self.hidden_joints()
+        if len(hidden):
+            self.visible[hidden] = False  # a hidden part cannot be picked in the viewport
         self.screen = np.nan_to_num(scr)
         self.joints_world = jp
 
@@ -375,22 +381,25 @@ class StudioWindow(Interaction):
         st = self.studio
         ch = st.character
         vx, vy, vw, vh = (int(round(v)) for v in self.layout.viewport)
+        hidden = self.hidden_joints()
         if ch is not None and ch.skin is not None and ch.skin.vertex_count:
             v, n = skinned_mesh(st.session.world, st.session.ce)
-            tris, colors = ch.skin.triangles, ch.skin.colors
+            tris, colors = self.paint.paint(ch.skin, ch.skeleton.joint_count, self.part_tints(), hidden)
         else:
             v = n = np.zeros((0, 3), np.float32)
             tris, colors = np.zeros((0, 3), np.int32), None
         hl = st.highlight() if ch is not None else []
         pos = par = None
         if ch is not None:
-            if st.show_skeleton:
+            shown = [j for j in range(ch.skeleton.joint_count) if j not in set(hidden.tolist())] \
+                if st.show_skeleton else [j for j in hl if j not in set(hidden.tolist())]
+            if st.show_skeleton and not len(hidden):
                 pos, par = self.joints_world, ch.skeleton.parent
-            elif hl:
-                keep = {j: k for k, j in enumerate(hl)}
-                pos = self.joints_world[hl]
-                par = np.array([keep.get(int(ch.skeleton.parent[j]), -1) for j in hl], np.int16)
-                hl = list(range(len(hl)))
+            elif shown:
+                keep = {j: k for k, j in enumerate(shown)}
+                pos = self.joints_world[shown]
+                par = np.array([keep.get(int(ch.skeleton.parent[j]), -1) for j in shown], np.int16)
+                hl = [keep[j] for j in hl if j in keep]
         self.renderer.render(v, n, tris, pos, par, self.cam, colors=colors, highlight_joints=hl, readback=False,
                              overlay_scale=OVERLAY_SCALE)
         self.window.switch_to()
@@ -400,6 +409,21 @@ class StudioWindow(Interaction):
         gl.glClearColor(0.07, 0.08, 0.11, 1.0)
         gl.glClear(gl.GL_COLOR_BUFFER_BIT)
         self.renderer.blit((vx, vy, vw, vh))
+
+    def hidden_joints(self) -> np.ndarray:
+        """(H,) int64 joints of the parts hidden in the outliner."""
+        st = self.studio
+        return np.asarray(sorted({j for r in st.hidden for j in st.part_of(r)}), np.int64)
+
+    def part_tints(self) -> list:
+        """The mesh tints this frame: the selected part, over it a cut's two halves."""
+        st = self.studio
+        tints = []
+        if st.selected_joint is not None:
+            tints.append((st.part_of(st.selected_joint), display.TINT_SELECTED))
+        for root, rgb in zip(st.flash_roots(), display.TINT_HALVES):
+            tints.append((st.part_of(root), rgb))
+        return [(js, c) for js, c in tints if js]
 
     def _overlays(self) -> None:
         """What the viewport shows over the render: the selected bone, a drag in progress, the

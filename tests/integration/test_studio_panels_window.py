@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from animesh.benchmarks.xdrive import StudioRun, xdotool
 
@@ -120,3 +121,83 @@ def test_the_first_take_starts_at_0_and_a_moved_take_loops_over_its_new_span(stu
         return False
     r.wait(wrapped_twice, 60, "the loop to wrap")
     assert end - 0.35 <= seen["max"] <= end + 0.05, (seen, end)
+
+
+def patch_colour(img, xy, r_=3) -> np.ndarray:
+    x, y = int(round(xy[0])), int(round(xy[1]))
+    return img[y - r_:y + r_ + 1, x - r_:x + r_ + 1].reshape(-1, 3).astype(float).mean(0)
+
+
+def reveal(r: StudioRun, wid: str, tab: str = "tab_outliner", steps: int = 40) -> None:
+    """Scroll the list under the tab with the wheel (down, then up) until it shows ``wid``."""
+    x0, _, x1, y1 = r.widget(tab)
+    for k in range(steps):
+        s = r.frames_pass(2)
+        if wid in s["widgets"]:
+            r.widget(wid)  # once it holds still
+            return
+        r.move((x0 + x1) / 2 + 60, y1 + 80)
+        xdotool(r.display, "click", "5" if k < steps // 2 else "4")
+    raise AssertionError(f"{wid} never came into view")
+
+
+def joints_of(s, prefix):
+    return [n for n in s["joints"] if n.startswith(prefix)]
+
+
+@BIG_SCREEN
+def test_a_copy_sits_beside_its_original_selected_and_tinted_the_outliner_selects_it_hidden(studio, tmp_path):
+    r = studio("squid")
+    r.key("q")
+    r.click(*r.bone_point("arm1_4", 0.5))
+    r.wait(lambda s: s["selected_joint"] == "arm1_4", 30, "arm1_4 selected")
+    n = len(r.entries())
+    r.key("ctrl+c")
+    s = r.wait(lambda s: "copy_arm1_4" in s["shapes"] and s["selected_joint"] == "copy_arm1_4", 30, "the copy")
+    ops = [e.get("op") for e in r.entries()[n:] if e["do"] == "edit"]
+    assert ops == ["copy", "transform"], ops
+    s = r.frames_pass(3)
+    names = s["joints"]
+    orig = np.array([s["joints_screen"][names.index(f"arm1_{k}")] for k in range(4, 9)])
+    copy = np.array([s["joints_screen"][names.index(f"copy_arm1_{k}")] for k in range(4, 9)])
+    # beside it on screen, not on top of it, and the whole copy is the tinted part
+    assert np.linalg.norm(copy - orig, axis=1).min() > 20, (orig, copy)
+    (tinted, rgb), = s["tints"]
+    assert sorted(tinted) == sorted(joints_of(s, "copy_arm1_"))
+    img_selected = r.screenshot()
+    # select the original instead (in the outliner): the copy loses its tint, the original gets it
+    r.click_widget("tab_outliner")
+    reveal(r, "outliner_vis_copy_arm1_4")
+    r.click_widget("outliner_vis_copy_arm1_4")
+    s = r.wait(lambda s: s["hidden"] == ["copy_arm1_4"], 30, "the copy hidden")
+    r.frames_pass(3)
+    img_hidden = r.screenshot()
+    changed = [np.abs(patch_colour(img_hidden, p) - patch_colour(img_selected, p)).max() for p in copy[1:]]
+    assert np.median(changed) > 25, changed   # where the copy was drawn is background now
+    kept = [np.abs(patch_colour(img_hidden, p) - patch_colour(img_selected, p)).max() for p in orig[1:]]
+    assert np.median(kept) < 10, kept          # the original is drawn as before
+    # the viewport cannot pick a hidden part; the outliner selects it
+    r.click(*r.bone_point("arm1_6", 0.5))
+    r.wait(lambda s: s["selected_joint"] == "arm1_6", 30, "arm1_6 selected in the viewport")
+    reveal(r, "outliner_copy_arm1_4")
+    r.click_widget("outliner_copy_arm1_4")
+    r.wait(lambda s: s["selected_joint"] == "copy_arm1_4", 30, "the hidden copy selected in the outliner")
+    r.key("Delete")
+    s = r.wait(lambda s: "copy_arm1_4" not in s["shapes"], 30, "the copy deleted")
+    assert s["hidden"] == [] and s["selected_joint"] is None
+    # the history names each edit; undo and redo say what they did
+    r.click_widget("tab_history")
+    s = r.wait(lambda s: "history_2" in s["widgets"], 30, "the history list")
+    assert [h for h in s["history"]] == [["copy arm1_4 as copy_arm1_4", True], ["move copy_arm1_4", True],
+                                         ["delete copy_arm1_4", True]]
+    r.key("ctrl+z")
+    s = r.wait(lambda s: not s["history"][2][1], 30, "the delete undone")
+    assert s["message"] == "undid delete copy_arm1_4" and "copy_arm1_4" in s["shapes"]
+    r.key("ctrl+z")
+    s = r.wait(lambda s: not s["history"][0][1], 30, "the copy undone (one action: copy and move)")
+    assert s["message"] == "undid move copy_arm1_4, copy arm1_4 as copy_arm1_4"
+    r.click_widget("history_2")  # redo up to and with the delete
+    s = r.wait(lambda s: all(done for _, done in s["history"]), 30, "redone to the last edit")
+    assert "copy_arm1_4" not in s["shapes"]
+    img = r.screenshot()
+    Image.fromarray(img).save(tmp_path / "history.png")  # evidence: the history panel after the redo

@@ -1,0 +1,58 @@
+"""What the viewport paints on the character's mesh: the selected part tinted whole, the two
+halves of a cut in two tints for a moment, hidden parts left out. A vertex belongs to the joint
+that weighs most on it, so a part is the vertices of its sub-tree's joints."""
+from __future__ import annotations
+
+import numpy as np
+
+from animesh.systems.render.shaders import MESH_COLOR
+
+TINT_SELECTED = (1.0, 0.62, 0.16)
+TINT_HALVES = ((0.25, 0.78, 1.0), (1.0, 0.35, 0.78))
+TINT_STRENGTH = 0.6
+
+
+def dominant_joints(skin) -> np.ndarray:
+    """(V,) int64: the joint with the largest weight on each vertex."""
+    if skin.vertex_count == 0:
+        return np.zeros(0, np.int64)
+    k = np.argmax(skin.weights, axis=1)
+    return skin.joints[np.arange(skin.vertex_count), k].astype(np.int64)
+
+
+class PartPaint:
+    """The triangles and vertex colours to draw, cached until the skin, the tints or the
+    hidden joints change (a frame that changes nothing reuses them)."""
+
+    def __init__(self) -> None:
+        self._skin_id: int | None = None
+        self._dominant = np.zeros(0, np.int64)
+        self._key = None
+        self._out = None
+
+    def paint(self, skin, joint_count: int, tints, hidden) -> tuple[np.ndarray, np.ndarray | None]:
+        """skin; tints: [(joint indices, (r, g, b))] later ones over earlier; hidden: joint
+        indices not drawn. Returns (triangles (T', 3) int32, colors (V, 3) float32 or the
+        skin's own colours when nothing is tinted)."""
+        if self._skin_id != id(skin):
+            self._skin_id, self._dominant, self._key = id(skin), dominant_joints(skin), None
+        key = (tuple((tuple(int(j) for j in js), tuple(c)) for js, c in tints), tuple(sorted(int(j) for j in hidden)))
+        if key == self._key:
+            return self._out
+        tris, colors = skin.triangles, skin.colors
+        if tints:
+            base = np.broadcast_to(np.asarray(MESH_COLOR, np.float32), (skin.vertex_count, 3)) \
+                if colors is None else np.asarray(colors, np.float32)
+            colors = base.copy()
+            for joints, rgb in tints:
+                mask = np.zeros(joint_count, bool)
+                mask[np.asarray(list(joints), np.int64)] = True
+                on = mask[self._dominant]
+                colors[on] = (1 - TINT_STRENGTH) * base[on] + TINT_STRENGTH * np.asarray(rgb, np.float32)
+        if len(key[1]):
+            mask = np.zeros(joint_count, bool)
+            mask[np.asarray(key[1], np.int64)] = True
+            gone = mask[self._dominant]
+            tris = tris[~gone[tris].any(axis=1)]
+        self._key, self._out = key, (tris, colors)
+        return self._out
