@@ -336,13 +336,13 @@ class Studio(MatchActions, TakeActions):
     # ------------------------------------------------------------------ edits from the viewport
     def cut(self, bone: str, at: float) -> dict:
         """Cut ``bone``; for CUT_FLASH_SECONDS the viewport shows the two halves in two tints."""
-        before = {s[0] for s in self.character.shapes()} if self.character is not None else set()
+        ch = self.character
+        before = {s[0] for s in ch.shapes()} if ch is not None else set()
+        sk = ch.skeleton if ch is not None else None
+        old = sk.names[shape_root(sk.parent, sk.index(bone))] if sk is not None and bone in sk.names else None
         entry = self.edit("cut", bone=bone, at=round(float(at), 4), time=self.playhead)
         if entry["ok"]:
-            ch = self.character
-            sk = ch.skeleton
-            new = [s[0] for s in ch.shapes() if s[0] not in before]
-            old = sk.names[shape_root(sk.parent, sk.index(bone))] if bone in sk.names else None
+            new = [s[0] for s in self.character.shapes() if s[0] not in before]
             halves = [r for r in [old] + new if r is not None]
             self.flash = (halves, self.session.time + CUT_FLASH_SECONDS)
         return entry

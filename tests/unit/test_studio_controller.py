@@ -381,3 +381,29 @@ def test_a_moved_take_loops_and_ends_where_it_plays_now_even_reopened(tmp_path, 
     st2.open(path)
     assert st2.character.timeline_end() == pytest.approx(lane.duration, abs=1e-6)
     assert st2.lanes()[0].start == pytest.approx(0.0, abs=1e-6)
+
+
+def test_the_history_labels_each_edit_and_undo_redo_say_what_they_did(tmp_path, squid_file):
+    t = 0.0
+    st = streaming(tmp_path, squid_file, t)
+    st.command("bind", {"pairs": [f"LeftArm,LeftForeArm,LeftHand={T0}"]})
+    st.count_in_seconds = 0
+    t = take(st, 0.3, t)
+    assert st.message.startswith("recorded take 1 on tentacle0_0")
+    st.cut("tentacle1_6", 0.5)
+    assert st.message == f"cut tentacle1_6 at 0.50: done ({st.character.skeleton.joint_count} joints, 1 take)"
+    assert st.flash_roots() == ["mantle", "tentacle1_6_root"]
+    st.merge("tentacle1_6_root", "mantle_tip")
+    assert [lab for lab, _ in st.history()] == ["record take 1 on tentacle0_0", "cut tentacle1_6 at 0.50",
+                                                "merge tentacle1_6_root onto mantle_tip"]
+    st.undo()
+    assert st.message == "undid merge tentacle1_6_root onto mantle_tip"
+    assert [done for _, done in st.history()] == [True, True, False]
+    st.redo()
+    assert st.message == "redid merge tentacle1_6_root onto mantle_tip"
+    st.jump_to(1)
+    assert [done for _, done in st.history()] == [True, False, False] and "tentacle1_6_root" not in st.character.skeleton.names
+    for _ in range(int(2 * 30)):
+        t += 1 / 30
+        st.advance(t)
+    assert st.flash_roots() == []  # the two tints last a moment only
