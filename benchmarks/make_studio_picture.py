@@ -1,9 +1,11 @@
-"""The README's pictures of the studio: ``docs/img/studio.png`` (the window with every panel)
-and ``docs/img/studio.gif`` (the paper's loop on the Fox: open, stream, match, select, record,
-cut, a second pass on another part, save, export), made by driving ``animesh studio`` on a
-virtual X display with real input (xdotool) and reading back what the X server shows.
+"""The pictures of the studio (docs/studio.md): ``docs/img/studio.png`` (the window with every
+panel), ``docs/img/studio.gif`` (the paper's loop on the Fox: open, stream, match, select,
+record, cut, a second pass on another part, save, export) and ``docs/img/studio-panels.png``
+(the squid with a take, a cut and a copy: the Outliner and the History tabs open, the copy
+selected and tinted beside its original), made by driving ``animesh studio`` on a virtual X
+display with real input (xdotool) and reading back what the X server shows.
 
-    python -m animesh.benchmarks.make_studio_picture [--fox tests/data/gltf/Fox.glb] [--out docs/img]
+    python -m animesh.benchmarks.make_studio_picture [--fox tests/data/gltf/Fox.glb] [--out docs/img] [--only panels]
 """
 from __future__ import annotations
 
@@ -107,12 +109,56 @@ def make(fox: str, out: str) -> dict:
     return {"png": str(png), "gif": str(gif), "gif_frames": len(rec.frames), "gif_bytes": os.path.getsize(gif)}
 
 
+def make_panels(out: str) -> dict:
+    """The squid after a take, a cut and a copy, with the Outliner and the History shown."""
+    display, xvfb = start_xvfb("1400x900x24")
+    work = tempfile.mkdtemp(prefix="studio-panels-")
+    try:
+        r = StudioRun(display, work, "squid", "--stream", "walk", "--count-in", "0", size="1280x720", fps=30)
+        try:
+            r.key("m")
+            r.wait(lambda s: s["matching"]["candidates"], 60, "candidates")
+            n = len(r.entries())
+            r.key("Return")
+            if not r.wait_entry("select", after=n)["ok"]:
+                raise RuntimeError(r.status()["message"])
+            r.record_pass(1.5)
+            r.key("x", "c")
+            r.click(*r.bone_point("tentacle1_6", 0.5))
+            r.wait_entry("edit", lambda e: e.get("op") == "cut")
+            r.key("q")
+            r.click(*r.bone_point("arm1_4", 0.5))
+            r.wait(lambda s: s["selected_joint"] == "arm1_4", 30, "arm1_4 selected")
+            r.key("ctrl+c")
+            r.wait(lambda s: s["selected_joint"] == "copy_arm1_4", 30, "the copy")
+            r.key("f", "k")  # everything in view; the skeleton off: the selected copy's tint shows on the mesh
+            r.click_widget("tab_outliner")
+            r.click_widget("tab_history")
+            vx, vy, vw, vh = r.status()["viewport"]
+            r.move(vx + vw - 10, vy + vh - 10)  # the pointer out of the way
+            r.frames_pass(5)
+            still = r.screenshot()
+        finally:
+            r.close()
+    finally:
+        xvfb.terminate()
+        xvfb.wait(10)
+    os.makedirs(out, exist_ok=True)
+    return {"panels_png": str(write_png(os.path.join(out, "studio-panels.png"), still))}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fox", default=str(REPO / "tests" / "data" / "gltf" / "Fox.glb"))
     p.add_argument("--out", default=str(REPO / "docs" / "img"))
+    p.add_argument("--only", choices=("loop", "panels"), help="make only the loop's pictures or the panels' one")
     a = p.parse_args()
-    print(make(a.fox, a.out))
+    done = {}
+    if a.only in (None, "panels"):
+        done.update(make_panels(a.out))
+    if a.only in (None, "loop"):
+        done.update(make(a.fox, a.out))
+    print(done)
 
 
 if __name__ == "__main__":

@@ -376,8 +376,8 @@ class Studio(MatchActions, TakeActions):
         return self.edit("remove_node", node=node)
 
     def copy_part(self, part: str) -> dict | None:
-        """Copy ``part`` as a new shape, set beside the original (to the right on screen, a
-        part's width and a bit away) and selected: one action, one undo."""
+        """Copy ``part`` as a new shape, set beside the character (to the right on screen) and
+        selected: one action, one undo."""
         ch = self.character
         if ch is None or part not in ch.skeleton.names:
             self.message, self.message_ok = f"copy: no part {part!r}", False
@@ -397,8 +397,8 @@ class Studio(MatchActions, TakeActions):
         return entry
 
     def _beside(self, part: str) -> list[float] | None:
-        """A move (3,) that sets a copy of ``part`` beside it: along the screen's right by the
-        part's width on screen plus a fifth."""
+        """A move (3,) that sets a copy of ``part`` beside it: along the screen's right, just
+        past the right edge of the whole character."""
         jp = self.joint_positions()
         if jp is None:
             return None
@@ -406,10 +406,10 @@ class Studio(MatchActions, TakeActions):
         pts = jp[np.asarray(sk.subtree(sk.index(part)), np.int64)]
         right = np.cross(self.view.direction, self.view.up)
         right /= max(np.linalg.norm(right), 1e-12)
-        along = pts @ right
-        width = float(np.ptp(along)) if len(pts) > 1 else 0.0
-        span = float(np.ptp(jp @ right)) if len(jp) > 1 else 1.0
-        gap = max(1.2 * width, 0.15 * span, 1e-3)
+        along, every = pts @ right, jp @ right
+        span = float(np.ptp(every)) if len(jp) > 1 else 1.0
+        # clear of the whole character, so the copy can be seen and grabbed on its own
+        gap = max(float(every.max() - along.min()) + 0.1 * span, 1e-3)
         return [round(float(x), 5) for x in right * gap]
 
     def mirror_part(self, part: str) -> dict:

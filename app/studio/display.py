@@ -56,3 +56,37 @@ class PartPaint:
             tris = tris[~gone[tris].any(axis=1)]
         self._key, self._out = key, (tris, colors)
         return self._out
+
+
+# The count-in's digits, drawn as seven segments (a b c d e f g: top, top right, bottom right,
+# bottom, bottom left, top left, middle): crisp at any size, unlike a scaled bitmap font.
+SEGMENTS = {"0": "abcdef", "1": "bc", "2": "abged", "3": "abgcd", "4": "fgbc", "5": "afgcd", "6": "afgedc",
+            "7": "abc", "8": "abcdefg", "9": "abcdfg"}
+
+
+def _segment_rects(x: float, y: float, h: float) -> dict[str, tuple[float, float, float, float]]:
+    w, t = 0.55 * h, 0.13 * h
+    m = y + h / 2
+    return {"a": (x, y, x + w, y + t), "d": (x, y + h - t, x + w, y + h), "g": (x, m - t / 2, x + w, m + t / 2),
+            "f": (x, y, x + t, m), "b": (x + w - t, y, x + w, m), "e": (x, m, x + t, y + h),
+            "c": (x + w - t, m, x + w, y + h)}
+
+
+def draw_count_in(draw_list, rect, text: str, colour: int, outline: int) -> tuple[float, float, float, float]:
+    """Draw ``text`` (digits) large and centred in ``rect`` (x, y, w, h) on ``draw_list``
+    (the foreground one: over everything), each segment outlined; returns the digits' box."""
+    x, y, w, h = rect
+    size = 0.42 * min(h, 1.6 * w)
+    gap = 0.22 * size
+    width = len(text) * 0.55 * size + (len(text) - 1) * gap
+    x0, y0 = x + (w - width) / 2, y + (h - size) / 2
+    edge = max(0.025 * size, 2.0)
+    for k, ch in enumerate(text):
+        rects = _segment_rects(x0 + k * (0.55 * size + gap), y0, size)
+        for seg in SEGMENTS.get(ch, ""):
+            a, b, c, d = rects[seg]
+            draw_list.add_rect_filled((a - edge, b - edge), (c + edge, d + edge), outline, edge)
+        for seg in SEGMENTS.get(ch, ""):
+            a, b, c, d = rects[seg]
+            draw_list.add_rect_filled((a, b), (c, d), colour, edge / 2)
+    return x0, y0, width, size

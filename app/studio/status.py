@@ -36,6 +36,11 @@ def window_status(win) -> dict:
            "internal_errors": st.internal_errors, "frame_ms": frame_stats(win.frame_times),
            "last_input": win.last_input,
            "bind_pairs": list(st.bind_pairs), "show_skeleton": st.show_skeleton,
+           "timeline_view": {"zoom": round(win.timeline_zoom, 4), "from": round(win.timeline_from, 4),
+                             "origin": round(win.timeline_map[0], 2), "px_per_s": round(win.timeline_map[1], 4),
+                             "ruler_labels": getattr(win, "ruler_labels", [])},
+           "count_in_box": [round(v, 1) for v in win.count_in_box] if st.count_in_left is not None
+           and getattr(win, "count_in_box", None) else None,
            "history": [[label, done] for label, done in st.history()], "hidden": sorted(st.hidden),
            "tints": [[[ch.skeleton.names[j] for j in js], list(c)] for js, c in win.part_tints()] if ch else []}
     m = st.matching

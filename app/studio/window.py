@@ -35,6 +35,8 @@ from animesh.systems.render.renderer import Renderer
 SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast")
 STATUS_SECONDS = 0.1
 OVERLAY_SCALE = 0.6
+COUNT_IN = panels.col32(255, 214, 60)       # the count-in's digits, over everything
+COUNT_IN_EDGE = panels.col32(20, 20, 24)    # and their outline
 
 
 def col32(r, g, b, a=255) -> int:
@@ -94,6 +96,8 @@ class StudioWindow(Interaction):
         self.lane_rects: dict = {}
         self.paint = display.PartPaint()
         self.history_seen = -1
+        self.timeline_zoom, self.timeline_from = 1.0, 0.0  # the timeline's zoom and scroll
+        self.goto_time = 0.0
         self.outliner_shown: str | None = None  # the selected joint the outliner last scrolled to
         self.shown_candidates: list | None = None
         self.candidates_hovered = False
@@ -465,7 +469,8 @@ class StudioWindow(Interaction):
         left = st.count_in_left
         font = imgui.get_font()
         if left is not None:
-            dl.add_text(font, 96.0, (vx + vw / 2 - 30, vy + vh / 2 - 60), col32(255, 220, 80), f"{int(np.ceil(left))}")
+            self.count_in_box = display.draw_count_in(imgui.get_foreground_draw_list(), (vx, vy, vw, vh),
+                                                      f"{int(np.ceil(left))}", COUNT_IN, COUNT_IN_EDGE)
         if st.session.recording:
             dl.add_circle_filled((vx + 20, vy + 20), 9.0, col32(230, 40, 40))
             dl.add_text(font, 20.0, (vx + 34, vy + 9), col32(255, 90, 90), "REC")

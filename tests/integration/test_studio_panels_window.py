@@ -156,6 +156,7 @@ def test_a_copy_sits_beside_its_original_selected_and_tinted_the_outliner_select
     s = r.wait(lambda s: "copy_arm1_4" in s["shapes"] and s["selected_joint"] == "copy_arm1_4", 30, "the copy")
     ops = [e.get("op") for e in r.entries()[n:] if e["do"] == "edit"]
     assert ops == ["copy", "transform"], ops
+    r.key("f")  # frame all: the copy and the squid in view
     s = r.frames_pass(3)
     names = s["joints"]
     orig = np.array([s["joints_screen"][names.index(f"arm1_{k}")] for k in range(4, 9)])
@@ -201,3 +202,76 @@ def test_a_copy_sits_beside_its_original_selected_and_tinted_the_outliner_select
     assert "copy_arm1_4" not in s["shapes"]
     img = r.screenshot()
     Image.fromarray(img).save(tmp_path / "history.png")  # evidence: the history panel after the redo
+
+
+COUNT_IN = np.array([255, 214, 60])   # the count-in digits' colour (app/studio/window.py)
+
+
+def no_overlap(labels) -> bool:
+    return all(a[2] < b[1] for a, b in zip(labels, labels[1:]))
+
+
+@BIG_SCREEN
+def test_count_in_digits_are_large_centred_and_outlined_and_the_timeline_zooms_scrolls_and_seeks(studio, tmp_path):
+    r = studio("squid", "--stream", "walk", "--count-in", "5")
+    r.key("m")
+    r.wait(lambda s: s["matching"]["candidates"], 60, "candidates")
+    r.key("Return")
+    assert r.wait_entry("select")["ok"]
+    r.key("r")
+    s = r.wait(lambda s: s["count_in_box"] is not None, 30, "the count-in digits")
+    img = r.screenshot()
+    s2 = r.status()
+    Image.fromarray(img).save(tmp_path / "count-in.png")  # evidence
+    vx, vy, vw, vh = s["viewport"]
+    bx, by, bw, bh = s["count_in_box"]
+    assert abs(bx + bw / 2 - (vx + vw / 2)) < 0.05 * vw and abs(by + bh / 2 - (vy + vh / 2)) < 0.05 * vh
+    assert bh >= 0.3 * vh
+    if s2["count_in"] is not None:  # still counting in when the screenshot was taken
+        box = img[int(by):int(by + bh), int(bx):int(bx + bw)]
+        lit = np.abs(box.astype(int) - COUNT_IN).max(axis=2) <= 30
+        assert lit.mean() > 0.15, lit.mean()              # drawn large, over the squid and all
+        dark = box.max(axis=2) < 40
+        grown = np.zeros_like(lit)
+        grown[1:-1, 1:-1] = lit[:-2, 1:-1] | lit[2:, 1:-1] | lit[1:-1, :-2] | lit[1:-1, 2:]
+        edge = grown & ~lit
+        assert dark[edge].mean() > 0.5, dark[edge].mean()  # each segment outlined in dark
+    r.wait(lambda s: s["recording"], 60, "recording")
+    t0 = r.status()["time"]
+    r.wait(lambda s: s["time"] >= t0 + 1.5, 60, "1.5 s of recording")
+    r.key("r")
+    r.wait(lambda s: len(s["takes"]) == 1, 60, "the take")
+    r.key("space")
+    s = r.wait(lambda s: not s["playing"], 30, "paused")
+    # zoom in three times: the scale grows 1.5 times a step and the ruler labels never overlap
+    tv = s["timeline_view"]
+    assert no_overlap(tv["ruler_labels"]) and len(tv["ruler_labels"]) >= 3
+    for k in range(3):
+        px = r.status()["timeline_view"]["px_per_s"]
+        r.click_widget("zoom_in")
+        s = r.wait(lambda s: s["timeline_view"]["px_per_s"] > 1.4 * px, 30, "zoomed in")
+        assert no_overlap(s["timeline_view"]["ruler_labels"]), s["timeline_view"]["ruler_labels"]
+    # the wheel over the track scrolls it; Ctrl+wheel zooms about the pointer
+    x0, y0, x1, y1 = r.widget("ruler")
+    r.move((x0 + x1) / 2, (y0 + y1) / 2)
+    r.frames_pass(2)
+    start = r.status()["timeline_view"]["from"]
+    xdotool(r.display, "click", "5")
+    s = r.wait(lambda s: s["timeline_view"]["from"] > start, 30, "scrolled later")
+    px = s["timeline_view"]["px_per_s"]
+    xdotool(r.display, "keydown", "ctrl")
+    xdotool(r.display, "click", "4")
+    xdotool(r.display, "keyup", "ctrl")
+    s = r.wait(lambda s: s["timeline_view"]["px_per_s"] > 1.2 * px, 30, "zoomed by the wheel")
+    assert no_overlap(s["timeline_view"]["ruler_labels"])
+    r.click_widget("zoom_all")
+    r.wait(lambda s: s["timeline_view"]["zoom"] == 1.0, 30, "the whole timeline")
+    # type a time: the playhead goes there
+    r.click_widget("goto")
+    r.key("ctrl+a", "BackSpace")
+    r.type("0.75")
+    n = len(r.entries())
+    r.key("Return")
+    e = r.wait_entry("seek", after=n)
+    assert e["ok"] and e["t_timeline"] == 0.75
+    r.wait(lambda s: s["playhead"] == 0.75, 30, "the playhead at 0.75 s")
