@@ -36,6 +36,8 @@ def add_arguments(p) -> None:
     p.add_argument("--no-autosave", dest="autosave", action="store_false", help="do not autosave into --out")
     p.add_argument("--status", metavar="FILE", type=argtypes.output_file(".json", new_folder=True), help="keep a JSON status file up to date (tests, benchmarks)")
     p.add_argument("--bench", type=argtypes.finite_float(0.1, 3600, wall_clock=True), metavar="SECONDS", help="close by itself after SECONDS, writing frame times")
+    p.add_argument("--no-lod", dest="lod", action="store_false",
+                   help="always draw the full mesh (by default a decimated one when the character is small on screen)")
     p.add_argument("--bench-out", metavar="FILE", type=argtypes.output_file(".json", new_folder=True), help="where --bench writes its figures (JSON)")
 
 
@@ -83,6 +85,7 @@ def run(args) -> int:
     elif args.device:
         studio.connect_device(args.device)  # a device not there yet: the window says so and can reconnect
     win = StudioWindow(studio, size=size, msaa=msaa, fps=args.fps, status=args.status,
-                       camera_device=args.camera_device, bench=args.bench, bench_out=args.bench_out)
+                       camera_device=args.camera_device, bench=args.bench, bench_out=args.bench_out,
+                       lod=args.lod)
     studio.reset_view()
     return win.run()

@@ -30,29 +30,34 @@ class PartPaint:
         self._key = None
         self._out = None
 
-    def paint(self, skin, joint_count: int, tints, hidden) -> tuple[np.ndarray, np.ndarray | None]:
+    def paint(self, skin, joint_count: int, tints, hidden, level=None) -> tuple[np.ndarray, np.ndarray | None]:
         """skin; tints: [(joint indices, (r, g, b))] later ones over earlier; hidden: joint
-        indices not drawn. Returns (triangles (T', 3) int32, colors (V, 3) float32 or the
-        skin's own colours when nothing is tinted)."""
+        indices not drawn; level: a systems.render.lod Level to draw instead of the full mesh
+        (or None). Returns (triangles (T', 3) int32, colors (V', 3) float32 or the skin's own
+        colours when nothing is tinted), V' the level's vertices."""
         if self._skin_id != id(skin):
             self._skin_id, self._dominant, self._key = id(skin), dominant_joints(skin), None
-        key = (tuple((tuple(int(j) for j in js), tuple(c)) for js, c in tints), tuple(sorted(int(j) for j in hidden)))
+        key = (tuple((tuple(int(j) for j in js), tuple(c)) for js, c in tints), tuple(sorted(int(j) for j in hidden)),
+               id(level))
         if key == self._key:
             return self._out
-        tris, colors = skin.triangles, skin.colors
+        tris, colors, dominant = skin.triangles, skin.colors, self._dominant
+        if level is not None:
+            tris, dominant = level.triangles, dominant[level.keep]
+            colors = None if colors is None else np.asarray(colors, np.float32)[level.keep]
         if tints:
-            base = np.broadcast_to(np.asarray(MESH_COLOR, np.float32), (skin.vertex_count, 3)) \
+            base = np.broadcast_to(np.asarray(MESH_COLOR, np.float32), (len(dominant), 3)) \
                 if colors is None else np.asarray(colors, np.float32)
             colors = base.copy()
             for joints, rgb in tints:
                 mask = np.zeros(joint_count, bool)
                 mask[np.asarray(list(joints), np.int64)] = True
-                on = mask[self._dominant]
+                on = mask[dominant]
                 colors[on] = (1 - TINT_STRENGTH) * base[on] + TINT_STRENGTH * np.asarray(rgb, np.float32)
         if len(key[1]):
             mask = np.zeros(joint_count, bool)
             mask[np.asarray(key[1], np.int64)] = True
-            gone = mask[self._dominant]
+            gone = mask[dominant]
             tris = tris[~gone[tris].any(axis=1)]
         self._key, self._out = key, (tris, colors)
         return self._out

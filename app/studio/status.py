@@ -36,6 +36,8 @@ def window_status(win) -> dict:
            "internal_errors": st.internal_errors, "frame_ms": frame_stats(win.frame_times),
            "last_input": win.last_input,
            "bind_pairs": list(st.bind_pairs), "show_skeleton": st.show_skeleton,
+           "lod": {"on": win.lod, "drawn_vertices": win.drawn_vertices,
+                   "full_vertices": int(ch.skin.vertex_count) if ch is not None and ch.skin is not None else 0},
            "timeline_view": {"zoom": round(win.timeline_zoom, 4), "from": round(win.timeline_from, 4),
                              "origin": round(win.timeline_map[0], 2), "px_per_s": round(win.timeline_map[1], 4),
                              "ruler_labels": getattr(win, "ruler_labels", [])},
@@ -78,6 +80,7 @@ def bench_report(win) -> dict:
                 "mean_ms": round(float(a.mean()), 3)}
     lat = [1e3 * (i["shown"] - i["received"]) for i in win.inputs]
     return {"frames": win.frames, "window": list(win.window_size), "viewport": list(win.layout.viewport),
+            "lod": win.lod, "drawn_vertices": win.drawn_vertices,
             "msaa": win.msaa, "gl": win.renderer.gl_info(), "frame": stats(win.frame_times),
             "parts": {k: stats(v) for k, v in win.work.items()},
             "input_to_frame_ms": [round(x, 3) for x in lat], "inputs": win.inputs[-50:]}

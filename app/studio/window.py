@@ -30,6 +30,7 @@ from animesh.devices.routes import open_route
 from animesh.engine.errors import UserError
 from animesh.engine.fileio import write_json
 from animesh.systems.layout import skinned_mesh
+from animesh.systems.render.lod import MeshLevels
 from animesh.systems.render.renderer import Renderer
 
 SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast")
@@ -48,11 +49,12 @@ class StudioWindow(Interaction):
     the viewport (None: none on a software rasterizer, 4 otherwise); ``fps`` caps the frame
     rate (0: as fast as it goes); ``status`` a JSON file to keep up to date; ``camera_device``
     a route (spacemouse, hid:…) that orbits and zooms the camera; ``bench`` seconds to run
-    before closing by itself, writing frame times to ``bench_out``."""
+    before closing by itself, writing frame times to ``bench_out``; ``lod`` draws a decimated
+    mesh when the character is small on screen (systems.render.lod)."""
 
     def __init__(self, studio: Studio, size=(1280, 720), msaa: int | None = None, fps: float = 60.0,
                  status: str | None = None, camera_device: str | None = None, bench: float | None = None,
-                 bench_out: str | None = None) -> None:
+                 bench_out: str | None = None, lod: bool = True) -> None:
         self.studio = studio
         w, h = int(size[0]), int(size[1])
         self.renderer = Renderer(w, h, headless=False)
@@ -95,6 +97,9 @@ class StudioWindow(Interaction):
         self.timeline_map = (0.0, 1.0)
         self.lane_rects: dict = {}
         self.paint = display.PartPaint()
+        self.lod = bool(lod)
+        self._lod_skin = self._lod_levels = None
+        self.drawn_vertices = 0
         self.history_seen = -1
         self.timeline_zoom, self.timeline_from = 1.0, 0.0  # the timeline's zoom and scroll
         self.goto_time = 0.0
@@ -388,7 +393,11 @@ class StudioWindow(Interaction):
         hidden = self.hidden_joints()
         if ch is not None and ch.skin is not None and ch.skin.vertex_count:
             v, n = skinned_mesh(st.session.world, st.session.ce)
-            tris, colors = self.paint.paint(ch.skin, ch.skeleton.joint_count, self.part_tints(), hidden)
+            level = self._lod_level(ch.skin)
+            tris, colors = self.paint.paint(ch.skin, ch.skeleton.joint_count, self.part_tints(), hidden, level)
+            if level is not None:  # the kept vertices' own skinned rows: the same weights as the full mesh
+                v, n = v[level.keep], n[level.keep]
+            self.drawn_vertices = len(v)
         else:
             v = n = np.zeros((0, 3), np.float32)
             tris, colors = np.zeros((0, 3), np.int32), None
@@ -413,6 +422,18 @@ class StudioWindow(Interaction):
         gl.glClearColor(0.07, 0.08, 0.11, 1.0)
         gl.glClear(gl.GL_COLOR_BUFFER_BIT)
         self.renderer.blit((vx, vy, vw, vh))
+
+    def _lod_level(self, skin):
+        """The level of detail for the character's size on screen (its joints' box, a margin
+        around it), or None for the full mesh (or with ``lod`` off)."""
+        if not self.lod or self.screen is None or self.visible is None or not self.visible.any():
+            return None
+        if self._lod_skin is not skin:
+            self._lod_skin, self._lod_levels = skin, MeshLevels(skin.rest_vertices, skin.triangles)
+        pts = self.screen[self.visible]
+        w, h = np.ptp(pts, axis=0) * 1.3 + 20.0
+        vw, vh = self.layout.viewport[2], self.layout.viewport[3]
+        return self._lod_levels.choose(min(w, vw) * min(h, vh))
 
     def hidden_joints(self) -> np.ndarray:
         """(H,) int64 joints of the parts hidden in the outliner."""
