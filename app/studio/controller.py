@@ -383,7 +383,7 @@ class Studio(MatchActions, TakeActions):
             self.message, self.message_ok = f"copy: no part {part!r}", False
             return None
         names = set(ch.skeleton.names)
-        k = 1
+        k = 2  # copy_, then copy2_, copy3_ ...
         while any(f"copy{k}_{n}" in names for n in ch.skeleton.names):
             k += 1
         prefix = "copy_" if not any(f"copy_{n}" in names for n in ch.skeleton.names) else f"copy{k}_"

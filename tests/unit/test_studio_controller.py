@@ -407,3 +407,28 @@ def test_the_history_labels_each_edit_and_undo_redo_say_what_they_did(tmp_path, 
         t += 1 / 30
         st.advance(t)
     assert st.flash_roots() == []  # the two tints last a moment only
+
+
+def test_a_copy_is_set_beside_and_selected_and_a_removed_node_is_no_longer_selected(tmp_path, squid_file):
+    st = Studio(str(tmp_path / "o"), autosave=False)
+    st.open(squid_file)
+    st.advance(0.0)
+    n = len(st.session.entries)
+    st.copy_part("arm1_4")
+    assert [e.get("op") for e in st.session.entries[n:]] == ["copy", "transform"]
+    assert st.selected_joint == "copy_arm1_4"
+    st.advance(0.1)
+    jp = st.joint_positions()
+    names = st.character.skeleton.names
+    right = np.cross(st.view.direction, st.view.up)
+    squid = [i for i, nm in enumerate(names) if not nm.startswith("copy_")]
+    copy = [i for i, nm in enumerate(names) if nm.startswith("copy_")]
+    assert (jp[copy] @ right).min() > (jp[squid] @ right).max()  # clear of the squid, to its right
+    st.undo()
+    assert "copy_arm1_4" not in st.character.skeleton.names and st.selected_joint is None
+    st.copy_part("arm1_4")
+    st.copy_part("arm1_4")  # a second copy gets its own names
+    assert st.selected_joint == "copy2_arm1_4" and "copy_arm1_4" in st.character.skeleton.names
+    st.selected_joint = "arm1_5"
+    assert st.remove_node("arm1_5")["ok"]
+    assert st.selected_joint is None
