@@ -21,7 +21,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from animesh.app.camera_control import CameraControl
-from animesh.app.studio import dialogs, display, panels
+from animesh.app.studio import dialogs, display, panels, timeline
 from animesh.app.studio.controller import ERRORS_NAME, Studio
 from animesh.app.studio.files import FileDialog
 from animesh.app.studio.interact import Interaction
@@ -360,7 +360,7 @@ class StudioWindow(Interaction):
             half = L.left[3] * 0.45
             todo = [lambda: panels.source_panel(self, (L.left[0], L.left[1], L.left[2], half)),
                     lambda: panels.edit_panel(self, (L.left[0], L.left[1] + half, L.left[2], L.left[3] - half)),
-                    lambda: panels.matching_panel(self, L.right), lambda: panels.timeline_panel(self, L.bottom)]
+                    lambda: panels.matching_panel(self, L.right), lambda: timeline.timeline_panel(self, L.bottom)]
         for draw in todo + [lambda: panels.status_line(self, L.status), lambda: dialogs.help_window(self),
                             lambda: dialogs.file_dialog(self), lambda: dialogs.unsaved_dialog(self)]:
             self._guard(draw)

@@ -1,0 +1,221 @@
+"""The studio's timeline panel: play, record with a count-in, loop, a time to type; the ruler
+(click or drag to scrub; zoom with the buttons or Ctrl+wheel, scroll with the wheel; its step
+chosen so labels never overlap) and one lane per take (mute, solo, delete; drag the bar to move
+the take in time)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from imgui_bundle import imgui
+
+from animesh.app.demo_matching import branch_label
+from animesh.app.studio.panels import (
+    LABEL_W,
+    LANE_COLOR,
+    LANE_H,
+    LANE_MUTED,
+    LANE_SELECTED,
+    PLAYHEAD,
+    REC_COLOR,
+    RULER_H,
+    _begin,
+    col32,
+)
+
+# ---------------------------------------------------------------------------- timeline
+RULER_STEPS = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0)
+MAX_ZOOM = 200.0
+
+
+def ruler_step(px_per_s: float, label_px: float) -> float:
+    """The finest ruler step (seconds) whose ticks lie at least ``label_px`` apart: labels
+    never overlap, whatever the zoom."""
+    return next((s for s in RULER_STEPS if s * px_per_s >= label_px), RULER_STEPS[-1] * 10)
+
+
+@dataclass
+class TimelineView:
+    """The part of the timeline the track shows: from ``start`` seconds, ``span`` seconds wide
+    (``app.timeline_zoom`` ≥ 1 times narrower than the whole, scrolled to ``app.timeline_from``)."""
+
+    start: float
+    span: float
+
+    @classmethod
+    def of(cls, app, end: float) -> "TimelineView":
+        span = end / max(app.timeline_zoom, 1.0)
+        start = float(np.clip(app.timeline_from, 0.0, max(end - span, 0.0)))
+        app.timeline_from = start
+        return cls(start, span)
+
+    def zoom_at(self, app, factor: float, t: float, end: float) -> None:
+        """Zoom by ``factor`` keeping time ``t`` under the pointer."""
+        z = float(np.clip(app.timeline_zoom * factor, 1.0, MAX_ZOOM))
+        span = end / z
+        frac = (t - self.start) / self.span if self.span > 0 else 0.0
+        app.timeline_zoom, app.timeline_from = z, max(t - frac * span, 0.0)
+
+    def scroll(self, app, seconds: float, end: float) -> None:
+        app.timeline_from = float(np.clip(self.start + seconds, 0.0, max(end - self.span, 0.0)))
+
+
+def zoom_row(app, end: float) -> None:
+    """The zoom buttons: out, in (about the playhead), whole timeline."""
+    ui, st = app.ui, app.studio
+    view = TimelineView.of(app, end)
+    imgui.same_line()
+    if ui.button("-", "zoom_out"):
+        view.zoom_at(app, 1 / 1.5, st.playhead, end)
+    imgui.same_line()
+    if ui.button("+", "zoom_in"):
+        view.zoom_at(app, 1.5, st.playhead, end)
+    imgui.same_line()
+    if ui.button("Whole", "zoom_all"):
+        app.timeline_zoom, app.timeline_from = 1.0, 0.0
+    imgui.same_line()
+    imgui.text(f"x{app.timeline_zoom:.1f}")
+
+
+def timeline_panel(app, rect) -> None:
+    st, ui = app.studio, app.ui
+    tl = st.timeline
+    if not _begin("Takes and timeline", rect):
+        imgui.end()
+        return
+    rec = st.timeline.recording
+    if ui.button("Pause (Space)" if tl.playing else "Play (Space)", "play"):
+        st.play_toggle()
+    imgui.same_line()
+    if ui.button("Stop recording (R)" if rec else "Record (R)", "record"):
+        st.record()
+    imgui.same_line()
+    imgui.set_next_item_width(90)
+    _, st.count_in_seconds = imgui.slider_float("count-in##ci", st.count_in_seconds, 0.0, 5.0, "%.1f s")
+    ui.note("count_in")
+    imgui.same_line()
+    changed, v = ui.checkbox("loop (L)", "loop", tl.loop)
+    if changed:
+        st.loop_toggle()
+    imgui.same_line()
+    if ui.button("|<", "rewind"):
+        st.seek(0.0)
+    imgui.same_line()
+    head = st.playhead
+    imgui.text(f"{head:6.2f} s")
+    if rec:
+        imgui.same_line()
+        imgui.text_colored((1, 0.3, 0.3, 1), "REC")
+    elif st.count_in_left is not None:
+        imgui.same_line()
+        imgui.text_colored((1, 0.8, 0.2, 1), f"recording in {st.count_in_left:.1f} s")
+    imgui.same_line()
+    imgui.set_next_item_width(70)
+    entered, app.goto_time = imgui.input_float("##goto", app.goto_time, 0.0, 0.0, "%.2f",
+                                               imgui.InputTextFlags_.enter_returns_true)
+    ui.note("goto")
+    imgui.same_line()
+    if ui.button("Go", "goto_go") or entered:
+        st.seek(max(float(app.goto_time), 0.0))
+    lanes = st.lanes()
+    end = max(st.character.timeline_end() if st.character else 0.0, head, 5.0) * 1.15
+    zoom_row(app, end)
+    x0, y0 = imgui.get_cursor_screen_pos()
+    avail = imgui.get_content_region_avail()
+    track_x0, track_w = x0 + LABEL_W, max(avail.x - LABEL_W - 4, 40)
+    view = TimelineView.of(app, end)
+    px_per_s = track_w / view.span
+    origin = track_x0 - view.start * px_per_s  # where t = 0 would be
+    app.timeline_map = (origin, px_per_s)
+    dl = imgui.get_window_draw_list()
+    # the ruler: click or drag to move the playhead; the wheel over the track scrolls, with Ctrl zooms
+    imgui.set_cursor_screen_pos((track_x0, y0))
+    imgui.invisible_button("##ruler", (track_w, RULER_H))
+    ui.note("ruler")
+    dl.add_rect_filled((track_x0, y0), (track_x0 + track_w, y0 + RULER_H), col32(40, 42, 50))
+    dl.push_clip_rect((track_x0, y0), (track_x0 + track_w, y0 + RULER_H), True)
+    step = ruler_step(px_per_s, imgui.calc_text_size(f"{view.start + view.span:.2f}").x + 10)
+    k = math.floor(view.start / step)
+    app.ruler_labels = []
+    while k * step <= view.start + view.span + 1e-9:
+        t = k * step
+        x = origin + t * px_per_s
+        label = f"{round(t, 6):g}"
+        dl.add_line((x, y0 + RULER_H - 6), (x, y0 + RULER_H), col32(160, 160, 160))
+        dl.add_text((x + 2, y0 + 1), col32(160, 160, 160), label)
+        app.ruler_labels.append([label, round(x + 2, 1), round(x + 2 + imgui.calc_text_size(label).x, 1)])
+        k += 1
+    dl.pop_clip_rect()
+    if imgui.is_item_active() and not rec:
+        mx = imgui.get_mouse_pos().x
+        want = round(max((mx - origin) / px_per_s, 0.0), 3)
+        if abs(want - head) > 0.5 / px_per_s:
+            st.seek(want)
+    vis0, vis1 = track_x0, track_x0 + track_w  # what the track shows, in window pixels
+    track_x0 = origin  # the lanes below place bars by timeline time
+    rows_y = y0 + RULER_H + 2
+    app.lane_rects = {}
+    for i, ln in enumerate(lanes):
+        y = rows_y + i * (LANE_H + 2)
+        imgui.set_cursor_screen_pos((x0, y))
+        selected = st.selected_take == ln.name
+        clicked, _ = imgui.selectable(f"{ln.name}{' (muted)' if ln.muted else ''}##lane{i}", selected, 0,
+                                      (LABEL_W - 86, LANE_H))
+        ui.note(f"lane_label_{i}")
+        if clicked:
+            st.selected_take = ln.name
+        for j, (lab, act) in enumerate((("M", "mute"), ("S", "solo"), ("X", "delete"))):
+            imgui.set_cursor_screen_pos((x0 + LABEL_W - 84 + 27 * j, y))
+            if ui.button(lab if not (act == "mute" and ln.muted) else "m", f"lane_{act}_{i}", (25, LANE_H)):
+                (st.mute if act == "mute" else st.solo if act == "solo" else st.delete_take)(ln.name)
+        bx0 = track_x0 + ln.start * px_per_s
+        bx1 = track_x0 + (ln.start + max(ln.duration, 1e-3)) * px_per_s
+        # the bar's button covers only what the track shows of it (scrolled, it must not reach
+        # over the lane's buttons on the left)
+        cx0, cx1 = max(bx0, vis0), min(max(bx1, bx0 + 4), vis1)
+        if cx1 - cx0 < 2:
+            cx0, cx1 = vis1 - 2, vis1  # out of view: a sliver at the edge keeps the id alive
+        imgui.set_cursor_screen_pos((cx0, y))
+        imgui.invisible_button(f"##bar{i}", (cx1 - cx0, LANE_H))
+        ui.note(f"lane_bar_{i}")
+        shift = 0.0
+        if imgui.is_item_active():
+            shift = imgui.get_mouse_drag_delta(0).x
+        if imgui.is_item_activated():
+            st.selected_take = ln.name
+        if imgui.is_item_deactivated():
+            dx = app.last_drag_dx
+            if abs(dx) >= 3:
+                st.shift_take(ln.name, dx / px_per_s)
+        if imgui.is_item_active():
+            app.last_drag_dx = shift
+        color = LANE_MUTED if ln.muted else LANE_COLOR
+        dl.push_clip_rect((vis0, y), (vis1, y + LANE_H), True)
+        dl.add_rect_filled((bx0 + shift, y + 2), (bx1 + shift, y + LANE_H - 2), color, 3.0)
+        if selected:
+            dl.add_rect((bx0 + shift, y + 1), (bx1 + shift, y + LANE_H - 1), LANE_SELECTED, 3.0, 2.0)
+        dl.push_clip_rect((bx0 + shift, y), (bx1 + shift, y + LANE_H), True)
+        dl.add_text((bx0 + shift + 4, y + 4), col32(20, 20, 20), " + ".join(branch_label([p]) for p in ln.parts))
+        dl.pop_clip_rect()
+        dl.pop_clip_rect()
+        app.lane_rects[ln.name] = [max(bx0, vis0), y + 2, min(bx1, vis1), y + LANE_H - 2]
+    dl.push_clip_rect((vis0, y0), (vis1, rows_y + (len(lanes) + 1) * (LANE_H + 2)), True)
+    if rec is not None:
+        y = rows_y + len(lanes) * (LANE_H + 2)
+        dl.add_rect_filled((track_x0 + rec.start_time * px_per_s, y + 2), (track_x0 + head * px_per_s, y + LANE_H - 2),
+                           REC_COLOR, 3.0)
+    ph = track_x0 + head * px_per_s
+    dl.add_line((ph, y0), (ph, rows_y + (len(lanes) + 1) * (LANE_H + 2)), PLAYHEAD, 2.0)
+    dl.pop_clip_rect()
+    io = imgui.get_io()
+    if io.mouse_wheel and imgui.is_window_hovered() and imgui.get_mouse_pos().x >= origin + view.start * px_per_s:
+        if io.key_ctrl:
+            view.zoom_at(app, 1.25 ** io.mouse_wheel, (imgui.get_mouse_pos().x - origin) / px_per_s, end)
+        else:
+            view.scroll(app, -io.mouse_wheel * 0.1 * view.span, end)
+    imgui.set_cursor_screen_pos((x0, rows_y + (len(lanes) + 1) * (LANE_H + 2)))
+    imgui.dummy((1, 1))
+    imgui.end()
+
+
