@@ -40,6 +40,8 @@ def add_arguments(p) -> None:
     p.add_argument("--bench", type=argtypes.finite_float(0.1, 3600, wall_clock=True), metavar="SECONDS", help="close by itself after SECONDS, writing frame times")
     p.add_argument("--audience", metavar="[HOST:]PORT", type=audience_listen,
                    help="show the performance to browsers at http://HOST:PORT/ (host 127.0.0.1 unless given)")
+    p.add_argument("--no-lod", dest="lod", action="store_false",
+                   help="always draw the full mesh (by default a decimated one when the character is small on screen)")
     p.add_argument("--bench-out", metavar="FILE", type=argtypes.output_file(".json", new_folder=True), help="where --bench writes its figures (JSON)")
 
 
@@ -87,7 +89,8 @@ def run(args) -> int:
     elif args.device:
         studio.connect_device(args.device)  # a device not there yet: the window says so and can reconnect
     win = StudioWindow(studio, size=size, msaa=msaa, fps=args.fps, status=args.status,
-                       camera_device=args.camera_device, bench=args.bench, bench_out=args.bench_out)
+                       camera_device=args.camera_device, bench=args.bench, bench_out=args.bench_out,
+                       lod=args.lod)
     studio.reset_view()
     if args.audience is not None:
         win.audience = Audience(args.audience)

@@ -10,13 +10,13 @@ timeline along the bottom, a status line under it; the viewport is the rectangle
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from imgui_bundle import imgui
 
 from animesh.app.demo_matching import branch_label
+from animesh.app.studio import outliner
 from animesh.app.studio.view import chain_through, pick_joint
 from animesh.devices.routes import ROUTES
 from animesh.systems.matching.views import as_view
@@ -77,7 +77,11 @@ class Widgets:
     def __init__(self) -> None:
         self.rects: dict[str, list[float]] = {}
 
-    def note(self, wid: str) -> None:
+    def note(self, wid: str, visible_only: bool = False) -> None:
+        """Remember where the last item is (``visible_only``: only if a scrolled list shows
+        it, so a test never clicks where a row is hidden under another panel)."""
+        if visible_only and not imgui.is_item_visible():
+            return
         a, b = imgui.get_item_rect_min(), imgui.get_item_rect_max()
         self.rects[wid] = [round(a.x, 1), round(a.y, 1), round(b.x, 1), round(b.y, 1)]
 
@@ -86,10 +90,22 @@ class Widgets:
         self.note(wid)
         return hit
 
+    def small_button(self, label: str, wid: str, visible_only: bool = False) -> bool:
+        hit = imgui.small_button(f"{label}###{wid}")
+        self.note(wid, visible_only)
+        return hit
+
     def checkbox(self, label: str, wid: str, value: bool) -> tuple[bool, bool]:
         changed, v = imgui.checkbox(f"{label}##{wid}", value)
         self.note(wid)
         return changed, v
+
+
+def _tab(app, label: str, wid: str) -> bool:
+    """A tab of a tab bar (its rectangle noted as ``wid``); True while it is the one shown."""
+    shown = imgui.begin_tab_item(label)
+    app.ui.note(wid)
+    return bool(shown[0] if isinstance(shown, tuple) else shown)
 
 
 def _begin(title: str, rect, flags=0) -> bool:
@@ -141,53 +157,64 @@ def menu_bar(app) -> float:
 
 # ---------------------------------------------------------------------------- source
 def source_panel(app, rect) -> None:
-    st, ui = app.studio, app.ui
     if _begin("Source", rect):
-        s = st.source_status()
-        state = s["state"]
-        color = {"live": (0.4, 0.9, 0.4, 1), "stalled": (1, 0.8, 0.2, 1), "lost": (1, 0.35, 0.3, 1),
-                 "connecting": (0.6, 0.8, 1, 1)}.get(state, (0.7, 0.7, 0.7, 1))
-        imgui.text(f"route: {s['route'] or '-'}")
-        imgui.text_colored(color, f"state: {state}")
-        if s.get("reason"):
-            imgui.same_line()
-            imgui.text(f"({s['reason']})")
-        if state != "none":
-            imgui.text(f"{app.source_fps:5.1f} fps  frames {s['frames']}  drops {s['dropped']}  faults {s['faults']}")
-            if s.get("last_fault"):
-                imgui.text_wrapped(f"last fault: {s['last_fault']}")
-        _, app.stream_text = imgui.input_text("##stream", app.stream_text)
-        ui.note("stream_field")
-        imgui.same_line()
-        if ui.button("Stream", "connect_stream"):
-            st.connect_stream(app.stream_text.strip(), loop=app.stream_loop)
-        _, app.stream_loop = imgui.checkbox("loop the stream", app.stream_loop)
-        names = list(ROUTES)
-        imgui.set_next_item_width(110)
-        changed, app.route_index = imgui.combo("##route", app.route_index, names)
-        if changed:
-            app.device_text = names[app.route_index] + (":" if ROUTES[names[app.route_index]].takes_argument else "")
-        imgui.same_line()
-        imgui.set_next_item_width(max(imgui.get_content_region_avail().x - 60, 40))
-        _, app.device_text = imgui.input_text("##device", app.device_text)
-        ui.note("device_field")
-        imgui.same_line()
-        if ui.button("Device", "connect_device"):
-            st.connect_device(app.device_text.strip())
-        if ui.button("Reconnect", "reconnect"):
-            st.reconnect()
-        src = st.session.source
-        if src is not None and imgui.collapsing_header("Joints that take part"):
-            sk = src.topology.skeleton
-            chosen = set(st.source_joints or sk.names)
-            for n in sk.names:
-                changed, on = imgui.checkbox(n, n in chosen)
-                if changed:
-                    chosen = (chosen | {n}) if on else (chosen - {n})
-                    st.source_joints = [m for m in sk.names if m in chosen]
-            if ui.button("Use these (match again)", "apply_joints"):
-                st.match()
+        if imgui.begin_tab_bar("##source_tabs"):
+            if _tab(app, "Source", "tab_source"):
+                _source_panel_body(app)
+                imgui.end_tab_item()
+            if _tab(app, "Outliner", "tab_outliner"):
+                outliner.outliner_body(app)
+                imgui.end_tab_item()
+            imgui.end_tab_bar()
     imgui.end()
+
+
+def _source_panel_body(app) -> None:
+    st, ui = app.studio, app.ui
+    s = st.source_status()
+    state = s["state"]
+    color = {"live": (0.4, 0.9, 0.4, 1), "stalled": (1, 0.8, 0.2, 1), "lost": (1, 0.35, 0.3, 1),
+             "connecting": (0.6, 0.8, 1, 1)}.get(state, (0.7, 0.7, 0.7, 1))
+    imgui.text(f"route: {s['route'] or '-'}")
+    imgui.text_colored(color, f"state: {state}")
+    if s.get("reason"):
+        imgui.same_line()
+        imgui.text(f"({s['reason']})")
+    if state != "none":
+        imgui.text(f"{app.source_fps:5.1f} fps  frames {s['frames']}  drops {s['dropped']}  faults {s['faults']}")
+        if s.get("last_fault"):
+            imgui.text_wrapped(f"last fault: {s['last_fault']}")
+    _, app.stream_text = imgui.input_text("##stream", app.stream_text)
+    ui.note("stream_field")
+    imgui.same_line()
+    if ui.button("Stream", "connect_stream"):
+        st.connect_stream(app.stream_text.strip(), loop=app.stream_loop)
+    _, app.stream_loop = imgui.checkbox("loop the stream", app.stream_loop)
+    names = list(ROUTES)
+    imgui.set_next_item_width(110)
+    changed, app.route_index = imgui.combo("##route", app.route_index, names)
+    if changed:
+        app.device_text = names[app.route_index] + (":" if ROUTES[names[app.route_index]].takes_argument else "")
+    imgui.same_line()
+    imgui.set_next_item_width(max(imgui.get_content_region_avail().x - 60, 40))
+    _, app.device_text = imgui.input_text("##device", app.device_text)
+    ui.note("device_field")
+    imgui.same_line()
+    if ui.button("Device", "connect_device"):
+        st.connect_device(app.device_text.strip())
+    if ui.button("Reconnect", "reconnect"):
+        st.reconnect()
+    src = st.session.source
+    if src is not None and imgui.collapsing_header("Joints that take part"):
+        sk = src.topology.skeleton
+        chosen = set(st.source_joints or sk.names)
+        for n in sk.names:
+            changed, on = imgui.checkbox(n, n in chosen)
+            if changed:
+                chosen = (chosen | {n}) if on else (chosen - {n})
+                st.source_joints = [m for m in sk.names if m in chosen]
+        if ui.button("Use these (match again)", "apply_joints"):
+            st.match()
 
 
 # ---------------------------------------------------------------------------- matching
@@ -275,29 +302,34 @@ def matching_panel(app, rect) -> None:
         imgui.text("matching: on" if on else "matching: off")
         cands = st.candidates()
         current = cands[mstate.cursor]["key"] if on and cands and mstate.cursor < len(cands) else None
-        # While the pointer is over the list its rows hold still (the live ranking reorders
-        # them every tick as the performer moves); a click picks the candidate, not the row.
-        if not app.candidates_hovered or app.shown_candidates is None:
-            app.shown_candidates = cands
+        # The rows hold their order (app.studio.candidates) and, while the pointer is over the
+        # list or a row is held, do not change at all; a click picks the candidate its row
+        # showed. Each row's ImGui id is its row number alone ("###"), so a score that changes
+        # in the label while the button is held does not make it another button.
+        shown = st.shown.update(cands)
+        app.shown_candidates = shown
         if imgui.begin_child("##candidates", (0, max(imgui.get_content_region_avail().y - 96, 60))):
-            app.candidates_hovered = imgui.is_window_hovered(imgui.HoveredFlags_.child_windows)
-            for k, c in enumerate(app.shown_candidates):
-                label = (f"{c['rank'] + 1}. {c['score']:.3f}  level {c['level']}  "
+            a, b = imgui.get_window_pos(), imgui.get_window_size()
+            over = imgui.is_mouse_hovering_rect((a.x, a.y), (a.x + b.x, a.y + b.y), False)
+            held = False
+            for k, c in enumerate(shown):
+                label = (f"{k + 1}. {c['score']:.3f}  level {c['level']}  "
                          + " + ".join(branch_label(t) for t in c["targets"])
                          + ("" if c["bindable"] else "  (runs up the skeleton: cannot bind)"))
-                clicked, _ = imgui.selectable(f"{label}##cand{k}", c["key"] == current)
+                clicked, _ = imgui.selectable(f"{label}###cand{k}", c["key"] == current)
                 ui.note(f"candidate_{k}")
+                held = held or imgui.is_item_active()
                 if clicked:
                     st.cycle_to_key(c["key"])
-                    if all(x["key"] != c["key"] for x in cands):
-                        app.shown_candidates = cands  # the row was stale: show the live ranking
                 if imgui.is_item_hovered():
                     imgui.set_tooltip("\n".join(f"{s[0]}..{s[-1]}  ->  {t[0]}..{t[-1]}"
                                                  for s, t in zip(c["sources"], c["targets"])))
                     if imgui.is_mouse_double_clicked(0):
                         st.select()
+            st.shown.frozen = over or held
+            app.candidates_hovered = st.shown.frozen
         else:
-            app.candidates_hovered = False
+            st.shown.frozen = app.candidates_hovered = False
         imgui.end_child()
         imgui.separator_text("bind by hand (B)")
         imgui.text_wrapped(f"source: {' '.join(st.bind_source) if st.bind_source else 'click a chain in the inset'}")
@@ -314,156 +346,59 @@ def matching_panel(app, rect) -> None:
 
 # ---------------------------------------------------------------------------- edit and files
 def edit_panel(app, rect) -> None:
-    st, ui = app.studio, app.ui
     if _begin("Edit", rect):
-        for wid, label in (("open", "Open"), ("add", "Add"), ("save", "Save"), ("save_as", "Save as"),
-                           ("export", "Export")):
-            if ui.button(label, wid):
-                app.file_button(wid)
-            imgui.same_line()
-        imgui.new_line()
-        for name, label in TOOLS:
-            clicked, _ = imgui.selectable(f"{label}##tool_{name}", st.tool == name)
-            ui.note(f"tool_{name}")
-            if clicked:
-                app.set_tool(name)
-        sel = st.selected_joint
-        imgui.separator()
-        imgui.text(f"selected: {sel or '-'}")
-        if ui.button("Copy part", "copy_part") and sel:
-            st.copy_part(sel)
-        imgui.same_line()
-        if ui.button("Delete part", "delete_part") and sel:
-            st.delete_part(sel)
-        imgui.same_line()
-        if ui.button("Remove node", "remove_node") and sel:
-            st.remove_node(sel)
-        if ui.button("Mirror part", "mirror_part") and sel:
-            st.mirror_part(sel)
-        if ui.button("Undo", "undo"):
-            st.undo()
-        imgui.same_line()
-        if ui.button("Redo", "redo"):
-            st.redo()
-        imgui.same_line()
-        changed, v = ui.checkbox("skeleton (K)", "skeleton", st.show_skeleton)
-        if changed:
-            st.show_skeleton = v
-        if ui.button("Frame all (F)", "frame_all"):
-            st.frame_all()
-        ch = st.character
-        if ch is not None:
-            shapes = ch.shapes()
-            imgui.text(f"{ch.skeleton.joint_count} joints, {len(shapes)} shape(s), {len(ch.takes)} take(s)")
+        if imgui.begin_tab_bar("##edit_tabs"):
+            if _tab(app, "Edit", "tab_edit"):
+                _edit_panel_body(app)
+                imgui.end_tab_item()
+            if _tab(app, "History", "tab_history"):
+                outliner.history_body(app)
+                imgui.end_tab_item()
+            imgui.end_tab_bar()
     imgui.end()
 
 
-# ---------------------------------------------------------------------------- timeline
-def timeline_panel(app, rect) -> None:
+def _edit_panel_body(app) -> None:
     st, ui = app.studio, app.ui
-    tl = st.timeline
-    if not _begin("Takes and timeline", rect):
-        imgui.end()
-        return
-    rec = st.timeline.recording
-    if ui.button("Pause (Space)" if tl.playing else "Play (Space)", "play"):
-        st.play_toggle()
-    imgui.same_line()
-    if ui.button("Stop recording (R)" if rec else "Record (R)", "record"):
-        st.record()
-    imgui.same_line()
-    imgui.set_next_item_width(90)
-    _, st.count_in_seconds = imgui.slider_float("count-in##ci", st.count_in_seconds, 0.0, 5.0, "%.1f s")
-    ui.note("count_in")
-    imgui.same_line()
-    changed, v = ui.checkbox("loop (L)", "loop", tl.loop)
-    if changed:
-        st.loop_toggle()
-    imgui.same_line()
-    if ui.button("|<", "rewind"):
-        st.seek(0.0)
-    imgui.same_line()
-    head = st.playhead
-    imgui.text(f"{head:6.2f} s")
-    if rec:
+    for wid, label in (("open", "Open"), ("add", "Add"), ("save", "Save"), ("save_as", "Save as"),
+                       ("export", "Export")):
+        if ui.button(label, wid):
+            app.file_button(wid)
         imgui.same_line()
-        imgui.text_colored((1, 0.3, 0.3, 1), "REC")
-    elif st.count_in_left is not None:
-        imgui.same_line()
-        imgui.text_colored((1, 0.8, 0.2, 1), f"recording in {st.count_in_left:.1f} s")
-    lanes = st.lanes()
-    x0, y0 = imgui.get_cursor_screen_pos()
-    avail = imgui.get_content_region_avail()
-    track_x0, track_w = x0 + LABEL_W, max(avail.x - LABEL_W - 4, 40)
-    end = max(st.character.timeline_end() if st.character else 0.0, head, 5.0) * 1.15
-    px_per_s = track_w / end
-    app.timeline_map = (track_x0, px_per_s)
-    dl = imgui.get_window_draw_list()
-    # the ruler: click or drag to move the playhead
-    imgui.set_cursor_screen_pos((track_x0, y0))
-    imgui.invisible_button("##ruler", (track_w, RULER_H))
-    ui.note("ruler")
-    dl.add_rect_filled((track_x0, y0), (track_x0 + track_w, y0 + RULER_H), col32(40, 42, 50))
-    step = max(1.0, 10 ** math.floor(math.log10(max(end / 8, 1e-3))))
-    t = 0.0
-    while t <= end:
-        x = track_x0 + t * px_per_s
-        dl.add_line((x, y0 + RULER_H - 6), (x, y0 + RULER_H), col32(160, 160, 160))
-        dl.add_text((x + 2, y0 + 1), col32(160, 160, 160), f"{t:g}")
-        t += step
-    if imgui.is_item_active() and not rec:
-        mx = imgui.get_mouse_pos().x
-        want = round(max((mx - track_x0) / px_per_s, 0.0), 3)
-        if abs(want - head) > 0.5 / px_per_s:
-            st.seek(want)
-    rows_y = y0 + RULER_H + 2
-    app.lane_rects = {}
-    for i, ln in enumerate(lanes):
-        y = rows_y + i * (LANE_H + 2)
-        imgui.set_cursor_screen_pos((x0, y))
-        selected = st.selected_take == ln.name
-        clicked, _ = imgui.selectable(f"{ln.name}{' (muted)' if ln.muted else ''}##lane{i}", selected, 0,
-                                      (LABEL_W - 86, LANE_H))
-        ui.note(f"lane_label_{i}")
+    imgui.new_line()
+    for name, label in TOOLS:
+        clicked, _ = imgui.selectable(f"{label}##tool_{name}", st.tool == name)
+        ui.note(f"tool_{name}")
         if clicked:
-            st.selected_take = ln.name
-        for j, (lab, act) in enumerate((("M", "mute"), ("S", "solo"), ("X", "delete"))):
-            imgui.set_cursor_screen_pos((x0 + LABEL_W - 84 + 27 * j, y))
-            if ui.button(lab if not (act == "mute" and ln.muted) else "m", f"lane_{act}_{i}", (25, LANE_H)):
-                (st.mute if act == "mute" else st.solo if act == "solo" else st.delete_take)(ln.name)
-        bx0 = track_x0 + ln.start * px_per_s
-        bx1 = track_x0 + (ln.start + max(ln.duration, 1e-3)) * px_per_s
-        imgui.set_cursor_screen_pos((bx0, y))
-        imgui.invisible_button(f"##bar{i}", (max(bx1 - bx0, 4), LANE_H))
-        ui.note(f"lane_bar_{i}")
-        shift = 0.0
-        if imgui.is_item_active():
-            shift = imgui.get_mouse_drag_delta(0).x
-        if imgui.is_item_activated():
-            st.selected_take = ln.name
-        if imgui.is_item_deactivated():
-            dx = app.last_drag_dx
-            if abs(dx) >= 3:
-                st.shift_take(ln.name, dx / px_per_s)
-        if imgui.is_item_active():
-            app.last_drag_dx = shift
-        color = LANE_MUTED if ln.muted else LANE_COLOR
-        dl.add_rect_filled((bx0 + shift, y + 2), (bx1 + shift, y + LANE_H - 2), color, 3.0)
-        if selected:
-            dl.add_rect((bx0 + shift, y + 1), (bx1 + shift, y + LANE_H - 1), LANE_SELECTED, 3.0, 2.0)
-        dl.push_clip_rect((bx0 + shift, y), (bx1 + shift, y + LANE_H), True)
-        dl.add_text((bx0 + shift + 4, y + 4), col32(20, 20, 20), " + ".join(branch_label([p]) for p in ln.parts))
-        dl.pop_clip_rect()
-        app.lane_rects[ln.name] = [bx0, y + 2, bx1, y + LANE_H - 2]
-    if rec is not None:
-        y = rows_y + len(lanes) * (LANE_H + 2)
-        dl.add_rect_filled((track_x0 + rec.start_time * px_per_s, y + 2), (track_x0 + head * px_per_s, y + LANE_H - 2),
-                           REC_COLOR, 3.0)
-    ph = track_x0 + head * px_per_s
-    dl.add_line((ph, y0), (ph, rows_y + (len(lanes) + 1) * (LANE_H + 2)), PLAYHEAD, 2.0)
-    imgui.set_cursor_screen_pos((x0, rows_y + (len(lanes) + 1) * (LANE_H + 2)))
-    imgui.dummy((1, 1))
-    imgui.end()
+            app.set_tool(name)
+    sel = st.selected_joint
+    imgui.separator()
+    imgui.text(f"selected: {sel or '-'}")
+    if ui.button("Copy part", "copy_part") and sel:
+        st.copy_part(sel)
+    imgui.same_line()
+    if ui.button("Delete part", "delete_part") and sel:
+        st.delete_part(sel)
+    imgui.same_line()
+    if ui.button("Remove node", "remove_node") and sel:
+        st.remove_node(sel)
+    if ui.button("Mirror part", "mirror_part") and sel:
+        st.mirror_part(sel)
+    if ui.button("Undo", "undo"):
+        st.undo()
+    imgui.same_line()
+    if ui.button("Redo", "redo"):
+        st.redo()
+    imgui.same_line()
+    changed, v = ui.checkbox("skeleton (K)", "skeleton", st.show_skeleton)
+    if changed:
+        st.show_skeleton = v
+    if ui.button("Frame all (F)", "frame_all"):
+        st.frame_all()
+    ch = st.character
+    if ch is not None:
+        shapes = ch.shapes()
+        imgui.text(f"{ch.skeleton.joint_count} joints, {len(shapes)} shape(s), {len(ch.takes)} take(s)")
 
 
 # ---------------------------------------------------------------------------- status line, help

@@ -35,11 +35,20 @@ def window_status(win) -> dict:
            "source": st.source_status(), "entries": len(st.session.entries), "project": st.project_path,
            "internal_errors": st.internal_errors, "frame_ms": frame_stats(win.frame_times),
            "last_input": win.last_input,
-           "bind_pairs": list(st.bind_pairs), "show_skeleton": st.show_skeleton}
+           "bind_pairs": list(st.bind_pairs), "show_skeleton": st.show_skeleton,
+           "lod": {"on": win.lod, "drawn_vertices": win.drawn_vertices,
+                   "full_vertices": int(ch.skin.vertex_count) if ch is not None and ch.skin is not None else 0},
+           "timeline_view": {"zoom": round(win.timeline_zoom, 4), "from": round(win.timeline_from, 4),
+                             "origin": round(win.timeline_map[0], 2), "px_per_s": round(win.timeline_map[1], 4),
+                             "ruler_labels": getattr(win, "ruler_labels", [])},
+           "count_in_box": [round(v, 1) for v in win.count_in_box] if st.count_in_left is not None
+           and getattr(win, "count_in_box", None) else None,
+           "history": [[label, done] for label, done in st.history()], "hidden": sorted(st.hidden),
+           "tints": [[[ch.skeleton.names[j] for j in js], list(c)] for js, c in win.part_tints()] if ch else []}
     m = st.matching
     cands = st.candidates()
     out["matching"] = {"active": bool(m is not None and m.active), "cursor": m.cursor if m is not None else None,
-                       "candidates": cands, "shown": win.shown_candidates or [],
+                       "candidates": cands, "shown": win.shown_candidates or [], "frozen": st.shown.frozen,
                        "current": cands[m.cursor]["key"] if m is not None and m.active and m.cursor < len(cands)
                        else None}
     if cam is not None:
@@ -71,6 +80,7 @@ def bench_report(win) -> dict:
                 "mean_ms": round(float(a.mean()), 3)}
     lat = [1e3 * (i["shown"] - i["received"]) for i in win.inputs]
     return {"frames": win.frames, "window": list(win.window_size), "viewport": list(win.layout.viewport),
+            "lod": win.lod, "drawn_vertices": win.drawn_vertices,
             "msaa": win.msaa, "gl": win.renderer.gl_info(), "frame": stats(win.frame_times),
             "parts": {k: stats(v) for k, v in win.work.items()},
             "input_to_frame_ms": [round(x, 3) for x in lat], "inputs": win.inputs[-50:]}

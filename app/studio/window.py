@@ -21,7 +21,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from animesh.app.camera_control import CameraControl
-from animesh.app.studio import dialogs, panels
+from animesh.app.studio import dialogs, display, panels, timeline
 from animesh.app.studio.controller import ERRORS_NAME, Studio
 from animesh.app.studio.files import FileDialog
 from animesh.app.studio.interact import Interaction
@@ -30,11 +30,14 @@ from animesh.devices.routes import open_route
 from animesh.engine.errors import UserError
 from animesh.engine.fileio import write_json
 from animesh.systems.layout import skinned_mesh
+from animesh.systems.render.lod import MeshLevels
 from animesh.systems.render.renderer import Renderer
 
 SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast")
 STATUS_SECONDS = 0.1
 OVERLAY_SCALE = 0.6
+COUNT_IN = panels.col32(255, 214, 60)       # the count-in's digits, over everything
+COUNT_IN_EDGE = panels.col32(20, 20, 24)    # and their outline
 
 
 def col32(r, g, b, a=255) -> int:
@@ -46,11 +49,12 @@ class StudioWindow(Interaction):
     the viewport (None: none on a software rasterizer, 4 otherwise); ``fps`` caps the frame
     rate (0: as fast as it goes); ``status`` a JSON file to keep up to date; ``camera_device``
     a route (spacemouse, hid:…) that orbits and zooms the camera; ``bench`` seconds to run
-    before closing by itself, writing frame times to ``bench_out``."""
+    before closing by itself, writing frame times to ``bench_out``; ``lod`` draws a decimated
+    mesh when the character is small on screen (systems.render.lod)."""
 
     def __init__(self, studio: Studio, size=(1280, 720), msaa: int | None = None, fps: float = 60.0,
                  status: str | None = None, camera_device: str | None = None, bench: float | None = None,
-                 bench_out: str | None = None) -> None:
+                 bench_out: str | None = None, lod: bool = True) -> None:
         self.studio = studio
         self.audience = None  # app.audience.publish.Audience (--audience): browsers watching
         w, h = int(size[0]), int(size[1])
@@ -93,6 +97,14 @@ class StudioWindow(Interaction):
         self.inset_screen = None
         self.timeline_map = (0.0, 1.0)
         self.lane_rects: dict = {}
+        self.paint = display.PartPaint()
+        self.lod = bool(lod)
+        self._lod_skin = self._lod_levels = None
+        self.drawn_vertices = 0
+        self.history_seen = -1
+        self.timeline_zoom, self.timeline_from = 1.0, 0.0  # the timeline's zoom and scroll
+        self.goto_time = 0.0
+        self.outliner_shown: str | None = None  # the selected joint the outliner last scrolled to
         self.shown_candidates: list | None = None
         self.candidates_hovered = False
         self.last_drag_dx = 0.0
@@ -351,7 +363,7 @@ class StudioWindow(Interaction):
             half = L.left[3] * 0.45
             todo = [lambda: panels.source_panel(self, (L.left[0], L.left[1], L.left[2], half)),
                     lambda: panels.edit_panel(self, (L.left[0], L.left[1] + half, L.left[2], L.left[3] - half)),
-                    lambda: panels.matching_panel(self, L.right), lambda: panels.timeline_panel(self, L.bottom)]
+                    lambda: panels.matching_panel(self, L.right), lambda: timeline.timeline_panel(self, L.bottom)]
         for draw in todo + [lambda: panels.status_line(self, L.status), lambda: dialogs.help_window(self),
                             lambda: dialogs.file_dialog(self), lambda: dialogs.unsaved_dialog(self)]:
             self._guard(draw)
@@ -370,6 +382,9 @@ class StudioWindow(Interaction):
             return
         scr = self.cam.project(jp, vw, vh)
         self.visible = np.all(np.isfinite(scr), axis=1)
+        hidden = self.hidden_joints()
+        if len(hidden):
+            self.visible[hidden] = False  # a hidden part cannot be picked in the viewport
         self.screen = np.nan_to_num(scr)
         self.joints_world = jp
 
@@ -378,22 +393,29 @@ class StudioWindow(Interaction):
         st = self.studio
         ch = st.character
         vx, vy, vw, vh = (int(round(v)) for v in self.layout.viewport)
+        hidden = self.hidden_joints()
         if ch is not None and ch.skin is not None and ch.skin.vertex_count:
             v, n = skinned_mesh(st.session.world, st.session.ce)
-            tris, colors = ch.skin.triangles, ch.skin.colors
+            level = self._lod_level(ch.skin)
+            tris, colors = self.paint.paint(ch.skin, ch.skeleton.joint_count, self.part_tints(), hidden, level)
+            if level is not None:  # the kept vertices' own skinned rows: the same weights as the full mesh
+                v, n = v[level.keep], n[level.keep]
+            self.drawn_vertices = len(v)
         else:
             v = n = np.zeros((0, 3), np.float32)
             tris, colors = np.zeros((0, 3), np.int32), None
         hl = st.highlight() if ch is not None else []
         pos = par = None
         if ch is not None:
-            if st.show_skeleton:
+            shown = [j for j in range(ch.skeleton.joint_count) if j not in set(hidden.tolist())] \
+                if st.show_skeleton else [j for j in hl if j not in set(hidden.tolist())]
+            if st.show_skeleton and not len(hidden):
                 pos, par = self.joints_world, ch.skeleton.parent
-            elif hl:
-                keep = {j: k for k, j in enumerate(hl)}
-                pos = self.joints_world[hl]
-                par = np.array([keep.get(int(ch.skeleton.parent[j]), -1) for j in hl], np.int16)
-                hl = list(range(len(hl)))
+            elif shown:
+                keep = {j: k for k, j in enumerate(shown)}
+                pos = self.joints_world[shown]
+                par = np.array([keep.get(int(ch.skeleton.parent[j]), -1) for j in shown], np.int16)
+                hl = [keep[j] for j in hl if j in keep]
         self.renderer.render(v, n, tris, pos, par, self.cam, colors=colors, highlight_joints=hl, readback=False,
                              overlay_scale=OVERLAY_SCALE)
         self.window.switch_to()
@@ -403,6 +425,33 @@ class StudioWindow(Interaction):
         gl.glClearColor(0.07, 0.08, 0.11, 1.0)
         gl.glClear(gl.GL_COLOR_BUFFER_BIT)
         self.renderer.blit((vx, vy, vw, vh))
+
+    def _lod_level(self, skin):
+        """The level of detail for the character's size on screen (its joints' box, a margin
+        around it), or None for the full mesh (or with ``lod`` off)."""
+        if not self.lod or self.screen is None or self.visible is None or not self.visible.any():
+            return None
+        if self._lod_skin is not skin:
+            self._lod_skin, self._lod_levels = skin, MeshLevels(skin.rest_vertices, skin.triangles)
+        pts = self.screen[self.visible]
+        w, h = np.ptp(pts, axis=0) * 1.3 + 20.0
+        vw, vh = self.layout.viewport[2], self.layout.viewport[3]
+        return self._lod_levels.choose(min(w, vw) * min(h, vh))
+
+    def hidden_joints(self) -> np.ndarray:
+        """(H,) int64 joints of the parts hidden in the outliner."""
+        st = self.studio
+        return np.asarray(sorted({j for r in st.hidden for j in st.part_of(r)}), np.int64)
+
+    def part_tints(self) -> list:
+        """The mesh tints this frame: the selected part, over it a cut's two halves."""
+        st = self.studio
+        tints = []
+        if st.selected_joint is not None:
+            tints.append((st.part_of(st.selected_joint), display.TINT_SELECTED))
+        for root, rgb in zip(st.flash_roots(), display.TINT_HALVES):
+            tints.append((st.part_of(root), rgb))
+        return [(js, c) for js, c in tints if js]
 
     def _overlays(self) -> None:
         """What the viewport shows over the render: the selected bone, a drag in progress, the
@@ -444,7 +493,8 @@ class StudioWindow(Interaction):
         left = st.count_in_left
         font = imgui.get_font()
         if left is not None:
-            dl.add_text(font, 96.0, (vx + vw / 2 - 30, vy + vh / 2 - 60), col32(255, 220, 80), f"{int(np.ceil(left))}")
+            self.count_in_box = display.draw_count_in(imgui.get_foreground_draw_list(), (vx, vy, vw, vh),
+                                                      f"{int(np.ceil(left))}", COUNT_IN, COUNT_IN_EDGE)
         if st.session.recording:
             dl.add_circle_filled((vx + 20, vy + 20), 9.0, col32(230, 40, 40))
             dl.add_text(font, 20.0, (vx + 34, vy + 9), col32(255, 90, 90), "REC")

@@ -4,6 +4,7 @@ one click's edits undo as one, and the session log it writes replays to the same
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -244,11 +245,17 @@ def test_the_session_log_replays_headless_to_the_same_project(tmp_path, squid_fi
     (a, b), = moved.items()
     assert open(a, "rb").read() == open(b, "rb").read()
     # the script it writes beside the log replays with animesh session to the same project
+    # (its save writes under --out, not over the studio's file), and so does the log itself
     saved = open(a, "rb").read()
-    rc, out, err = run_cli("session", "--script", tmp_path / "o" / "session-script.json", "--out", tmp_path / "cli",
-                           "--no-autosave")
-    assert rc == 0, err
-    assert (tmp_path / "cli" / "session.animesh").read_bytes() == saved == open(a, "rb").read()
+    os.remove(a)
+    for name in ("session-script.json", "session-log.json"):
+        rc, out, err = run_cli("session", "--script", tmp_path / "o" / name, "--out", tmp_path / name,
+                               "--no-autosave")
+        assert rc == 0, err
+        assert not os.path.exists(a)
+        assert (tmp_path / name / "session.animesh").read_bytes() == saved
+        assert (tmp_path / name / "studio.animesh").read_bytes() == saved
+        assert json.loads(out.strip().splitlines()[-1])["written_under_out"] == {a: str(tmp_path / name / "studio.animesh")}
 
 
 def test_the_edit_actions_send_their_ops_and_each_undoes(tmp_path, squid_file, data_dir):
@@ -322,3 +329,106 @@ def test_reconnect_sends_the_same_source_again_and_the_status_says_what_it_is(tm
     e = st.reconnect()
     assert e["do"] == "source" and e["ok"] and e["stream"] == "walk"
     assert [x["do"] for x in st.session.entries].count("source") == 2
+
+
+def test_the_playhead_stands_at_0_until_play_or_record_and_the_first_take_starts_at_0(tmp_path, squid_file):
+    t = 40.0
+    st = streaming(tmp_path, squid_file, t)
+    t = frames(st, 1.0, t)
+    assert st.playhead == 0.0 and not st.timeline.playing
+    assert st.command("bind", {"pairs": [f"LeftArm,LeftForeArm,LeftHand={T0}"]})["ok"]
+    st.count_in_seconds = 0.5
+    t = take(st, 1.5, t)
+    lane = st.lanes()[0]
+    assert lane.start == 0.0 and lane.duration == pytest.approx(1.0, abs=0.03)
+    # the project reopened: the playhead is home again
+    path = str(tmp_path / "one.animesh")
+    assert st.save(path)["ok"]
+    t = frames(st, 0.5, t)
+    assert st.playhead > 0.4
+    assert st.open(path)["ok"]
+    frames(st, 0.5, t)
+    assert st.playhead == 0.0
+
+
+def test_a_moved_take_loops_and_ends_where_it_plays_now_even_reopened(tmp_path, squid_file):
+    t = 0.0
+    st = streaming(tmp_path, squid_file, t)
+    st.command("bind", {"pairs": [f"LeftArm,LeftForeArm,LeftHand={T0}"]})
+    st.count_in_seconds = 0
+    st.seek(2.0)
+    t = take(st, 1.0, t)
+    lane = st.lanes()[0]
+    assert lane.start == pytest.approx(2.0, abs=1e-6)
+    end0 = lane.start + lane.duration
+    assert st.character.timeline_end() == pytest.approx(end0, abs=1e-6)
+    st.shift_take("take 1", -2.0)  # dragged back to 0
+    assert st.lanes()[0].start == pytest.approx(0.0, abs=1e-6)
+    assert st.character.timeline_end() == pytest.approx(lane.duration, abs=1e-6)
+    assert st.loop_toggle()["result"]["end"] == pytest.approx(lane.duration, abs=1e-6)
+    # playing on, the loop wraps at the moved end, never reaching the old one
+    st.seek(0.0)
+    st.command("play")
+    seen = []
+    for _ in range(int(3.5 * 30)):
+        t += 1 / 30
+        st.advance(t)
+        seen.append(st.playhead)
+    assert max(seen) <= lane.duration + 2 / 30 and min(seen[30:]) < 0.2
+    path = str(tmp_path / "moved.animesh")
+    assert st.save(path)["ok"]
+    st2 = Studio(str(tmp_path / "o2"), autosave=False)
+    st2.open(path)
+    assert st2.character.timeline_end() == pytest.approx(lane.duration, abs=1e-6)
+    assert st2.lanes()[0].start == pytest.approx(0.0, abs=1e-6)
+
+
+def test_the_history_labels_each_edit_and_undo_redo_say_what_they_did(tmp_path, squid_file):
+    t = 0.0
+    st = streaming(tmp_path, squid_file, t)
+    st.command("bind", {"pairs": [f"LeftArm,LeftForeArm,LeftHand={T0}"]})
+    st.count_in_seconds = 0
+    t = take(st, 0.3, t)
+    assert st.message.startswith("recorded take 1 on tentacle0_0")
+    st.cut("tentacle1_6", 0.5)
+    assert st.message == f"cut tentacle1_6 at 0.50: done ({st.character.skeleton.joint_count} joints, 1 take)"
+    assert st.flash_roots() == ["mantle", "tentacle1_6_root"]
+    st.merge("tentacle1_6_root", "mantle_tip")
+    assert [lab for lab, _ in st.history()] == ["record take 1 on tentacle0_0", "cut tentacle1_6 at 0.50",
+                                                "merge tentacle1_6_root onto mantle_tip"]
+    st.undo()
+    assert st.message == "undid merge tentacle1_6_root onto mantle_tip"
+    assert [done for _, done in st.history()] == [True, True, False]
+    st.redo()
+    assert st.message == "redid merge tentacle1_6_root onto mantle_tip"
+    st.jump_to(1)
+    assert [done for _, done in st.history()] == [True, False, False] and "tentacle1_6_root" not in st.character.skeleton.names
+    for _ in range(int(2 * 30)):
+        t += 1 / 30
+        st.advance(t)
+    assert st.flash_roots() == []  # the two tints last a moment only
+
+
+def test_a_copy_is_set_beside_and_selected_and_a_removed_node_is_no_longer_selected(tmp_path, squid_file):
+    st = Studio(str(tmp_path / "o"), autosave=False)
+    st.open(squid_file)
+    st.advance(0.0)
+    n = len(st.session.entries)
+    st.copy_part("arm1_4")
+    assert [e.get("op") for e in st.session.entries[n:]] == ["copy", "transform"]
+    assert st.selected_joint == "copy_arm1_4"
+    st.advance(0.1)
+    jp = st.joint_positions()
+    names = st.character.skeleton.names
+    right = np.cross(st.view.direction, st.view.up)
+    squid = [i for i, nm in enumerate(names) if not nm.startswith("copy_")]
+    copy = [i for i, nm in enumerate(names) if nm.startswith("copy_")]
+    assert (jp[copy] @ right).min() > (jp[squid] @ right).max()  # clear of the squid, to its right
+    st.undo()
+    assert "copy_arm1_4" not in st.character.skeleton.names and st.selected_joint is None
+    st.copy_part("arm1_4")
+    st.copy_part("arm1_4")  # a second copy gets its own names
+    assert st.selected_joint == "copy2_arm1_4" and "copy_arm1_4" in st.character.skeleton.names
+    st.selected_joint = "arm1_5"
+    assert st.remove_node("arm1_5")["ok"]
+    assert st.selected_joint is None
