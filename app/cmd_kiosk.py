@@ -13,6 +13,7 @@ import json
 import sys
 
 from animesh.app import argtypes
+from animesh.app.kiosk.check import check_config
 from animesh.app.kiosk.config import example_toml, load_config
 from animesh.app.kiosk.kiosk import Kiosk
 from animesh.app.kiosk.service import unit_text
@@ -51,6 +52,14 @@ def run(args) -> int:
         sys.stdout.write(unit_text(args.config, args.scope))
         return 0
     if args.check:
+        problems, notes = check_config(cfg, empty=cfg.empty)
+        if problems:
+            # One line: the first problem, and how many more (each names its table and key).
+            rest = [p.removeprefix(f"{args.config}: ") for p in problems[1:]]
+            more = f" (and {len(rest)} more: {'; '.join(rest)})" if rest else ""
+            raise UserError(problems[0] + more)
+        for n in notes:
+            print(f"{args.config}: {n}")
         print(f"{args.config}: ok ({len(cfg.creatures)} creatures, {len(cfg.devices)} devices, "
               f"state in {cfg.state_dir})")
         return 0

@@ -23,6 +23,22 @@ MIDDLE_SLOPE = 0.3       # |x| < this * z: the body stands in the middle of the 
 GESTURE_REFRACTORY = 0.8  # seconds between two gestures
 RAISE_SECONDS = 1.2      # hands up and down again within this long: the raise gesture
 
+# (near, far) metres from the sensor where each device's body tracking works (its makers'
+# figures, a little inside the far end where tracking turns to guessing): Kinect v1 through
+# OpenNI (OSCeleton, NI mate; an Orbbec Astra through OpenNI has about the same), Kinect v2,
+# Azure Kinect (narrow depth mode; an Orbbec Femto runs the same body tracking).
+DEVICE_RANGES = {"osceleton": (0.8, 4.0), "nimate": (0.8, 4.0), "kinectv2-osc": (0.5, 4.5),
+                 "azure-kinect": (0.5, 3.9)}
+DEFAULT_RANGE = (0.5, 4.0)  # any other body device
+
+
+def device_range(route: str, near: float | None = None, far: float | None = None) -> tuple[float, float]:
+    """(near, far) for device route ``route`` (its name before any ':'; a simulated bridge is
+    an OSCeleton): ``near``/``far`` given win, the rest is the device's own range."""
+    name = route.split(":", 1)[0].removeprefix("simulated-")
+    lo, hi = DEVICE_RANGES.get(name, DEFAULT_RANGE)
+    return (lo if near is None else float(near)), (hi if far is None else float(far))
+
 
 @dataclass(frozen=True)
 class _Layout:
@@ -112,9 +128,9 @@ def metres(bmap: BodyMap, frame) -> tuple[np.ndarray, np.ndarray]:
     return pos, conf
 
 
-def tracking(bmap: BodyMap, pos: np.ndarray, conf: np.ndarray, far: float) -> str:
-    """How well a body is seen: "" (well), "far" (further than ``far`` metres) or "poor"
-    (too few of its core joints tracked, or not-a-number positions)."""
+def tracking(bmap: BodyMap, pos: np.ndarray, conf: np.ndarray, far: float, near: float = 0.0) -> str:
+    """How well a body is seen: "" (well), "far" (further than ``far`` metres), "near" (closer
+    than ``near``) or "poor" (too few of its core joints tracked, or not-a-number positions)."""
     core = bmap.core
     ok = (conf[core] >= CONFIDENT) & np.all(np.isfinite(pos[core]), axis=1)
     if bmap.leap:
@@ -123,6 +139,8 @@ def tracking(bmap: BodyMap, pos: np.ndarray, conf: np.ndarray, far: float) -> st
         return "poor"
     if bmap.root is not None and np.isfinite(pos[bmap.root, 2]) and pos[bmap.root, 2] > far:
         return "far"
+    if bmap.root is not None and np.isfinite(pos[bmap.root, 2]) and 0 < pos[bmap.root, 2] < near:
+        return "near"
     return ""
 
 

@@ -165,7 +165,7 @@ _CHECKS: dict[str, Callable] = {
     "chord": _chord, "route": _route, "target": _target, "drive": _drive,
     "performers": _integer(1, 6), "fps": _number(1.0, 240.0, open_lo=False), "pixels": _integer(160, 7680),
     "bytes": _integer(10_000, 10**9), "backups": _integer(1, 50), "takes": _integer(1, 1000),
-    "port": _integer(1, 65535), "gesture": _choice(GESTURES),
+    "port": _integer(1, 65535), "gesture": _choice(GESTURES), "stall": _number(0.0, 600.0),
 }
 
 SECTIONS: dict[str, list[Key]] = {
@@ -182,7 +182,10 @@ SECTIONS: dict[str, list[Key]] = {
         Key("attract_after_seconds", "seconds", 8.0, "nobody seen for this long: back to attract mode"),
         Key("come_closer_after_seconds", "seconds", 1.0,
             "a body seen but not tracked well for this long shows the \"come closer\" picture"),
-        Key("far_metres", "metres", 3.5, "a body further from the sensor than this is too far to play"),
+        Key("far_metres", "metres", None,
+            "a body further from the sensor than this is too far to play (not set: the device's range, see below)"),
+        Key("near_metres", "metres", None,
+            "a body closer to the sensor than this is too near to be seen whole (not set: the device's range)"),
         Key("record", "bool", False, "keep each performance as a take, played in attract mode (never raw capture)"),
         Key("keep_takes", "takes", 10, "with record: at most this many visitor takes per creature (the oldest go)"),
         Key("take_seconds", "seconds", 30.0, "with record: a take ends after this long (the child plays on)"),
@@ -210,8 +213,8 @@ SECTIONS: dict[str, list[Key]] = {
             "rotated files kept per log: the logs never exceed (backups + 1) x max_bytes each"),
     ],
     "watchdog": [
-        Key("stall_seconds", "seconds", 2.0,
-            "a frame loop stopped this long exits with status 3 (the service restarts it)"),
+        Key("stall_seconds", "stall", 2.0,
+            "a frame loop stopped this long exits with status 3 (the service restarts it; at most 600)"),
     ],
 }
 
@@ -288,7 +291,8 @@ def config_from_dict(raw: dict, path: str = "kiosk.toml") -> SimpleNamespace:
                             f"{', '.join(f'[[{k}]]' for k in TABLES)})")
         if name in TABLES and not isinstance(value, list):
             raise UserError(f"{path}: {name} must be an array of tables: write [[{name}]]")
-    cfg = SimpleNamespace(path=path)
+    # An empty file is every default: --check and the log say so out loud.
+    cfg = SimpleNamespace(path=path, empty=not raw)
     for name, keys in SECTIONS.items():
         setattr(cfg, name, _fill(f"[{name}]", keys, raw.get(name, {}), path))
     for name, keys in TABLES.items():
@@ -321,6 +325,9 @@ def _check_whole(cfg, path: str) -> None:
     if len(cfg.kiosk.colours) < cfg.kiosk.performers:
         raise UserError(f"{path}: [kiosk] colours has {len(cfg.kiosk.colours)} colours for "
                         f"{cfg.kiosk.performers} performers: give at least one per performer")
+    k = cfg.kiosk
+    if k.near_metres is not None and k.far_metres is not None and k.near_metres >= k.far_metres:
+        raise UserError(f"{path}: [kiosk] near_metres {k.near_metres:g} must be less than far_metres {k.far_metres:g}")
     if not os.path.isabs(cfg.log.file):
         cfg.log.file = os.path.join(cfg.state_dir, cfg.log.file)
 

@@ -13,8 +13,11 @@ Once per frame, after the sessions ticked, :meth:`Director.update`:
    that has room) and a colour of its own, up to ``performers`` at once;
 5. sends a creature that had nobody for ``attract_after_seconds`` back to attract mode (its
    takes loop), and wakes one when it gets a performer (its takes pause);
-6. picks the screen: ``nap`` (every device is down), ``come_closer`` (every body there has
-   been tracked badly or too far for ``come_closer_after_seconds``), ``together`` (two or more
+6. gives each performer seen badly (too far, too near, half hidden) for
+   ``come_closer_after_seconds`` a ``hint``: an overlay at the screen's edge, never a screen
+   that hides their creature;
+7. picks the screen: ``nap`` (every device is down), ``come_closer`` (nobody performs and every
+   body there has been tracked badly or too far for ``come_closer_after_seconds``), ``together`` (two or more
    performers), ``performing``, ``choosing``, ``waiting`` (creatures awake, nobody there) or
    ``attract``.
 
@@ -31,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from animesh.app.kiosk.choosing import Chooser, Option
+from animesh.app.kiosk.colours import material_colour, pick_colour
 from animesh.engine.errors import UserError
 
 log = logging.getLogger("animesh.kiosk")
@@ -69,6 +73,7 @@ class Performer:
     joined: float
     option: Option | None = None
     take_started: float | None = None
+    hint: str = ""  # "far", "near" or "poor" while they are seen badly: an overlay, the creature stays
 
     @property
     def state(self) -> str:
@@ -119,9 +124,10 @@ class Director:
     def assigned(self) -> set[str]:
         return {p.person.key for p in self.performers.values()}
 
-    def _colour(self) -> tuple:
+    def _colour(self, stage: Stage) -> tuple:
+        """A free colour that shows on ``stage``'s creature (app.kiosk.colours)."""
         used = {p.colour for p in self.performers.values()}
-        return next(c for c in self.k.colours if c not in used)
+        return pick_colour(self.k.colours, used, material_colour(stage.session.character))
 
     # ------------------------------------------------------------------ the frame
     def update(self, now: float) -> str:
@@ -143,6 +149,7 @@ class Director:
             elif perf.take_started is not None and now - perf.take_started >= self.k.take_seconds:
                 self._stop_take(perf.stage, perf, now)
         self._arrivals(people, now)
+        self._hints(now)
         self._recording(now)
         self._attract(now)
         self._set_screen(self._pick_screen(people, now), now)
@@ -186,7 +193,7 @@ class Director:
             self._run(stage, "leave", {"performer": pid})
             self._skip_people[person.key] = now
             return
-        perf = Performer(pid, person, stage, self._colour(), chooser, now)
+        perf = Performer(pid, person, stage, self._colour(stage), chooser, now)
         self.performers[pid] = perf
         if not self.visit_open:
             self.visit_open = True
@@ -212,6 +219,14 @@ class Director:
         perf.option, perf.chooser = option, None
         self._emit(now, "select", performer=perf.id, creature=stage.name, body=option.body, part=option.tips,
                    score=round(option.score, 4))
+
+    def _hints(self, now: float) -> None:
+        for perf in self.performers.values():
+            p = perf.person
+            hint = p.quality if p.quality and now - p.quality_since >= self.k.come_closer_after_seconds else ""
+            if hint != perf.hint:
+                perf.hint = hint
+                self._emit(now, "hint", performer=perf.id, hint=hint or "none")
 
     def _leave(self, perf: Performer, now: float, why: str) -> None:
         stage = perf.stage
@@ -277,7 +292,8 @@ class Director:
         if self.routes and all(r.down for r in self.routes):
             return "nap"
         there = [p for p in people.values() if p.present(now)]
-        if there and all(p.quality != "" and now - p.quality_since >= self.k.come_closer_after_seconds for p in there):
+        if not self.performers and there and all(p.quality != "" and now - p.quality_since >=
+                                                 self.k.come_closer_after_seconds for p in there):
             return "come_closer"
         n = len(self.performers)
         if n >= 2:
@@ -305,7 +321,7 @@ class Director:
         return {"screen": self.screen, "screen_since": round(now - self.screen_since, 1),
                 "performers": [{"id": p.id, "creature": p.stage.name, "state": p.state,
                                 "colour": hex_colour(p.colour),
-                                "part": p.option.tips if p.option is not None else None,
+                                "part": p.option.tips if p.option is not None else None, "hint": p.hint,
                                 "for_seconds": round(now - p.joined, 1)} for p in self.performers.values()],
                 "visits_today": self.today["visits"], "visitors_today": self.today["visitors"],
                 "visits": self.visits, "visitors": self.visitors, "visit_open": self.visit_open,

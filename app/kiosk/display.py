@@ -17,6 +17,7 @@ from PIL import Image, ImageDraw
 
 from animesh.app.kiosk import pictures as pics
 from animesh.app.kiosk.bodies import metres
+from animesh.app.kiosk.colours import CHOOSING_TINT, CHOSEN_TINT
 from animesh.app.kiosk.config import parse_chord
 from animesh.engine.errors import UserError
 from animesh.systems import match_system as ms
@@ -28,6 +29,8 @@ CREATURE_SIZE = 1.0  # each creature is scaled to this height (or 1.25 wide)
 DEFAULT_COLOUR = (0.78, 0.74, 0.70)
 FULL_SCREEN = {"nap", "come_closer"}
 NAP_TEXT, CLOSER_TEXT = "Taking a nap... back soon!", "Come closer!"
+VIEW_HALF = 0.55      # tan of half a body camera's horizontal view (Kinect v1 57 deg; v2's 70 deg sees a little more)
+FIGURE_SPREAD = 0.44  # a child at the edge of the view is drawn this share of the width off centre
 
 
 def _placement(character) -> tuple[float, np.ndarray]:
@@ -199,7 +202,8 @@ class Display:
             i = stages.index(perf.stage)
             opt = perf.option or (perf.chooser.current if perf.chooser is not None else None)
             if opt is not None:
-                strength = 0.7 if perf.option is not None else 0.3 + 0.35 * pulse
+                lo, hi = CHOOSING_TINT  # strong enough that the blend reads as their colour
+                strength = CHOSEN_TINT if perf.option is not None else lo + (hi - lo) * pulse
                 tints[i].append((opt.joints, np.asarray(perf.colour, np.float32) / 255.0, strength))
         base = 0
         centres = {}
@@ -232,15 +236,17 @@ class Display:
                                          np.zeros((0, 3), np.int32), camera=cam)
         img = Image.fromarray(frame)
         d = ImageDraw.Draw(img)
-        self._overlays(d, director, now, centres, n)
+        self._overlays(img, d, director, now, centres, n)
         if director.screen in ("attract", "waiting"):
             inv = self.pictures.get("invitation", now, self.invitation_text)
             img.paste(inv, ((self.w - inv.width) // 2, self.h - inv.height - int(0.03 * self.h)), inv)
         return img
 
-    def _overlays(self, d, director, now: float, centres: dict, n: int) -> None:
+    def _overlays(self, img, d, director, now: float, centres: dict, n: int) -> None:
         stages = director.stages
         cam = self.camera
+        phase = (now / 2.0) % 1.0
+        cues = 0
         for perf in director.performers.values():
             i = stages.index(perf.stage)
             if perf.chooser is not None and perf.chooser.current is not None and i in centres:
@@ -249,13 +255,33 @@ class Display:
                 p = cam.project(jp[joints].mean(axis=0)[None] * scale + off, self.w, self.h)[0]
                 if np.all(np.isfinite(p)):
                     pics.ring(d, p, 0.075 * self.h, perf.chooser.progress, perf.colour)
+            if perf.chooser is not None:
+                # What to do, for a child who cannot read: the drawn child freezes, the ring fills.
+                cue = pics.freeze_cue(self.h, phase, perf.chooser.progress, perf.colour)
+                # In the top corner of the creature's slot, clear of the creature itself.
+                x = int(min(self.w * i / max(n, 1) + 0.02 * self.w, self.w - cue.width))
+                img.paste(cue, (x, int(0.02 * self.h) + cues * (cue.height + int(0.01 * self.h))), cue)
+                cues += 1
             on_stage = list(perf.stage.session.performers)
             k = on_stage.index(perf.id) if perf.id in on_stage else 0
-            self._figure(d, perf, i, n, k, len(on_stage))
+            x = self._figure(d, perf, i, n, k, len(on_stage))
+            if perf.hint and x is not None:
+                pics.edge_hint(d, x, self.h, 0.09 * self.h, perf.hint, phase)
 
-    def _figure(self, d, perf, i: int, n: int, k: int, of: int) -> None:
-        """The child's mirror figure under their creature (``i`` of ``n``); the ``k``-th of
-        ``of`` children on that creature stands that far from its middle."""
+    def figure_x(self, bmap, pos: np.ndarray, conf: np.ndarray) -> float | None:
+        """Where across the frame (pixels) a body stands, as in a mirror: its root's bearing
+        from the sensor (x / z; a Kinect's +x is the child's own right, so no flip) spread over
+        the frame's width. None when the root is not seen (or the device is no body camera)."""
+        r = bmap.root
+        if bmap.leap or r is None or conf[r] < 0.3 or not np.all(np.isfinite(pos[r])) or pos[r, 2] <= 0.1:
+            return None
+        bearing = float(np.clip(pos[r, 0] / (pos[r, 2] * VIEW_HALF), -1.0, 1.0))
+        return self.w * (0.5 + FIGURE_SPREAD * bearing)
+
+    def _figure(self, d, perf, i: int, n: int, k: int, of: int) -> float | None:
+        """The child's mirror figure at the bottom of the frame, where the child stands (see
+        :meth:`figure_x`; a device that cannot tell: under their creature, ``i`` of ``n``, the
+        ``k``-th of ``of`` children on it that far from its middle). Returns its x (pixels)."""
         session = perf.stage.session
         slot = session.performers.get(perf.id)
         src = session.world.get("source", slot.se) if slot is not None else None
@@ -263,22 +289,25 @@ class Display:
         if frame is None or frame.positions is None:
             frame = perf.person.raw
         if frame is None or frame.positions is None:
-            return
+            return None
         bmap = perf.person.bmap
         pos, conf = metres(bmap, frame)
         ok = (conf >= 0.3) & np.all(np.isfinite(pos), axis=1)
         if not ok.any():
-            return
+            return None
         pts = pos[:, :2].astype(np.float64)
         pts[~ok] = np.nan
         lo, hi = np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
         s = 0.2 * self.h / (0.5 if bmap.leap else 1.8)  # a child's height fills a fifth of the frame
-        slot_x = self.w * (0.5 + (i - (n - 1) / 2) / max(n, 1))
-        mid_x = slot_x + (k - (of - 1) / 2) * 0.16 * self.w / max(n, 1)
+        mid_x = self.figure_x(bmap, pos, conf)
+        if mid_x is None:
+            slot_x = self.w * (0.5 + (i - (n - 1) / 2) / max(n, 1))
+            mid_x = slot_x + (k - (of - 1) / 2) * 0.16 * self.w / max(n, 1)
         px = mid_x + (pts[:, 0] - 0.5 * (lo[0] + hi[0])) * s
         py = self.h * 0.97 - (pts[:, 1] - lo[1]) * s
         parents = perf.person.topology.skeleton.parent
         pics.figure(d, np.stack([px, py], axis=1), parents, perf.colour, bmap.head, max(0.008 * self.h, 2))
+        return float(mid_x)
 
     def screenshot(self) -> np.ndarray | None:
         return None if self.frame is None else self.frame.copy()

@@ -62,6 +62,8 @@ class Kiosk:
         self.record = RunRecord(cfg.state_dir)
         log.info("kiosk starting (config %s, pid %d)%s", cfg.path, os.getpid(),
                  f"; last restart: {self.record.last_restart['why']}" if self.record.last_restart else "")
+        if getattr(cfg, "empty", False):
+            log.warning("config %s sets no key: every key is at its default", cfg.path)
         self.started = time.monotonic()
         self.now = 0.0          # kiosk time: the sessions' time after the last frame
         self.tick_time = 0.0    # the device clock of a simulation: the tick being simulated
@@ -85,10 +87,10 @@ class Kiosk:
             d = cfg.devices[0]
             self.routes = [BodyRoute(0, "simulated-osceleton", nap_after=d.nap_after_seconds,
                                      reconnect=d.reconnect_seconds, far=far, now_fn=self._now,
-                                     device_clock=self._device_clock, source=bridge)]
+                                     device_clock=self._device_clock, source=bridge, near=cfg.kiosk.near_metres)]
         else:
             self.routes = [BodyRoute(i, d.route, d.port, d.listen, d.nap_after_seconds, d.reconnect_seconds, far,
-                                     now_fn=self._now) for i, d in enumerate(cfg.devices)]
+                                     now_fn=self._now, near=cfg.kiosk.near_metres) for i, d in enumerate(cfg.devices)]
         self.bridge = self.routes[0].source if plan is not None else None
         self.replay = replay
         self.stages = [self._stage(c) if replay is None else replay_stage(self, c, replay.get(c.name, []))

@@ -19,14 +19,17 @@ import logging
 
 import numpy as np
 
-from animesh.app.kiosk.bodies import CONFIDENT, body_map, in_middle, metres, tracking
+from animesh.app.kiosk.bodies import CONFIDENT, body_map, device_range, in_middle, metres, tracking
 from animesh.devices.live import EngineFeed
 from animesh.devices.osc_kinect import OscKinectBridge
 from animesh.devices.routes import make_route
-from animesh.devices.source import CONNECTING, LIVE, LOST
+from animesh.devices.source import CONNECTING, LIVE, LOST, STALLED
 
 log = logging.getLogger("animesh.kiosk")
 
+# What a state means when the device gave no reason of its own.
+_STATE_WORDS = {CONNECTING: "waiting for the device's first frame", STALLED: "no new frame for a while",
+                LOST: "the device stopped sending", "down": "the device cannot be opened"}
 FORGET_AFTER = 30.0   # a person not seen this long (and not performing) is forgotten
 SEEN_GRACE = 0.5      # a person seen within this long counts as present
 
@@ -39,11 +42,11 @@ class Person:
     ``quality_since``; ``raw`` the newest raw frame; ``middle`` whether they stood mid-view in it.
     ``single``: the device tracks one body, so a frame without a confident joint shows nobody."""
 
-    def __init__(self, key: str, inner, now_fn, far: float, single: bool = False) -> None:
+    def __init__(self, key: str, inner, now_fn, far: float, single: bool = False, near: float = 0.0) -> None:
         self.key = key
         self.inner = inner
         self.now_fn = now_fn
-        self.far = float(far)
+        self.far, self.near = float(far), float(near)
         self.single = single
         self.bmap = body_map(inner.topology)
         self.first_seen: float | None = None
@@ -88,7 +91,7 @@ class Person:
         if self.single and not np.any(conf >= CONFIDENT):
             return  # an empty frame: nobody in view
         t = self.now_fn()
-        q = tracking(self.bmap, pos, conf, self.far)
+        q = tracking(self.bmap, pos, conf, self.far, self.near)
         if q != self.quality:
             self.quality, self.quality_since = q, t
         self.first_seen = t if self.first_seen is None else self.first_seen
@@ -115,12 +118,15 @@ class BodyRoute:
     (bridges: one per user; other routes: at most one); ``down`` and ``reason`` say whether the
     device works; ``faults`` counts what it reported as bad input.
 
-    ``source``: an opened Source to use instead of opening ``spec`` (a simulated bridge)."""
+    ``source``: an opened Source to use instead of opening ``spec`` (a simulated bridge);
+    ``far``/``near``: metres where a body is too far/near (None: the device's own range)."""
 
     def __init__(self, index: int, spec: str, port=None, listen: str = "127.0.0.1", nap_after: float = 3.0,
-                 reconnect: float = 5.0, far: float = 3.5, now_fn=None, device_clock=None, source=None) -> None:
+                 reconnect: float = 5.0, far: float | None = None, now_fn=None, device_clock=None, source=None,
+                 near: float | None = None) -> None:
         self.index, self.spec, self.port, self.listen = index, spec, port, listen
-        self.nap_after, self.reconnect, self.far = float(nap_after), float(reconnect), float(far)
+        self.nap_after, self.reconnect = float(nap_after), float(reconnect)
+        self.near, self.far = device_range(spec, near, far)
         self.now_fn = now_fn
         self.device_clock = device_clock
         self.persons: dict[str, Person] = {}
@@ -157,7 +163,8 @@ class BodyRoute:
             self._set_down(True, f"cannot open {self.spec}: {e}".splitlines()[0], now)
             return
         if not self.bridge:
-            person = Person(f"{self.index}:body", self.source, self.now_fn, self.far, single=True)
+            person = Person(f"{self.index}:body", self.source, self.now_fn, self.far, single=True,
+                            near=self.near)
             self.persons = {person.key: person}
 
     def _set_down(self, down: bool, reason: str, now: float) -> None:
@@ -200,7 +207,7 @@ class BodyRoute:
             key = f"{self.index}:{pid}"
             p = self.persons.get(key)
             if p is None:
-                p = self.persons[key] = Person(key, ps, self.now_fn, self.far)
+                p = self.persons[key] = Person(key, ps, self.now_fn, self.far, near=self.near)
                 p.created = now
             if key not in assigned:
                 p.poll(clock)
@@ -256,8 +263,18 @@ class BodyRoute:
                 log.warning("device %s: close failed: %s", self.spec, e)
 
     def state(self) -> dict:
-        """What the status endpoint says about this device."""
+        """What the status endpoint says about this device: ``state`` live, idle (a bridge with
+        nobody in view: it sends nothing then, which is no fault), stalled, connecting, lost or
+        down, and ``reason`` in words whenever it is not live."""
         st = getattr(self.source, "status", None)
-        return {"route": self.spec, "state": "down" if self.down else (st.state if st is not None else "down"),
-                "reason": self.reason, "people": sum(1 for p in self.persons.values() if p.present(self.now_fn())),
+        state = "down" if self.down or st is None else st.state
+        reason = self.reason or (st.reason if st is not None else "") or ""
+        people = sum(1 for p in self.persons.values() if p.present(self.now_fn()))
+        if self.bridge and not self.down and not people:
+            state = "idle"
+            reason = ("nobody in view yet (the bridge sends nothing until someone is tracked)" if not st.frames
+                      else "nobody in view (the bridge sends nothing then)")
+        elif state != LIVE and not reason:
+            reason = _STATE_WORDS.get(state, state)
+        return {"route": self.spec, "state": state, "reason": reason, "people": people,
                 "frames": int(st.frames) if st is not None else 0, "faults": self.faults, "reopens": self.reopens}

@@ -1,6 +1,6 @@
 """The kiosk's pictures, drawn with Pillow: the invitation of attract mode, the full-screen
-"come closer" and "taking a nap" pictures, the dwell countdown ring and each performer's
-mirror figure. Pictures, not text: the youngest visitors cannot read, so every message is a
+"come closer" and "taking a nap" pictures, the dwell countdown ring, the choosing cue ("Freeze!"),
+the hints at the edge for a child too far or too near, and each performer's mirror figure. Pictures, not text: the youngest visitors cannot read, so every message is a
 drawing first and a short line second.
 
 Every function draws into a PIL image of the frame's size (``ImageDraw`` on RGB) or returns
@@ -103,6 +103,62 @@ def ring(d: ImageDraw.ImageDraw, centre, radius: float, progress: float, colour)
     d.ellipse(box, outline=(235, 235, 235), width=max(w // 3, 2))
     if progress > 0:
         d.arc(box, -90, -90 + 360 * min(progress, 1.0), fill=tuple(colour), width=w)
+
+
+def freeze_cue(h: int, phase: float, progress: float, colour, text: str = "Freeze!") -> Image.Image:
+    """The choosing cue (RGBA, about a fifth of the frame's height ``h`` tall): a drawn child
+    who dances, then stops dead inside a countdown ring, and one short word. While the real
+    child holds still (``progress`` > 0, 0..1) the drawn one stays frozen and the ring fills in
+    ``colour``; otherwise it shows the dance and the stop again, every 2 s (``phase`` 0..1)."""
+    ph = int(0.2 * h) * SUPER
+    pw = int(2.3 * ph)
+    img = Image.new("RGBA", (pw, ph), (0, 0, 0, 0))
+    d = ImageDraw.Draw(img)
+    d.rounded_rectangle((0, 0, pw - 1, ph - 1), radius=int(0.25 * ph), fill=PANEL + (230,))
+    cx, cy, r = 0.5 * ph, 0.5 * ph, 0.42 * ph
+    frozen = progress > 0.0 or phase >= 0.5
+    dance = 0.0 if frozen else math.sin(4 * math.pi * phase)
+    box = (cx - r, cy - r, cx + r, cy + r)
+    d.ellipse(box, outline=(215, 215, 215), width=max(int(0.05 * ph), 2))
+    if progress > 0:
+        d.arc(box, -90, -90 + 360 * min(progress, 1.0), fill=tuple(colour), width=max(int(0.09 * ph), 3))
+    child(d, cx + 0.09 * ph * dance, cy + 0.3 * ph, 0.62 * ph, wave=dance if not frozen else 0.0, arms_up=False)
+    if not frozen:  # motion marks beside the dancing child
+        for sx in (-1, 1):
+            x0 = cx + sx * 0.28 * ph
+            for k in range(2):
+                y0 = cy - 0.12 * ph + k * 0.16 * ph
+                d.arc((x0 - 0.06 * ph, y0, x0 + 0.06 * ph, y0 + 0.12 * ph), 90 - sx * 90 - 60, 90 - sx * 90 + 60,
+                      fill=INK, width=max(int(0.02 * ph), 1))
+    if text:
+        d.text((1.55 * ph, 0.5 * ph), text, font=font(0.3 * ph), fill=INK, anchor="mm")
+    return img.resize((pw // SUPER, ph // SUPER), Image.LANCZOS)
+
+
+HINT = (255, 140, 60)
+
+
+def edge_hint(d: ImageDraw.ImageDraw, x: float, h: int, size: float, kind: str, phase: float) -> None:
+    """A hint at the bottom edge of a frame ``h`` high, around ``x``, for a child seen badly:
+    "far" — footprints and chevrons pointing down, toward the screen (come closer); "near" —
+    chevrons pointing up, away (step back); "poor" — a pulsing pair of footprints (step into
+    view). ``size`` pixels sets its scale; ``phase`` (0..1) animates the chevrons."""
+    y = h - 0.55 * size
+    pulse = 0.5 + 0.5 * math.sin(2 * math.pi * phase)
+    foot = 0.45 * size * (1.0 + (0.25 * pulse if kind == "poor" else 0.0))
+    footprints(d, [(x, y + 0.25 * size)], [foot], (150, 90, 60))
+    if kind not in ("far", "near"):
+        return
+    sign = 1 if kind == "far" else -1
+    lit = int(phase * 3) % 3
+    for side in (-1, 1):
+        cx = x + side * 0.9 * size
+        for k in range(3):
+            cy = y - 0.55 * size + k * 0.32 * size if sign > 0 else y + 0.2 * size - k * 0.32 * size
+            c = HINT if k == lit else tuple(int(0.5 * v + 0.5 * 255) for v in HINT)
+            tip = cy + sign * 0.22 * size
+            d.line([(cx - 0.3 * size, cy), (cx, tip), (cx + 0.3 * size, cy)], fill=c,
+                   width=max(int(0.12 * size), 2), joint="curve")
 
 
 def figure(d: ImageDraw.ImageDraw, points: np.ndarray, parents, colour, head: int | None, width: float) -> None:

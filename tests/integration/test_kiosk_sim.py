@@ -136,7 +136,7 @@ def test_with_recording_allowed_only_takes_are_kept_and_attract_plays_them(tmp_p
         k2.close()
 
 
-def test_nan_floods_ask_to_come_closer_and_a_dead_bridge_takes_a_nap(tmp_path):
+def test_nan_floods_give_a_hint_not_a_screen_and_a_dead_bridge_takes_a_nap(tmp_path):
     cfg = kiosk_config(tmp_path)
     v = child(1, 6.0, "wide", play=3.0, extra=(Move("nan", 2.5), Move("play", 2.0, pose="wide"),
                                                 Move("hold", 14.0, pose="wide")))
@@ -145,9 +145,14 @@ def test_nan_floods_ask_to_come_closer_and_a_dead_bridge_takes_a_nap(tmp_path):
     k.close()
     shown = events(tmp_path, "screen")
     names = [e["screen"] for e in shown]
-    closer = next(e for e in shown if e["screen"] == "come_closer")
+    # Mid-performance the creature stays on screen: the child gets a hint at the edge.
+    hint = next(e for e in events(tmp_path, "hint") if e["hint"] != "none")
     flood = v.arrive + 1.5 + 0.6 + 2.6 + 3.0
-    assert flood + cfg.kiosk.come_closer_after_seconds - 0.05 <= closer["t"] <= flood + 1.2
+    assert hint["hint"] == "poor"
+    assert flood + cfg.kiosk.come_closer_after_seconds - 0.05 <= hint["t"] <= flood + 1.2
+    assert not any(e["screen"] == "come_closer" and flood <= e["t"] <= flood + 2.5 for e in shown)
+    back = next(e for e in events(tmp_path, "hint") if e["t"] > hint["t"])
+    assert back["hint"] == "none" and back["t"] <= flood + 2.5 + 0.5  # tracked again: the hint goes
     nap = next(e for e in shown if e["screen"] == "nap")
     assert nap["t"] == pytest.approx(outage[0] + cfg.devices[0].nap_after_seconds, abs=0.1)
     assert "silent" in nap["reason"]
@@ -189,6 +194,19 @@ def test_the_status_snapshot_says_what_a_technician_needs(tmp_path):
             assert key in snap
     finally:
         k.close()
+
+
+def test_nobody_in_view_is_idle_with_a_reason_not_lost(tmp_path):
+    cfg = kiosk_config(tmp_path)
+    seen = []
+    k = run_plan(cfg, [child(1, 3.0, "wide", play=2.0)], seconds=16.0,
+                 on_frame=lambda k: seen.append((k.now, k.routes[0].state())))
+    k.close()
+    states = [d["state"] for _, d in seen]
+    assert states[0] == "idle" and "nobody in view" in seen[0][1]["reason"]
+    assert "live" in states and states[-1] == "idle"  # the child came, then left
+    assert "lost" not in states
+    assert all(d["reason"] for _, d in seen if d["state"] != "live")  # every other state says why
 
 
 def test_two_minutes_of_visitors_soak(tmp_path):
