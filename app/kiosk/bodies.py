@@ -21,7 +21,12 @@ RAISE_MARGIN = 0.05      # hands this far above the head count as raised (metres
 LEAP_RAISE = 0.25        # a Leap palm this high above the device counts as raised (metres)
 MIDDLE_SLOPE = 0.3       # |x| < this * z: the body stands in the middle of the sensor's view
 GESTURE_REFRACTORY = 0.8  # seconds between two gestures
-RAISE_SECONDS = 1.2      # hands up and down again within this long: the raise gesture
+SKIP_HOLD = 0.6          # hands joined above the head this long: the skip gesture
+JOINED_METRES = 0.25     # hands closer than this are joined (a Leap's palms: LEAP_JOINED)
+LEAP_JOINED = 0.12
+SMOOTH_SECONDS = 0.2     # stillness looks at joints smoothed over about this long
+ROOT_RADIUS = 0.12       # a pelvis this far from where it stood is a child walking, not holding still
+ANCHOR_SECONDS = 1.0     # where a joint is held follows it this slowly (a sway stays near it)
 
 # (near, far) metres from the sensor where each device's body tracking works (its makers'
 # figures, a little inside the far end where tracking turns to guessing): Kinect v1 through
@@ -171,21 +176,32 @@ def hands_raised(bmap: BodyMap, pos: np.ndarray, conf: np.ndarray) -> bool:
     return bool(pos[hl, 1] > top and pos[hr, 1] > top)
 
 
+def hands_joined_above(bmap: BodyMap, pos: np.ndarray, conf: np.ndarray) -> bool:
+    """Both hands above the head and together (palms joined over it, a "rocket"): a pose no
+    part of a creature asks for, unlike arms held up apart."""
+    if not hands_raised(bmap, pos, conf):
+        return False
+    hl, hr = bmap.hands
+    apart = float(np.linalg.norm(pos[hl] - pos[hr]))
+    return bool(np.isfinite(apart) and apart < (LEAP_JOINED if bmap.leap else JOINED_METRES))
+
+
 class Gesture:
     """The cycle gesture, one event per gesture: ``update(t, pos, conf)`` is True at the frame
     the gesture happens.
 
-    ``raise_both_hands`` is a quick pump: both hands go above the head and come down again
-    within RAISE_SECONDS; the event comes as they come down. Hands held up longer are a pose
-    (arms up picks a part too), not a gesture. ``step_sideways``: the pelvis has moved ``step``
-    metres sideways from where it stood at the last event. At most one event per
-    GESTURE_REFRACTORY seconds. ``busy`` is True while a gesture may be under way (hands up
-    for less than RAISE_SECONDS): a dwell must not complete then."""
+    ``raise_both_hands``: both hands joined above the head and held there SKIP_HOLD seconds
+    (the event comes then, once per raise); a pump of the arms, or arms held up apart (a pose
+    that picks a part), is no gesture. ``step_sideways``: the pelvis has moved ``step`` metres
+    sideways from where it stood at the last event. At most one event per GESTURE_REFRACTORY
+    seconds. ``busy`` is True while the hands are joined above the head and the event has not
+    come yet: a dwell must not complete then."""
 
     def __init__(self, bmap: BodyMap, kind: str, step: float = 0.35) -> None:
         self.bmap, self.kind, self.step = bmap, kind, float(step)
         self.busy = False
         self._up_since: float | None = None
+        self._fired_this_raise = False
         self._anchor: float | None = None
         self._last = -np.inf
 
@@ -197,13 +213,15 @@ class Gesture:
     def update(self, t: float, pos: np.ndarray, conf: np.ndarray) -> bool:
         fired = False
         if self.kind == "raise_both_hands":
-            up = hands_raised(self.bmap, pos, conf)
-            if up and self._up_since is None:
+            up = hands_joined_above(self.bmap, pos, conf)
+            if not up:
+                self._up_since, self._fired_this_raise = None, False
+            elif self._up_since is None:
                 self._up_since = t
-            elif not up and self._up_since is not None:
-                fired = t - self._up_since <= RAISE_SECONDS and t - self._last >= GESTURE_REFRACTORY
-                self._up_since = None
-            self.busy = self._up_since is not None and t - self._up_since <= RAISE_SECONDS
+            if up and not self._fired_this_raise and t - self._up_since >= SKIP_HOLD:
+                fired = t - self._last >= GESTURE_REFRACTORY
+                self._fired_this_raise = True
+            self.busy = up and not self._fired_this_raise
         elif self.kind == "step_sideways":
             r = self.bmap.root
             if r is None or conf[r] < CONFIDENT or not np.isfinite(pos[r, 0]):
@@ -220,24 +238,61 @@ class Gesture:
 
 
 class Stillness:
-    """How long a body part has been held still: ``update(t, pos)`` → seconds. Still means no
-    joint of ``joints`` is further than ``radius`` metres from where it was when the stillness
-    began; a move starts it again from that pose."""
+    """How long body joints have been held still: ``update(t, pos, which)`` → seconds.
 
-    def __init__(self, joints: list[int], radius: float) -> None:
+    A child never stands like a statue: the whole body sways, held-out arms wobble by a few
+    centimetres, the sensor jitters. So the joints are taken relative to ``root`` (the pelvis:
+    a sway of the whole body is no move of a part) and smoothed over about SMOOTH_SECONDS;
+    where each joint is held follows it over about ANCHOR_SECONDS, so a sway about a pose stays
+    within ``radius`` of it while a move (faster than about ``radius`` per ANCHOR_SECONDS) does
+    not. Each joint of ``joints`` is still since it last left that radius; the answer is how long all of ``which`` (a subset of ``joints``: the
+    ones the highlighted part binds; None: all) have been still, so a joint the part does not
+    bind may move, and highlighting another part on joints that held still goes on counting.
+    A pelvis that walks ROOT_RADIUS away starts every joint again."""
+
+    def __init__(self, joints: list[int], radius: float, root: int | None = None) -> None:
         self.joints = list(joints)
         self.radius = float(radius)
-        self._since: float | None = None
-        self._pose: np.ndarray | None = None
+        self.root = root
+        self._slot = {j: k for k, j in enumerate(self.joints)}
+        self.reset()
 
     def reset(self) -> None:
-        self._since = self._pose = None
+        self._since: np.ndarray | None = None   # (J,) when each joint became still
+        self._pose: np.ndarray | None = None    # (J, 3) where it was then
+        self._smooth: np.ndarray | None = None
+        self._t: float | None = None
+        self._where: np.ndarray | None = None   # the pelvis when the body stopped walking
 
-    def update(self, t: float, pos: np.ndarray) -> float:
+    def update(self, t: float, pos: np.ndarray, which=None) -> float:
         p = pos[self.joints]
-        if not np.all(np.isfinite(p)):
+        here = pos[self.root] if self.root is not None else None
+        if here is not None:
+            p = p - here
+        if not np.all(np.isfinite(p)) or (here is not None and not np.all(np.isfinite(here))):
             self.reset()
             return 0.0
-        if self._pose is None or np.max(np.linalg.norm(p - self._pose, axis=1)) > self.radius:
-            self._pose, self._since = p.copy(), t
-        return float(t - self._since)
+        if self._smooth is None or self._t is None:
+            self._smooth = p.copy()
+        else:
+            a = 1.0 - np.exp(-max(t - self._t, 0.0) / SMOOTH_SECONDS)
+            self._smooth = self._smooth + a * (p - self._smooth)
+        dt = 0.0 if self._t is None else max(t - self._t, 0.0)
+        self._t = t
+        if self._pose is None:
+            self._pose, self._since = self._smooth.copy(), np.full(len(self.joints), t)
+            self._where = None if here is None else here.copy()
+        else:
+            # Where each joint (and the pelvis) is held follows slowly: a sway about a pose
+            # stays near it, a walk or a move of the part runs away from it.
+            b = 1.0 - np.exp(-dt / ANCHOR_SECONDS)
+            self._pose += b * (self._smooth - self._pose)
+            moved = np.linalg.norm(self._smooth - self._pose, axis=1) > self.radius
+            if here is not None:
+                self._where += (1.0 - np.exp(-dt / (0.5 * ANCHOR_SECONDS))) * (here - self._where)
+                if float(np.linalg.norm(here - self._where)) > ROOT_RADIUS:
+                    moved[:] = True
+            self._pose[moved], self._since[moved] = self._smooth[moved], t
+        idx = [self._slot[j] for j in which if j in self._slot] if which is not None else None
+        since = self._since[idx] if idx else self._since
+        return float(t - since.max())

@@ -41,6 +41,7 @@ class Option:
     joints: set[int]
     tips: list[str]
     pairs: list[str]
+    sources: list[int] = None  # the device joints the pairs bind (what must hold still)
 
 
 class Chooser:
@@ -68,7 +69,10 @@ class Chooser:
             # whichever elbow is nearest the centre this frame.
             state.source_root = person.bmap.parts[b][0] if b != "all" else None
         joints = sorted({j for b in self.drive for j in person.bmap.part_joints(b)})
-        self.still = Stillness(joints, still)
+        # Stillness is judged on the joints the highlighted part would bind (see update),
+        # relative to the pelvis, so a swaying child still holds still.
+        self.still = Stillness(joints, still, root=person.bmap.root)
+        self._source_index = {n: i for i, n in enumerate(person.bmap.names)}
         self.gesture = Gesture(person.bmap, gesture, step)
         self.tap = ms.tap_source(stage.world.get("source", slot.se))
         self.options: list[Option] = []
@@ -122,8 +126,9 @@ class Chooser:
                     self._known[key] = None
                     continue
                 target = [stage.character.skeleton.index(n) for _, t in pairs for n in t]
+                sources = sorted({self._source_index[n] for s, _ in pairs for n in s if n in self._source_index})
                 self._known[key] = Option(body, key, float(m.score), stage.part_joints(target), tips,
-                                          [",".join(s) + "=" + ",".join(t) for s, t in pairs])
+                                          [",".join(s) + "=" + ",".join(t) for s, t in pairs], sources)
         if not fresh:
             self.options = []
             return
@@ -164,8 +169,10 @@ class Chooser:
             self.progress = 0.0
             return None
         best = self._keep_or_best()
-        if best is None or self.current is None or best.key != self.current.key:
+        if best is None:
             self.still.reset()
+        # Another part highlighted goes on counting where its joints held still (the left arm
+        # for the right): the child held still all along.
         self.current = best
         pos, conf = metres(self.person.bmap, frame)
         if self.gesture.update(now, pos, conf):
@@ -181,7 +188,7 @@ class Chooser:
             self.still.reset()
             self.progress = 0.0
             return None
-        self.progress = min(self.still.update(now, pos) / self.dwell, 1.0)
+        self.progress = min(self.still.update(now, pos, best.sources or None) / self.dwell, 1.0)
         if self.progress >= DWELLED:
             self._dwelled = (best, now)
         if self.progress >= 1.0 and not self.gesture.busy:

@@ -173,8 +173,9 @@ SECTIONS: dict[str, list[Key]] = {
         Key("performers", "performers", 2, "at most this many children perform at once (1 to 6)"),
         Key("dwell_seconds", "seconds", 1.5,
             "holding still this long selects the highlighted part (a ring counts down)"),
-        Key("still_metres", "metres", 0.08,
-            "still means no joint of the body part moves further than this during the dwell"),
+        Key("still_metres", "metres", 0.12,
+            "still means no joint the highlighted part binds moves further than this during the dwell "
+            "(measured from the pelvis and smoothed, so a child's sway is still)"),
         Key("cycle_gesture", "gesture", "raise_both_hands",
             "the gesture that skips to the next part: raise_both_hands, step_sideways or none"),
         Key("step_metres", "metres", 0.35, "how far a sideways step goes (cycle_gesture = step_sideways)"),

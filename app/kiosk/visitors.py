@@ -60,6 +60,7 @@ class Visitor:
     side: float = 1.0
     goodbye: bool = True
     seed: int = 0
+    sway: float = 0.0  # metres: how far held-out hands wobble (the body sways half that); 0: a statue
     _starts: list = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
@@ -129,6 +130,14 @@ class Visitor:
             hp = hip + [0.055 * h * sx, -0.02 * h, 0.0]
             out[f"{side}_hip"], out[f"{side}_knee"], out[f"{side}_foot"] = (
                 tuple(hp), tuple(hp + 0.24 * h * dl), tuple(hp + 0.48 * h * dl))
+        if m.kind == "raise":  # palms joined above the head
+            head = np.asarray(out["head"])
+            for side, sx in (("l", -1.0), ("r", 1.0)):
+                sh = np.asarray(out[f"{side}_shoulder"])
+                out[f"{side}_elbow"] = tuple(sh + 0.17 * h * np.array([0.5 * sx, 0.866, 0.0]))
+                out[f"{side}_hand"] = tuple(head + [0.04 * h * sx, 0.14 * h, 0.0])
+        if self.sway > 0:
+            out = self._swayed(out, t)
         if m.kind == "nan":
             return {k: (math.nan, math.nan, math.nan) for k in out}
         # A real sensor's jitter: about 4 mm.
@@ -137,6 +146,66 @@ class Visitor:
         for k in m.hidden:
             res.pop(k, None)
         return res
+
+
+    def _swayed(self, out: dict, t: float) -> dict:
+        """A child's sway: the whole body drifts by half ``sway`` (about 0.3 Hz), elbows and
+        hands wobble on top of it (about 1 Hz, hands the full ``sway``), each child with phases
+        of their own."""
+        ph = np.random.default_rng(self.seed + 17).uniform(0, 2 * math.pi, 9)
+        a = self.sway
+        body = np.array([0.5 * a * math.sin(2 * math.pi * 0.31 * t + ph[0]),
+                         0.1 * a * math.sin(2 * math.pi * 0.23 * t + ph[1]),
+                         0.3 * a * math.sin(2 * math.pi * 0.27 * t + ph[2])])
+        res = {}
+        for k, v in out.items():
+            extra = np.zeros(3)
+            if k.endswith(("_hand", "_elbow")):
+                o = 3 if k.startswith("l") else 6
+                w = 0.7 * a if k.endswith("_hand") else 0.35 * a
+                extra = w * np.array([math.sin(2 * math.pi * 0.9 * t + ph[o]), math.sin(2 * math.pi * 1.3 * t + ph[o + 1]),
+                                      0.5 * math.sin(2 * math.pi * 0.7 * t + ph[o + 2])])
+            res[k] = tuple(np.asarray(v) + body + extra)
+        return res
+
+
+def restless_child(seed: int, seconds: float = 600.0, sway: float = 0.05) -> list[Move]:
+    """A long stream of one restless child in front of the sensor (no entering, no leaving):
+    arms swinging around a pose for 1–3 s, then frozen in a pose for 1.2–3.5 s (swaying by
+    ``sway``), now and then a step aside or a quick pump of the arms over the head. Cut it at
+    any row (:func:`arrival_at`) for a child who walks in at that moment."""
+    rng = np.random.default_rng(seed)
+    poses = ("wide", "up", "down", "left_up")
+    moves, t = [], 0.0
+    while t < seconds:
+        r = rng.random()
+        pose = poses[int(rng.integers(len(poses)))]
+        if r < 0.1:
+            m = Move("step", 0.8, dx=float(rng.choice([-0.2, 0.2])))
+        elif r < 0.2:
+            m = Move("raise", 0.4)
+        elif r < 0.6:
+            m = Move("play", float(rng.uniform(1.0, 3.0)), pose=pose)
+        else:
+            m = Move("hold", float(rng.uniform(1.2, 3.5)), pose=pose)
+        moves.append(m)
+        t += m.seconds
+    return moves
+
+
+def arrival_at(moves: list[Move], row: int, arrive: float = 0.0, user: int = 1, seed: int = 0,
+               sway: float = 0.05, x: float = 0.0, z: float = 2.4) -> Visitor:
+    """A child who walks in (1.5 s) at ``arrive`` and goes on with ``moves`` from frame ``row``
+    on (the moves before it cut off), then stays."""
+    t0, cut, t = row / FRAME_RATE, [], 0.0
+    for m in moves:
+        if t + m.seconds > t0:
+            into = max(t0 - t, 0.0)
+            cut.append(Move(m.kind, m.seconds - into, pose=m.pose, dx=m.dx * (1 - into / max(m.seconds, 1e-9)),
+                            hidden=m.hidden))
+        t += m.seconds
+    return Visitor(user, arrive, [Move("enter", 1.5), *cut], x=x, z=z, height=1.2, side=1.0 if x >= 0 else -1.0,
+                   seed=seed, sway=sway)
 
 
 def _ease(f: float) -> float:
@@ -190,7 +259,7 @@ def child_moves(rng, pose: str, cycle: bool, gesture: str, play: float, dropout:
     next), play, maybe an occlusion or a NaN flood, walk out."""
     moves = [Move("enter", 1.5), Move("hold", 0.6, pose="down")]
     if cycle:  # shown a part they do not want: the gesture, then the same pose again
-        gest = Move("raise", 0.7) if gesture == "raise_both_hands" else Move("step", 0.8, dx=0.45)
+        gest = Move("raise", 1.0) if gesture == "raise_both_hands" else Move("step", 0.8, dx=0.45)
         moves += [Move("hold", 1.35, pose=pose), Move("hold", 0.4, pose="down"), gest, Move("hold", 0.4, pose="down")]
     moves.append(Move("hold", 2.6, pose=pose))
     first = play * rng.uniform(0.3, 0.7)

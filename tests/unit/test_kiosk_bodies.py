@@ -8,8 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from animesh.app.kiosk.bodies import (
-    RAISE_SECONDS,
+    SKIP_HOLD,
     Gesture,
+    device_range,
     Stillness,
     body_map,
     hands_raised,
@@ -68,22 +69,25 @@ def child_pose(visitor: Visitor, t: float, bm):
     return pos, conf
 
 
-def test_raised_hands_a_pump_is_a_gesture_a_held_pose_is_not():
+def test_the_skip_gesture_is_joined_hands_held_up_never_a_pump():
     bm = body_map(topology("kinect-v1"))
-    pump = Visitor(1, 0.0, [Move("hold", 1.0), Move("raise", 0.6), Move("hold", 1.0), Move("hold", 3.0, pose="up"),
-                            Move("hold", 1.0)], seed=3)
+    # Pumps of joined hands (shorter than the hold), arms held up apart (a pose that picks a
+    # part), then joined hands held up for a second: one event, SKIP_HOLD after they joined.
+    pumps = [m for _ in range(4) for m in (Move("raise", 0.4), Move("hold", 0.4))]
+    v = Visitor(1, 0.0, [Move("hold", 1.0), *pumps, Move("hold", 3.0, pose="up"), Move("hold", 0.5),
+                         Move("raise", 1.2), Move("hold", 1.0)], seed=3, sway=0.04)
     g = Gesture(bm, "raise_both_hands")
     events, busy = [], []
-    for k in range(int(pump.leave * 30)):
+    for k in range(int(v.leave * 30)):
         t = k / 30
-        pos, conf = child_pose(pump, t, bm)
+        pos, conf = child_pose(v, t, bm)
         if g.update(t, pos, conf):
             events.append(t)
         busy.append((t, g.busy))
-    # One event: the pump, as the hands come down; holding "up" for 3 s is a pose.
-    assert len(events) == 1 and 1.6 <= events[0] <= 1.7
-    assert any(b for t, b in busy if 1.0 < t < 1.6)            # while the hands are up: maybe a gesture
-    assert not any(b for t, b in busy if 2.6 + RAISE_SECONDS + 0.1 < t < 5.6)  # held longer: not
+    joined = 1.0 + 3.2 + 3.0 + 0.5
+    assert len(events) == 1 and joined + SKIP_HOLD - 0.05 <= events[0] <= joined + SKIP_HOLD + 0.1, events
+    assert any(b for t, b in busy if joined < t < joined + SKIP_HOLD)   # joined, not yet held: a dwell waits
+    assert not any(b for t, b in busy if 4.3 < t < 7.1)                  # arms up apart: no gesture at all
 
 
 def test_a_step_sideways_is_a_gesture_once_per_step():
@@ -98,8 +102,8 @@ def test_a_step_sideways_is_a_gesture_once_per_step():
 @settings(max_examples=40, deadline=None)
 @given(frac=st.floats(0.0, 0.99), radius=st.floats(0.05, 0.2), seed=st.integers(0, 2 ** 16))
 def test_stillness_counts_while_every_joint_stays_within_the_radius(frac, radius, seed):
-    # Two samples of a joint jittered by at most j per axis lie at most 2·sqrt(3)·j apart.
-    jitter = frac * radius / (2 * np.sqrt(3))
+    # A joint jittered by at most j per axis stays within sqrt(3)·j of any average of its samples.
+    jitter = frac * radius / np.sqrt(3)
     rng = np.random.default_rng(seed)
     base = rng.normal(size=(6, 3))
     s = Stillness(list(range(6)), radius)
@@ -108,8 +112,32 @@ def test_stillness_counts_while_every_joint_stays_within_the_radius(frac, radius
     # Jitter inside the radius: still since the first frame.
     assert held == pytest.approx(59 / 30)
     moved = base.copy()
-    moved[3] += [radius * 1.01, 0, 0]
-    assert s.update(61 / 30, moved + 2 * jitter) == 0.0  # one joint out: it starts again
+    moved[3] += [radius * 12, 0, 0]
+    assert s.update(61 / 30, moved) == 0.0                   # one joint moved away: it starts again
+    assert s.update(61 / 30, moved, which=[0, 1, 2]) > 1.9   # ... unless the part does not bind it
+
+
+def test_a_swaying_child_holds_still_and_a_walking_one_does_not():
+    bm = body_map(topology("kinect-v1"))
+    v = Visitor(1, 0.0, [Move("enter", 1.5), Move("hold", 3.0, pose="wide"), Move("play", 2.0, pose="wide")],
+                x=0.3, seed=5, sway=0.05)
+    s = Stillness(bm.part_joints("arms"), 0.12, root=bm.root)
+    held = {}
+    for k in range(int(v.leave * 30)):
+        t = k / 30
+        held[round(t, 2)] = s.update(t, *child_pose(v, t, bm)[:1])
+    # Walking in (arms hanging, the body moving): never still for long; holding a pose with
+    # a sway of 5 cm: still from about when the hold began; swinging the arms: not.
+    assert max(h for t, h in held.items() if t < 1.4) < 0.6
+    assert held[4.4] > 2.0  # (the arms take a few tenths to settle into the pose)
+    assert max(h for t, h in held.items() if t > 5.2) < 0.6
+
+
+def test_each_device_has_its_range_and_the_config_wins():
+    assert device_range("osceleton") == (0.8, 4.0) and device_range("kinectv2-osc") == (0.5, 4.5)
+    assert device_range("simulated-osceleton") == (0.8, 4.0)
+    assert device_range("azure-kinect", far=3.0) == (0.5, 3.0)
+    assert device_range("serial:/dev/ttyACM0") == (0.5, 4.0)
 
 
 def test_how_well_a_body_is_seen():
@@ -121,6 +149,9 @@ def test_how_well_a_body_is_seen():
     far = pos.copy()
     far[:, 2] += 2.0
     assert tracking(bm, far, conf, far=3.5) == "far"
+    near = pos.copy()
+    near[:, 2] -= 1.8
+    assert tracking(bm, near, conf, far=3.5, near=0.8) == "near" and tracking(bm, pos, conf, 3.5, 0.8) == ""
     half = conf.copy()
     half[bm.core[: len(bm.core) // 2 + 1]] = 0.0
     assert tracking(bm, pos, half, far=3.5) == "poor"
