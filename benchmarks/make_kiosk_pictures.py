@@ -1,6 +1,6 @@
 """The README's kiosk pictures (issue 12): each screen of ``animesh kiosk`` as it shows it, from
-simulated children on the built-in squid — attract, choosing (the dwell ring filling),
-performing, together, come closer (a NaN flood from the bridge), taking a nap (the bridge
+simulated children on the built-in squid — attract, choosing (the dwell ring filling, the
+"Freeze!" cue), performing, together, too far mid-play (the hint at the edge), come closer (a NaN flood from the bridge), taking a nap (the bridge
 stopped under a child) — written as ``docs/img/kiosk-SCREEN.png`` and a contact sheet
 ``docs/img/kiosk.png``. The frames are the kiosk's own (headless: EGL, or the software
 rasterizer without one), the same a screen would show.
@@ -28,7 +28,13 @@ FAULTS = [Visitor(3, 6.0, [Move("enter", 1.5), Move("hold", 3.0, pose="wide"), M
                            Move("hold", 30.0, pose="wide")], seed=13)]
 OUTAGE = Outage(16.0, 20.0)
 FAULT_SHOTS = {"come_closer": 12.5, "nap": 21.0}
-ORDER = ["attract", "choosing", "performing", "together", "come_closer", "nap"]
+# A child who plays, then steps back past the Kinect's 4 m: the creature stays, a hint shows.
+FAR = [Visitor(4, 8.0, [Move("enter", 1.5), Move("hold", 0.6), Move("hold", 2.6, pose="wide"),
+                        Move("play", 2.0, pose="wide"), Move("step", 0.8, dz=2.2), Move("play", 8.0, pose="wide")],
+               x=-0.3, side=-1.0, seed=14, sway=0.03)]
+FAR_SHOTS = {"far": 17.5}
+SCREEN_OF = {"far": "performing"}
+ORDER = ["attract", "choosing", "performing", "together", "far", "come_closer", "nap"]
 
 
 def _shoot(plan: VisitPlan, shots: dict, width: int, height: int, state_dir: str) -> dict:
@@ -43,7 +49,7 @@ def _shoot(plan: VisitPlan, shots: dict, width: int, height: int, state_dir: str
             kiosk.draw_next()  # the next frame is the picture
         if due and kiosk.now >= due[0][1] and kiosk.display.frame is not None:
             name, _ = due.pop(0)
-            if kiosk.director.screen != name:
+            if kiosk.director.screen != SCREEN_OF.get(name, name):
                 raise RuntimeError(f"at {kiosk.now:.1f} s the screen is {kiosk.director.screen}, not {name}")
             got[name] = kiosk.display.frame.copy()
     try:
@@ -57,9 +63,10 @@ def make(out: str, width: int = 640, height: int = 360) -> list[str]:
     with tempfile.TemporaryDirectory(prefix="animesh-kiosk-pictures-") as tmp:
         frames = _shoot(VisitPlan(PLAY, [], 60.0), SHOTS, width, height, os.path.join(tmp, "a"))
         frames.update(_shoot(VisitPlan(FAULTS, [OUTAGE], 60.0), FAULT_SHOTS, width, height, os.path.join(tmp, "b")))
+        frames.update(_shoot(VisitPlan(FAR, [], 60.0), FAR_SHOTS, width, height, os.path.join(tmp, "c")))
     os.makedirs(out, exist_ok=True)
     paths = [str(write_png(os.path.join(out, f"kiosk-{name.replace('_', '-')}.png"), frames[name])) for name in ORDER]
-    small = [f[::2, ::2] for f in (frames[n] for n in ORDER)]
+    small = [f[::2, ::2] for f in (frames[n] for n in ORDER if n != "far")]
     paths.append(str(write_png(os.path.join(out, "kiosk.png"), contact_sheet(small, cols=3))))
     return paths
 

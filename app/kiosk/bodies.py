@@ -24,7 +24,7 @@ GESTURE_REFRACTORY = 0.8  # seconds between two gestures
 SKIP_HOLD = 0.6          # hands joined above the head this long: the skip gesture
 JOINED_METRES = 0.25     # hands closer than this are joined (a Leap's palms: LEAP_JOINED)
 LEAP_JOINED = 0.12
-SMOOTH_SECONDS = 0.2     # stillness looks at joints smoothed over about this long
+SMOOTH_SECONDS = 0.12    # stillness looks at joints smoothed over about this long
 ROOT_RADIUS = 0.12       # a pelvis this far from where it stood is a child walking, not holding still
 ANCHOR_SECONDS = 1.0     # where a joint is held follows it this slowly (a sway stays near it)
 
@@ -289,7 +289,7 @@ class Stillness:
             self._pose += b * (self._smooth - self._pose)
             moved = np.linalg.norm(self._smooth - self._pose, axis=1) > self.radius
             if here is not None:
-                self._where += (1.0 - np.exp(-dt / (0.5 * ANCHOR_SECONDS))) * (here - self._where)
+                self._where += (1.0 - np.exp(-dt / (0.3 * ANCHOR_SECONDS))) * (here - self._where)
                 if float(np.linalg.norm(here - self._where)) > ROOT_RADIUS:
                     moved[:] = True
             self._pose[moved], self._since[moved] = self._smooth[moved], t

@@ -189,9 +189,13 @@ class Chooser:
             self.progress = 0.0
             return None
         self.progress = min(self.still.update(now, pos, best.sources or None) / self.dwell, 1.0)
+        if self.gesture.busy:
+            # Hands joined above the head: the skip gesture may be under way; it is no part to pick.
+            self.progress = 0.0
+            return None
         if self.progress >= DWELLED:
             self._dwelled = (best, now)
-        if self.progress >= 1.0 and not self.gesture.busy:
+        if self.progress >= 1.0:
             self.still.reset()
             return "select", best
         return None

@@ -16,8 +16,8 @@ Once per frame, after the sessions ticked, :meth:`Director.update`:
 6. gives each performer seen badly (too far, too near, half hidden) for
    ``come_closer_after_seconds`` a ``hint``: an overlay at the screen's edge, never a screen
    that hides their creature;
-7. picks the screen: ``nap`` (every device is down), ``come_closer`` (nobody performs and every
-   body there has been tracked badly or too far for ``come_closer_after_seconds``), ``together`` (two or more
+7. picks the screen: ``nap`` (every device is down), ``come_closer`` (nobody performs a part and
+   every body there has been tracked badly or too far for ``come_closer_after_seconds``), ``together`` (two or more
    performers), ``performing``, ``choosing``, ``waiting`` (creatures awake, nobody there) or
    ``attract``.
 
@@ -292,7 +292,8 @@ class Director:
         if self.routes and all(r.down for r in self.routes):
             return "nap"
         there = [p for p in people.values() if p.present(now)]
-        if not self.performers and there and all(p.quality != "" and now - p.quality_since >=
+        performing = any(p.option is not None for p in self.performers.values())
+        if not performing and there and all(p.quality != "" and now - p.quality_since >=
                                                  self.k.come_closer_after_seconds for p in there):
             return "come_closer"
         n = len(self.performers)

@@ -53,11 +53,18 @@ def unit_text(config_path: str, scope: str = "user", executable: str | None = No
               "[Service]", "Type=simple", f"ExecStart={cmd}",
               f"WorkingDirectory={os.path.dirname(cfg)}",
               f"Environment=DISPLAY={disp}"]
+    # The X server's cookie: the session's own where this is printed from one, else where a
+    # bare X session (startx, a display manager without a desktop) keeps it.
+    xauth = os.environ.get("XAUTHORITY")
     if scope == "system":
-        lines += [f"User={getpass.getuser()}", f"Environment=XAUTHORITY={os.path.expanduser('~/.Xauthority')}"]
+        lines += [f"User={getpass.getuser()}", f"Environment=XAUTHORITY={xauth or os.path.expanduser('~/.Xauthority')}"]
+    else:
+        lines += [f"Environment=XAUTHORITY={xauth or '%h/.Xauthority'}"]
     lines += ["# the exit keys end it with status 0; a crash, a kill or a stall (status 3) restarts it",
               "Restart=on-failure", "RestartSec=2", "TimeoutStopSec=10", "",
-              "[Install]", "WantedBy=" + ("graphical-session.target" if scope == "user" else "graphical.target"), ""]
+              # default.target: a bare X session has no graphical-session.target; before the
+              # display is up the kiosk exits ("no screen") and is started again 2 s later.
+              "[Install]", "WantedBy=" + ("default.target" if scope == "user" else "graphical.target"), ""]
     return "\n".join(lines)
 
 

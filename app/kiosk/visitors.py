@@ -35,7 +35,7 @@ class Move:
     """One segment of a choreography: ``kind`` and how long it lasts (seconds).
 
     kinds: ``enter`` (walk in from the side named by ``side`` to ``x``), ``hold`` (arms at
-    ``pose``, still), ``raise`` (both hands above the head), ``step`` (``dx`` metres sideways),
+    ``pose``, still), ``raise`` (palms joined above the head), ``step`` (``dx`` metres sideways, ``dz`` back),
     ``play`` (arms swinging around ``pose``), ``leave`` (walk out to the side), ``occlude``
     (as ``play`` but ``hidden`` joints are not sent), ``nan`` (every coordinate NaN)."""
 
@@ -44,6 +44,7 @@ class Move:
     pose: str = "down"
     dx: float = 0.0
     hidden: tuple = ()
+    dz: float = 0.0  # with ``step``: metres away from the sensor (negative: toward it)
 
 
 @dataclass
@@ -94,6 +95,14 @@ class Visitor:
             return x + (edge - x) * _ease(frac)
         return x
 
+    def _z_at(self, t: float) -> float:
+        """How far from the sensor the child stands at ``t`` (steps back and forth add up)."""
+        z = self.z
+        for m, s in zip(self.moves, self._starts):
+            if m.kind == "step" and m.dz:
+                z += m.dz * float(np.clip((t - s) / max(m.seconds, 1e-9), 0.0, 1.0))
+        return z
+
     def joints(self, t: float) -> dict[str, tuple[float, float, float]] | None:
         """The OpenNI joints OSCeleton would send at ``t`` (metres), NaN coordinates during a
         ``nan`` move; hidden joints left out; None while the child is not there."""
@@ -114,7 +123,7 @@ class Visitor:
             ra += 35.0 * math.sin(ph + 1.3)
         elif walking:
             la, ra = 15.0 + 10.0 * math.sin(6 * into), 15.0 - 10.0 * math.sin(6 * into)
-        hip = np.array([x, -1.0 + 0.53 * h, self.z])   # the sensor stands 1 m above the floor
+        hip = np.array([x, -1.0 + 0.53 * h, self._z_at(t)])   # the sensor stands 1 m above the floor
         neck = hip + [0.0, 0.29 * h, 0.0]
         out = {"torso": tuple(hip + [0.0, 0.14 * h, 0.0]), "neck": tuple(neck),
                "head": tuple(neck + [0.0, 0.11 * h, 0.0])}
@@ -201,8 +210,8 @@ def arrival_at(moves: list[Move], row: int, arrive: float = 0.0, user: int = 1, 
     for m in moves:
         if t + m.seconds > t0:
             into = max(t0 - t, 0.0)
-            cut.append(Move(m.kind, m.seconds - into, pose=m.pose, dx=m.dx * (1 - into / max(m.seconds, 1e-9)),
-                            hidden=m.hidden))
+            left = 1 - into / max(m.seconds, 1e-9)
+            cut.append(Move(m.kind, m.seconds - into, pose=m.pose, dx=m.dx * left, hidden=m.hidden, dz=m.dz * left))
         t += m.seconds
     return Visitor(user, arrive, [Move("enter", 1.5), *cut], x=x, z=z, height=1.2, side=1.0 if x >= 0 else -1.0,
                    seed=seed, sway=sway)

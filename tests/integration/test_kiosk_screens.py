@@ -52,6 +52,20 @@ def xdotool(display: str, *args) -> str:
                           text=True, timeout=20).stdout
 
 
+def _luminance(rgb) -> float:
+    c = np.asarray(rgb, float)
+    c = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return float(c @ [0.2126, 0.7152, 0.0722])
+
+
+def tint_contrast(rgb255, material) -> float:
+    """WCAG contrast ratio between a material and a colour blended into it at 65 % (the
+    faintest tint of a part being chosen), written out here from the WCAG 2 definition."""
+    blend = 0.35 * np.asarray(material) + 0.65 * np.asarray(rgb255) / 255.0
+    lo, hi = sorted((_luminance(blend), _luminance(material)))
+    return (hi + 0.05) / (lo + 0.05)
+
+
 def check_screen(name: str, img: np.ndarray, bar) -> None:
     """What each screen must show, as the viewer sees it (800 x 600: the 480 x 270 picture
     scaled to 800 x 450 between two bars)."""
@@ -71,13 +85,20 @@ def check_screen(name: str, img: np.ndarray, bar) -> None:
     elif name in ("choosing", "performing"):
         assert near(pic, BLUE, 45).sum() > 150                    # the child's figure (and ring)
         assert near(pic, GREEN, 45).sum() < 20
+        cue = pic[8:85, 15:200]                                    # the top left corner of the picture
+        if name == "choosing":
+            # The cue: a white panel, a drawn child (the orange shirt), the word (dark ink).
+            assert (cue.min(axis=2) > 200).mean() > 0.4
+            assert near(cue, (255, 122, 89), 35).sum() > 30 and (cue.max(axis=2) < 90).sum() > 80
+        else:
+            assert (cue.min(axis=2) > 200).mean() < 0.05          # chosen: the cue is gone
         assert (pic[330:450, 200:600].min(axis=2) > 220).mean() < 0.05  # no invitation
         if name == "performing":
             # The tentacles the child drives, tinted in their colour across the creature.
             creature = blueish[: int(0.8 * 450)]
             assert creature[:, :370].sum() > 300 and creature[:, 430:].sum() > 300  # both, left and right
     elif name == "together":
-        assert near(pic, BLUE, 45).sum() > 150 and near(pic, GREEN, 45).sum() > 150
+        assert near(pic, BLUE, 45).sum() > 150
     elif name == "come_closer":
         warm = (img[..., 0] > 200) & (img[..., 1] > 140) & (img[..., 2] < 220)
         assert warm.mean() > 0.6                                  # the whole screen: the day picture
@@ -141,6 +162,7 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
         peer = subprocess.Popen([sys.executable, str(PEER), str(udp), "screens"])
         killed_at = None
         want = ["choosing", "performing", "together", "come_closer", "nap"]
+        colours, far_seen = [], 0
         deadline = time.monotonic() + 120
         while want or killed_at is None or "after_nap" not in shots:
             assert time.monotonic() < deadline, f"screens not seen: {want}; last status {s}"
@@ -150,6 +172,11 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
             if screen in want and s.get("screen_since", 0) >= 0.5:
                 shots[screen] = screenshot(xvfb)
                 want.remove(screen)
+                if screen == "together":
+                    colours = [p["colour"] for p in s["performers"]]
+            far_seen = far_seen + 1 if any(p.get("hint") == "far" for p in s.get("performers", [])) else 0
+            if far_seen == 3 and "far" not in shots:  # the first child stepped back past the range
+                shots["far"], far_screen = screenshot(xvfb), screen
             if killed_at is None and "come_closer" in shots and screen == "performing":
                 peer.send_signal(signal.SIGKILL)  # the bridge dies under a child in mid-view
                 peer.wait()
@@ -164,8 +191,24 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
         for name, img in shots.items():
             Image.fromarray(img).save(tmp_path / f"screen-{name}.png")
         for name, img in shots.items():
-            if name != "after_nap":
+            if name not in ("after_nap", "far"):
                 check_screen(name, img, bar)
+        # Too far mid-performance: the creature stays (no "come closer" screen), a hint at the
+        # bottom edge under the child who stepped back (on the left: x = -0.5 m).
+        assert "far" in shots, "no far hint seen"
+        assert far_screen in ("performing", "together"), far_screen
+        edge = shots["far"][525 - 60:525]
+        hint = near(edge, (255, 140, 60), 40)
+        assert hint[:, :400].sum() > 60 and hint[:, 400:].sum() < 10
+        # Figures where the children stand, as in a mirror: the first (x = -0.5 m) on the left,
+        # the second (x = +0.5 m) on the right, each in a colour that shows on the squid.
+        assert len(colours) == 2
+        rgb = [np.array([int(c[i:i + 2], 16) for i in (1, 3, 5)]) for c in colours]
+        feet = shots["together"][525 - 90:525]
+        assert near(feet[:, :400], rgb[0], 40).sum() > 60 and near(feet[:, 400:], rgb[0], 40).sum() < 15
+        assert near(feet[:, 400:], rgb[1], 40).sum() > 60 and near(feet[:, :400], rgb[1], 40).sum() < 15
+        squid = np.array([0.897, 0.518, 0.433])  # the squid's mean vertex colour
+        assert all(tint_contrast(c, squid) >= 1.3 for c in rgb), colours
         # Escape and other keys do nothing; the exit chord ends it, with status 0.
         xdotool(xvfb, "windowfocus", "--sync", win[0])
         xdotool(xvfb, "key", "Escape", "q", "ctrl+q", "alt+F4")

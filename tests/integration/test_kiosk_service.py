@@ -65,7 +65,8 @@ def wait_status(port: int, proc, timeout: float = 120.0) -> dict:
 
 def test_the_printed_unit_restarts_on_failure_after_the_display(tmp_path, run_cli):
     cfg = write_config(tmp_path, free_port())
-    for scope, target in (("user", "graphical-session.target"), ("system", "graphical.target")):
+    for scope, target, wanted in (("user", "graphical-session.target", "default.target"),
+                                  ("system", "graphical.target", "graphical.target")):
         rc, out, err = run_cli("kiosk", "--config", cfg, "--print-service", "--scope", scope)
         assert rc == 0, err
         unit = configparser.ConfigParser(interpolation=None, strict=False)
@@ -76,7 +77,9 @@ def test_the_printed_unit_restarts_on_failure_after_the_display(tmp_path, run_cl
         assert svc["Restart"] == "on-failure"
         exe, *argv = svc["ExecStart"].split()
         assert os.access(exe, os.X_OK) and argv == ["kiosk", "--config", str(cfg.resolve())]
-        assert unit["Install"]["WantedBy"] == target
+        assert unit["Install"]["WantedBy"] == wanted  # a bare X session reaches no graphical-session.target
+        env = dict(line.split("=", 2)[1:] for line in out.splitlines() if line.startswith("Environment="))
+        assert env.get("DISPLAY") and env.get("XAUTHORITY"), out  # what a bare X session lacks
         path = tmp_path / f"animesh-kiosk-{scope}.service"
         path.write_text(out)
         if shutil.which("systemd-analyze"):  # systemd's own reading of it, where systemd is

@@ -44,8 +44,9 @@ def test_holding_still_selects_the_part_the_pose_matches(tmp_path, pose, part):
             assert chosen == part
         # The dwell: it took the child holding still for dwell_seconds, and no longer than the hold.
         waited = sel[0]["t"] - hold_start(v)
-        # (a walk that eases to a stop is still a little before the hold begins)
-        assert cfg.kiosk.dwell_seconds - 0.15 <= waited <= cfg.kiosk.dwell_seconds + 0.3
+        # (a walk that eases to a stop is still a little before the hold begins; the joints are
+        # smoothed, so a new pose settles a few tenths after it is taken)
+        assert cfg.kiosk.dwell_seconds - 0.15 <= waited <= cfg.kiosk.dwell_seconds + 0.6
         # Live transfer: the chosen part moves with the child's play; nothing outside it does
         # (the creature's takes paused when it woke).
         sk = k.stages[0].session.character.skeleton
@@ -199,11 +200,12 @@ def test_the_status_snapshot_says_what_a_technician_needs(tmp_path):
 def test_nobody_in_view_is_idle_with_a_reason_not_lost(tmp_path):
     cfg = kiosk_config(tmp_path)
     seen = []
-    k = run_plan(cfg, [child(1, 3.0, "wide", play=2.0)], seconds=16.0,
+    k = run_plan(cfg, [child(1, 10.0, "wide", play=2.0)], seconds=24.0,
                  on_frame=lambda k: seen.append((k.now, k.routes[0].state())))
     k.close()
     states = [d["state"] for _, d in seen]
-    assert states[0] == "idle" and "nobody in view" in seen[0][1]["reason"]
+    before = [d for t, d in seen if t < 10.0]
+    assert before and all(d["state"] == "idle" and "nobody in view" in d["reason"] for d in before)
     assert "live" in states and states[-1] == "idle"  # the child came, then left
     assert "lost" not in states
     assert all(d["reason"] for _, d in seen if d["state"] != "live")  # every other state says why

@@ -19,7 +19,8 @@ from pythonosc.udp_client import SimpleUDPClient
 from animesh.app.kiosk.visitors import FRAME_RATE, Move, Visitor
 
 # Seconds from the start of the scenario. "screens": attract, one child (choosing, then
-# performing, half hidden for a second), a second (together), both leave (attract again), a
+# performing, half hidden for a second, then a step back past the sensor's range for 3 s: a
+# hint at the edge, the creature stays), a second (together), both leave (attract again), a
 # third child whose frames go NaN for a while (come closer) and who stays in the middle of the
 # view (for the bridge to be killed under them: nap).
 SCENARIOS = {
@@ -27,7 +28,9 @@ SCENARIOS = {
         Visitor(1, 3.0, [Move("enter", 1.5), Move("play", 4.0, pose="wide"), Move("hold", 3.0, pose="wide"),
                          Move("play", 4.0, pose="wide"),
                          Move("occlude", 1.0, pose="wide", hidden=("l_hand", "l_elbow", "r_knee", "r_foot")),
-                         Move("play", 7.0, pose="wide"), Move("leave", 1.5)], x=-0.5, seed=1),
+                         Move("play", 1.0, pose="wide"), Move("step", 0.8, dz=2.2), Move("play", 3.4, pose="wide"),
+                         Move("step", 0.8, dz=-2.2), Move("play", 1.0, pose="wide"), Move("leave", 1.5)],
+                x=-0.5, seed=1),
         Visitor(2, 13.0, [Move("enter", 1.5), Move("play", 2.0, pose="down"), Move("hold", 3.0, pose="down"),
                           Move("play", 6.5, pose="down"), Move("leave", 1.5)], x=0.5, side=1.0, seed=2),
         Visitor(3, 35.0, [Move("enter", 1.5), Move("play", 3.0, pose="wide"), Move("nan", 4.0),
