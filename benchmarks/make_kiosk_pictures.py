@@ -24,7 +24,9 @@ PLAY = [Visitor(1, 8.0, [Move("enter", 1.5), Move("hold", 0.6), Move("hold", 2.6
         Visitor(2, 16.0, [Move("enter", 1.5), Move("hold", 2.6, pose="down"), Move("play", 10.0, pose="down"),
                           Move("leave", 1.5)], x=0.45, seed=12)]
 SHOTS = {"attract": 7.0, "choosing": 11.0, "performing": 14.5, "together": 22.5}
-FAULTS = [Visitor(3, 6.0, [Move("enter", 1.5), Move("hold", 3.0, pose="wide"), Move("nan", 3.0),
+# Still choosing (arms swinging) when the bridge's frames turn to NaN: nobody performs a part
+# yet, so the whole screen asks to come closer.
+FAULTS = [Visitor(3, 6.0, [Move("enter", 1.5), Move("play", 3.0, pose="wide"), Move("nan", 3.0),
                            Move("hold", 30.0, pose="wide")], seed=13)]
 OUTAGE = Outage(16.0, 20.0)
 FAULT_SHOTS = {"come_closer": 12.5, "nap": 21.0}

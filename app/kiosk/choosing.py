@@ -184,7 +184,9 @@ class Chooser:
             target = seen[0] if seen is not None else best
             self._dwelled = None
             return ("cycle", target) if target is not None else None
-        if best is None:
+        if best is None or self.person.quality:
+            # Nothing to pick, or the child is seen badly: the device feed holds their last
+            # good pose through a dropout, and a held pose is not a child holding still.
             self.still.reset()
             self.progress = 0.0
             return None
