@@ -162,7 +162,7 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
         peer = subprocess.Popen([sys.executable, str(PEER), str(udp), "screens"])
         killed_at = None
         want = ["choosing", "performing", "together", "come_closer", "nap"]
-        colours, far_seen = [], 0
+        colours = []
         deadline = time.monotonic() + 120
         while want or killed_at is None or "after_nap" not in shots:
             assert time.monotonic() < deadline, f"screens not seen: {want}; last status {s}"
@@ -174,9 +174,6 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
                 want.remove(screen)
                 if screen == "together":
                     colours = [p["colour"] for p in s["performers"]]
-            far_seen = far_seen + 1 if any(p.get("hint") == "far" for p in s.get("performers", [])) else 0
-            if far_seen == 3 and "far" not in shots:  # the first child stepped back past the range
-                shots["far"], far_screen = screenshot(xvfb), screen
             if killed_at is None and "come_closer" in shots and screen == "performing":
                 peer.send_signal(signal.SIGKILL)  # the bridge dies under a child in mid-view
                 peer.wait()
@@ -191,15 +188,8 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
         for name, img in shots.items():
             Image.fromarray(img).save(tmp_path / f"screen-{name}.png")
         for name, img in shots.items():
-            if name not in ("after_nap", "far"):
+            if name != "after_nap":
                 check_screen(name, img, bar)
-        # Too far mid-performance: the creature stays (no "come closer" screen), a hint at the
-        # bottom edge under the child who stepped back (on the left: x = -0.5 m).
-        assert "far" in shots, "no far hint seen"
-        assert far_screen in ("performing", "together"), far_screen
-        edge = shots["far"][525 - 60:525]
-        hint = near(edge, (255, 140, 60), 40)
-        assert hint[:, :400].sum() > 60 and hint[:, 400:].sum() < 10
         # Figures where the children stand, as in a mirror: the first (x = -0.5 m) on the left,
         # the second (x = +0.5 m) on the right, each in a colour that shows on the squid.
         assert len(colours) == 2
@@ -235,7 +225,7 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
     # Half hidden for a second (an occlusion) is not leaving: the first child played on to the end.
     joined = next(e["t"] for e in events if e["event"] == "join" and e["performer"] == "p1")
     left = [e["t"] for e in events if e["event"] == "leave" and e["performer"] == "p1"]
-    assert len(left) == 1 and left[0] - joined > 20.0
+    assert len(left) == 1 and left[0] - joined > 20.0, [e for e in events if e["event"] in ("join", "leave", "hint")]
     nap = next(e for e in events if e["event"] == "screen" and e["screen"] == "nap")
     assert "silent" in nap["reason"]
     run = json.loads((state / "run.json").read_text())

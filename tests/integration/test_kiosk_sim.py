@@ -261,3 +261,35 @@ def test_with_two_creatures_each_child_wakes_the_free_one(tmp_path, data_dir):
         assert [st.session.next_tick for st in k.stages][0] == k.stages[1].session.next_tick  # in step
     finally:
         k.close()
+
+
+def test_too_far_mid_play_is_a_hint_at_the_edge_and_the_creature_stays(tmp_path):
+    cfg = kiosk_config(tmp_path)
+    v = child(1, 6.0, "wide", play=2.0, x=-0.5,
+              extra=(Move("step", 0.8, dz=2.2), Move("play", 4.0, pose="wide"), Move("step", 0.8, dz=-2.2),
+                     Move("play", 2.0, pose="wide")))
+    shots = []
+
+    def watch(k):
+        perf = next(iter(k.director.performers.values()), None)
+        if perf is not None and perf.hint == "far" and not shots:
+            k.draw_next()
+            shots.append(None)
+        elif shots and shots[-1] is None and k.display.frame is not None:
+            shots[-1] = (k.director.screen, k.display.frame.copy())
+    k = run_plan(cfg, [v], seconds=24.0, on_frame=watch, draw=True)
+    k.close()
+    hints = [e for e in events(tmp_path, "hint")]
+    back = v.arrive + 1.5 + 0.6 + 2.6 + 2.0  # when the step back begins
+    assert hints[0]["hint"] == "far" and back < hints[0]["t"] < back + 0.8 + 1.0 + 0.5   # past 4 m for a second
+    assert hints[1]["hint"] == "none" and hints[1]["t"] < back + 0.8 + 4.0 + 0.8
+    assert "come_closer" not in screens(tmp_path)
+    # The child played on to the end: no leave until they walked out.
+    leave = [e["t"] for e in events(tmp_path, "leave")]
+    assert len(leave) == 1 and leave[0] >= v.leave - 1.6
+    screen, frame = shots[0]
+    assert screen == "performing"
+    h, w, _ = frame.shape
+    edge = frame[int(0.88 * h):]
+    orange = (np.abs(edge.astype(int) - [255, 140, 60]).max(axis=2) <= 40)
+    assert orange[:, : w // 2].sum() > 100 and orange[:, w // 2:].sum() < 10   # under the child, on the left
