@@ -194,7 +194,7 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
         # the second (x = +0.5 m) on the right, each in a colour that shows on the squid.
         assert len(colours) == 2
         rgb = [np.array([int(c[i:i + 2], 16) for i in (1, 3, 5)]) for c in colours]
-        feet = shots["together"][525 - 90:525]
+        feet = shots["together"][525 - 35:525 - 5]  # the legs: below where the tentacles reach
         assert near(feet[:, :400], rgb[0], 40).sum() > 60 and near(feet[:, 400:], rgb[0], 40).sum() < 15
         assert near(feet[:, 400:], rgb[1], 40).sum() > 60 and near(feet[:, :400], rgb[1], 40).sum() < 15
         squid = np.array([0.897, 0.518, 0.433])  # the squid's mean vertex colour
