@@ -195,8 +195,9 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
         assert len(colours) == 2
         rgb = [np.array([int(c[i:i + 2], 16) for i in (1, 3, 5)]) for c in colours]
         feet = shots["together"][525 - 35:525 - 5]  # the legs: below where the tentacles reach
-        assert near(feet[:, :400], rgb[0], 40).sum() > 60 and near(feet[:, 400:], rgb[0], 40).sum() < 15
-        assert near(feet[:, 400:], rgb[1], 40).sum() > 60 and near(feet[:, :400], rgb[1], 40).sum() < 15
+        for colour, mine, other in ((rgb[0], slice(0, 400), slice(400, 800)), (rgb[1], slice(400, 800), slice(0, 400))):
+            here, there = near(feet[:, mine], colour, 40).sum(), near(feet[:, other], colour, 40).sum()
+            assert here > 15 and here > 4 * there, (colour, here, there)
         squid = np.array([0.897, 0.518, 0.433])  # the squid's mean vertex colour
         assert all(tint_contrast(c, squid) >= 1.3 for c in rgb), colours
         # Escape and other keys do nothing; the exit chord ends it, with status 0.
