@@ -42,6 +42,7 @@ class Option:
     joints: set[int]
     tips: list[str]
     pairs: list[str]
+    sources: list[int] = None  # the device joints the pairs bind (what must hold still)
 
 
 class Chooser:
@@ -69,7 +70,10 @@ class Chooser:
             # whichever elbow is nearest the centre this frame.
             state.source_root = person.bmap.parts[b][0] if b != "all" else None
         joints = sorted({j for b in self.drive for j in person.bmap.part_joints(b)})
-        self.still = Stillness(joints, still)
+        # Stillness is judged on the joints the highlighted part would bind (see update),
+        # relative to the pelvis, so a swaying child still holds still.
+        self.still = Stillness(joints, still, root=person.bmap.root)
+        self._source_index = {n: i for i, n in enumerate(person.bmap.names)}
         self.gesture = Gesture(person.bmap, gesture, step)
         self.tap = ensure_capture(stage.world, slot.se)  # the newest frame ingest captured
         self.options: list[Option] = []
@@ -123,8 +127,9 @@ class Chooser:
                     self._known[key] = None
                     continue
                 target = [stage.character.skeleton.index(n) for _, t in pairs for n in t]
+                sources = sorted({self._source_index[n] for s, _ in pairs for n in s if n in self._source_index})
                 self._known[key] = Option(body, key, float(m.score), stage.part_joints(target), tips,
-                                          [",".join(s) + "=" + ",".join(t) for s, t in pairs])
+                                          [",".join(s) + "=" + ",".join(t) for s, t in pairs], sources)
         if not fresh:
             self.options = []
             return
@@ -165,8 +170,10 @@ class Chooser:
             self.progress = 0.0
             return None
         best = self._keep_or_best()
-        if best is None or self.current is None or best.key != self.current.key:
+        if best is None:
             self.still.reset()
+        # Another part highlighted goes on counting where its joints held still (the left arm
+        # for the right): the child held still all along.
         self.current = best
         pos, conf = metres(self.person.bmap, frame)
         if self.gesture.update(now, pos, conf):
@@ -178,14 +185,20 @@ class Chooser:
             target = seen[0] if seen is not None else best
             self._dwelled = None
             return ("cycle", target) if target is not None else None
-        if best is None:
+        if best is None or self.person.quality:
+            # Nothing to pick, or the child is seen badly: the device feed holds their last
+            # good pose through a dropout, and a held pose is not a child holding still.
             self.still.reset()
             self.progress = 0.0
             return None
-        self.progress = min(self.still.update(now, pos) / self.dwell, 1.0)
+        self.progress = min(self.still.update(now, pos, best.sources or None) / self.dwell, 1.0)
+        if self.gesture.busy:
+            # Hands joined above the head: the skip gesture may be under way; it is no part to pick.
+            self.progress = 0.0
+            return None
         if self.progress >= DWELLED:
             self._dwelled = (best, now)
-        if self.progress >= 1.0 and not self.gesture.busy:
+        if self.progress >= 1.0:
             self.still.reset()
             return "select", best
         return None

@@ -44,8 +44,9 @@ def test_holding_still_selects_the_part_the_pose_matches(tmp_path, pose, part):
             assert chosen == part
         # The dwell: it took the child holding still for dwell_seconds, and no longer than the hold.
         waited = sel[0]["t"] - hold_start(v)
-        # (a walk that eases to a stop is still a little before the hold begins)
-        assert cfg.kiosk.dwell_seconds - 0.15 <= waited <= cfg.kiosk.dwell_seconds + 0.3
+        # (a walk that eases to a stop is still a little before the hold begins; the joints are
+        # smoothed, so a new pose settles a few tenths after it is taken)
+        assert cfg.kiosk.dwell_seconds - 0.15 <= waited <= cfg.kiosk.dwell_seconds + 0.6
         # Live transfer: the chosen part moves with the child's play; nothing outside it does
         # (the creature's takes paused when it woke).
         sk = k.stages[0].session.character.skeleton
@@ -136,7 +137,7 @@ def test_with_recording_allowed_only_takes_are_kept_and_attract_plays_them(tmp_p
         k2.close()
 
 
-def test_nan_floods_ask_to_come_closer_and_a_dead_bridge_takes_a_nap(tmp_path):
+def test_nan_floods_give_a_hint_not_a_screen_and_a_dead_bridge_takes_a_nap(tmp_path):
     cfg = kiosk_config(tmp_path)
     v = child(1, 6.0, "wide", play=3.0, extra=(Move("nan", 2.5), Move("play", 2.0, pose="wide"),
                                                 Move("hold", 14.0, pose="wide")))
@@ -145,9 +146,14 @@ def test_nan_floods_ask_to_come_closer_and_a_dead_bridge_takes_a_nap(tmp_path):
     k.close()
     shown = events(tmp_path, "screen")
     names = [e["screen"] for e in shown]
-    closer = next(e for e in shown if e["screen"] == "come_closer")
+    # Mid-performance the creature stays on screen: the child gets a hint at the edge.
+    hint = next(e for e in events(tmp_path, "hint") if e["hint"] != "none")
     flood = v.arrive + 1.5 + 0.6 + 2.6 + 3.0
-    assert flood + cfg.kiosk.come_closer_after_seconds - 0.05 <= closer["t"] <= flood + 1.2
+    assert hint["hint"] == "poor"
+    assert flood + cfg.kiosk.come_closer_after_seconds - 0.05 <= hint["t"] <= flood + 1.2
+    assert not any(e["screen"] == "come_closer" and flood <= e["t"] <= flood + 2.5 for e in shown)
+    back = next(e for e in events(tmp_path, "hint") if e["t"] > hint["t"])
+    assert back["hint"] == "none" and back["t"] <= flood + 2.5 + 0.5  # tracked again: the hint goes
     nap = next(e for e in shown if e["screen"] == "nap")
     assert nap["t"] == pytest.approx(outage[0] + cfg.devices[0].nap_after_seconds, abs=0.1)
     assert "silent" in nap["reason"]
@@ -189,6 +195,20 @@ def test_the_status_snapshot_says_what_a_technician_needs(tmp_path):
             assert key in snap
     finally:
         k.close()
+
+
+def test_nobody_in_view_is_idle_with_a_reason_not_lost(tmp_path):
+    cfg = kiosk_config(tmp_path)
+    seen = []
+    k = run_plan(cfg, [child(1, 10.0, "wide", play=2.0)], seconds=24.0,
+                 on_frame=lambda k: seen.append((k.now, k.routes[0].state())))
+    k.close()
+    states = [d["state"] for _, d in seen]
+    before = [d for t, d in seen if t < 10.0]
+    assert before and all(d["state"] == "idle" and "nobody in view" in d["reason"] for d in before)
+    assert "live" in states and states[-1] == "idle"  # the child came, then left
+    assert "lost" not in states
+    assert all(d["reason"] for _, d in seen if d["state"] != "live")  # every other state says why
 
 
 def test_two_minutes_of_visitors_soak(tmp_path):
@@ -241,3 +261,35 @@ def test_with_two_creatures_each_child_wakes_the_free_one(tmp_path, data_dir):
         assert [st.session.next_tick for st in k.stages][0] == k.stages[1].session.next_tick  # in step
     finally:
         k.close()
+
+
+def test_too_far_mid_play_is_a_hint_at_the_edge_and_the_creature_stays(tmp_path):
+    cfg = kiosk_config(tmp_path)
+    v = child(1, 6.0, "wide", play=2.0, x=-0.5,
+              extra=(Move("step", 0.8, dz=2.2), Move("play", 4.0, pose="wide"), Move("step", 0.8, dz=-2.2),
+                     Move("play", 2.0, pose="wide")))
+    shots = []
+
+    def watch(k):
+        perf = next(iter(k.director.performers.values()), None)
+        if perf is not None and perf.hint == "far" and not shots:
+            k.draw_next()
+            shots.append(None)
+        elif shots and shots[-1] is None and k.display.frame is not None:
+            shots[-1] = (k.director.screen, k.display.frame.copy())
+    k = run_plan(cfg, [v], seconds=24.0, on_frame=watch, draw=True)
+    k.close()
+    hints = [e for e in events(tmp_path, "hint")]
+    back = v.arrive + 1.5 + 0.6 + 2.6 + 2.0  # when the step back begins
+    assert hints[0]["hint"] == "far" and back < hints[0]["t"] < back + 0.8 + 1.0 + 0.5   # past 4 m for a second
+    assert hints[1]["hint"] == "none" and hints[1]["t"] < back + 0.8 + 4.0 + 0.8
+    assert "come_closer" not in screens(tmp_path)
+    # The child played on to the end: no leave until they walked out.
+    leave = [e["t"] for e in events(tmp_path, "leave")]
+    assert len(leave) == 1 and leave[0] >= v.leave - 1.6
+    screen, frame = shots[0]
+    assert screen == "performing"
+    h, w, _ = frame.shape
+    edge = frame[int(0.88 * h):]
+    orange = (np.abs(edge.astype(int) - [255, 140, 60]).max(axis=2) <= 40)
+    assert orange[:, : w // 2].sum() > 100 and orange[:, w // 2:].sum() < 10   # under the child, on the left
