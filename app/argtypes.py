@@ -214,8 +214,12 @@ class input_spec(_Type):
 
     kind = "input"
 
-    def __init__(self, role: str, names: tuple[str, ...] = (), at_frame: bool = False) -> None:
+    def __init__(self, role: str, names: tuple[str, ...] = (), at_frame: bool = False,
+                 rewritten: bool = False) -> None:
         self.role, self.names, self.at_frame = role, tuple(names), at_frame
+        # rewritten: the command may write its result over this input on purpose (``edit P --out
+        # P``: the project replaced whole, atomically); other outputs still may not.
+        self.rewritten = rewritten
 
     def path_of(self, text) -> str | None:
         """The file a (checked) value names, or None for a built-in name."""
@@ -447,7 +451,7 @@ def check_outputs_not_inputs(parser: argparse.ArgumentParser, args: argparse.Nam
         for v in value if isinstance(value, list) else [value]:
             if isinstance(action.type, input_spec):
                 path = action.type.path_of(v)
-                if path:
+                if path and not action.type.rewritten:
                     inputs.append((action, path))
             elif isinstance(action.type, output_file):
                 outputs.append((action, str(v)))

@@ -128,11 +128,13 @@ def run_retarget(args) -> int:
 
 
 def add_arguments_edit(p) -> None:
-    p.add_argument("project", type=argtypes.input_spec("project", argtypes.TARGET_NAMES), help="the project to edit (.animesh)")
+    p.add_argument("project", type=argtypes.input_spec("project", argtypes.TARGET_NAMES, rewritten=True),
+                   help="the project to edit (.animesh)")
     p.add_argument("--ops", required=True, type=argtypes.input_spec("ops"),
                    help="JSON file: a list of operations, each {\"op\": name, ...}")
     p.add_argument("--out", required=True, type=argtypes.output_file(".animesh"),
-                   help="the edited project to write (.animesh; another file than the project: the original stays as it was)")
+                   help="the edited project to write (.animesh; may be the project itself: it is replaced whole, "
+                        "its edit log keeps what undo needs)")
 
 
 def run_edit(args) -> int:

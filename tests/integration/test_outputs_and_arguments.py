@@ -55,7 +55,6 @@ OVERWRITES = [
     (["model", "--stroke", "s.glb", "--out", "s.glb"], "s.glb"),
     (["session", "--script", "session.animesh", "--out", "."], "session.animesh"),
     (["edit", "p.animesh", "--ops", "ops.animesh", "--out", "ops.animesh"], "ops.animesh"),
-    (["edit", "p.animesh", "--ops", "ops.animesh", "--out", "p.animesh"], "p.animesh"),
     (["export", "x.glb", "--out", "x.glb"], "x.glb"),
 ]
 
@@ -68,6 +67,15 @@ def test_no_command_writes_over_its_own_input(worker, files, argv, kept):
     assert outcome(result) == "refused", result
     assert "input" in result["stderr"] and kept in result["stderr"], result["stderr"]
     assert _digest(files) == before  # nothing written, nothing replaced
+
+
+def test_a_project_edited_in_place_is_replaced_whole(worker, tmp_path):
+    # ``edit P --out P`` is the one rewrite a command makes on purpose: atomically, the log kept.
+    save_project(tmp_path / "p.animesh", character())
+    (tmp_path / "ops.json").write_text(json.dumps([{"op": "time_shift", "part": "j1", "seconds": 0.1}]))
+    result = worker.run(["edit", "p.animesh", "--ops", "ops.json", "--out", "p.animesh"], str(tmp_path), timeout=60)
+    assert outcome(result) == "ok", result
+    assert "1 operations in the log" in result["stdout"]
 
 
 def test_an_output_beside_the_input_is_still_written(worker, files):
