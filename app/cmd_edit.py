@@ -9,8 +9,8 @@ import numpy as np
 
 from animesh.app import argtypes
 from animesh.app.cmd_match import add_view_arguments, view_options, view_settings
-from animesh.app.cmd_replay import add_root_motion_argument
-from animesh.app.replay import resolve_pairs
+from animesh.app.cmd_replay import add_root_motion_argument, add_symmetry_arguments
+from animesh.app.replay import follow_symmetric, resolve_pairs
 from animesh.components.character import Character
 from animesh.engine.errors import UserError
 from animesh.engine.fileio import read_json
@@ -60,6 +60,7 @@ def add_arguments_retarget(p) -> None:
                    help="with --match: compare the source as the camera sees it, not as in a mirror")
     add_view_arguments(p, "with --match: ")
     add_root_motion_argument(p)
+    add_symmetry_arguments(p)
     p.add_argument("--flip-y", action="store_true",
                    help="flip the y axis of the target chain bases (as replay --flip-y); stored in the project")
     p.add_argument("--out", required=True, type=argtypes.output_file(".animesh"),
@@ -88,8 +89,12 @@ def run_retarget(args) -> int:
     pairs = retarget_pairs(args, bare, clip)
     if not pairs:
         raise UserError(f"nothing to bind: give --bind SRC=TGT or --match K for target {args.target}")
+    if args.symmetry_phase and not args.symmetry:
+        raise UserError("--symmetry-phase needs --symmetry")
     try:
-        bind_clip_chains(bare, clip, pairs, flip_y=args.flip_y)
+        bound = bind_clip_chains(bare, clip, pairs, flip_y=args.flip_y)
+        if args.symmetry:
+            follow_symmetric(bare, bound, args.symmetry, args.symmetry_phase)
     except ValueError as e:
         raise UserError(f"binding failed: {e}") from None
     bare.meta = dict(bare.meta)
@@ -97,6 +102,7 @@ def run_retarget(args) -> int:
     if note:
         bare.meta.setdefault("_notes", []).append(note)
     settings = {"stream": args.stream, "match": args.match, "extend": bool(args.extend), "flip_y": bool(args.flip_y),
+                "symmetry": args.symmetry, "symmetry_phase": float(args.symmetry_phase),
                 "bindings": [[list(s), list(t)] for s, t in pairs]}
     if args.match is not None:
         settings.update(view_settings(args))

@@ -20,6 +20,7 @@ from animesh.engine.jit import prepare
 from animesh.scenes.loaders import load_stream, load_target, parse_bind
 from animesh.systems.matching.ranking import match_pairs_for_replay
 from animesh.systems.retarget.root_motion import MODES as ROOT_MOTION_MODES
+from animesh.systems.retarget.symmetry import KINDS as SYMMETRY_KINDS
 
 
 def add_arguments(p) -> None:
@@ -44,6 +45,18 @@ def add_arguments(p) -> None:
                    help="flip the y axis of the chain bases (turns the transferred rotations the other way)")
     p.add_argument("--loop", action="store_true", help="tick by tick through the engine loop instead of one batch")
     add_root_motion_argument(p)
+    add_symmetry_arguments(p)
+
+
+def add_symmetry_arguments(p) -> None:
+    """--symmetry [auto|rotation|mirror] and --symmetry-phase SECONDS (replay, retarget)."""
+    p.add_argument("--symmetry", nargs="?", const="auto", default=None, choices=SYMMETRY_KINDS,
+                   metavar="auto|rotation|mirror",
+                   help="the target chains symmetric to a bound one (same joints, bone lengths within 5 %%, "
+                        "placed by a rotation about the vertical axis or a mirror) follow its motion in "
+                        "their own frame; default auto")
+    p.add_argument("--symmetry-phase", type=argtypes.finite_float(-60.0, 60.0), default=0.0, metavar="SECONDS",
+                   help="with --symmetry: copy k follows k × SECONDS behind (a wave around the character)")
 
 
 def add_root_motion_argument(p) -> None:
@@ -82,12 +95,18 @@ def run(args) -> int:
     else:
         pairs = resolve_pairs(character, clip, [parse_bind(b) for b in args.bind])
     character.tracks = list(character.tracks)
+    if args.symmetry and (args.loop or clip is None):
+        raise UserError("--symmetry binds copies of the chains a --stream binds, in one batch: "
+                        "give a --stream and leave out --loop")
+    if args.symmetry_phase and not args.symmetry:
+        raise UserError("--symmetry-phase needs --symmetry")
     if args.loop:
         t0 = time.perf_counter()
         res, tel = replay_loop(character, clip, pairs, args.dt, root_motion=args.root_motion)
         res["loop_seconds"] = time.perf_counter() - t0
     else:
-        res, tel = replay_batch(character, clip, pairs, args.dt, flip_y=args.flip_y, root_motion=args.root_motion)
+        res, tel = replay_batch(character, clip, pairs, args.dt, flip_y=args.flip_y, root_motion=args.root_motion,
+                                symmetry=args.symmetry, symmetry_phase=args.symmetry_phase)
     names = [str(n) for n in res["joint_names"]]
     digest = poses_digest(res["times"], names, res["world_positions"], res["world_rotations"])
     if args.out:

@@ -29,6 +29,7 @@ from animesh.systems.retarget.chains import first_seen
 from animesh.systems.retarget.joints import is_joint_pair, joint_map
 from animesh.systems.retarget.root_motion import KEY as ROOT_MOTION
 from animesh.systems.retarget.root_motion import attach_root_motion, shift_positions
+from animesh.systems.retarget.symmetry import bind_symmetric
 
 
 def resolve_pairs(character, clip, binds):
@@ -195,17 +196,20 @@ def poses_digest(times, names, positions, rotations) -> str:
 
 
 def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None, flip_y: bool = False,
-                 root_motion: str | None = None):
+                 root_motion: str | None = None, symmetry: str | None = None, symmetry_phase: float = 0.0):
     """Bind ``pairs`` on ``character`` and pose every tick. Returns (result dict, telemetry).
     ``flip_y`` flips the y axis of every chain basis (DESIGN §4: the user's way to turn the
     transferred rotations the other way round the bone); ``root_motion`` off, scale, copy or
-    None (the default for the pairs; ``systems.retarget.root_motion``)."""
+    None (the default for the pairs; ``systems.retarget.root_motion``); ``symmetry`` auto,
+    rotation or mirror: the bound chains' symmetric copies follow (:func:`follow_symmetric`)."""
     tel = Telemetry()
     view = retarget.DEFAULT_VIEW if view is None else view
     up = retarget.DEFAULT_UP if up is None else up
     t0 = time.perf_counter()
     if pairs:
-        retarget.bind_clip_chains(character, clip, pairs, view, up, flip_y=flip_y)
+        bound = retarget.bind_clip_chains(character, clip, pairs, view, up, flip_y=flip_y)
+        if symmetry:
+            follow_symmetric(character, bound, symmetry, symmetry_phase)
     use_root_motion(character, clip, pairs, root_motion)
     retarget.node_pack(character)  # the tracks resampled at the bound nodes: once, as a World stores a character
     tel.record("bind", time.perf_counter() - t0)
@@ -225,6 +229,26 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
     loop_seconds = t3 - t1
     return {"times": times, "joint_names": np.array(character.skeleton.names),
             "world_positions": wp, "world_rotations": wr, "loop_seconds": loop_seconds}, tel
+
+
+def follow_symmetric(character, bound, kind: str = "auto", phase: float = 0.0) -> list:
+    """Bind the symmetric copies of each chain in ``bound`` (ChainBindings; joint-by-joint ones
+    have none) to its motion, copy k ``k × phase`` seconds behind; a note says which follow.
+    Copies never take a joint another bound chain drives. Returns the new ChainBindings."""
+    chains = [c for c in bound if len(c.target_joints) > 1 and len(c.params) > 1]
+    used = [n for c in bound for n in c.target_joints]
+    notes = list(character.meta.get("_notes", []))
+    added = []
+    for c in chains:
+        new = bind_symmetric(character, c, phase, kind, exclude=used)
+        used += [n for b in new for n in b.target_joints]
+        added += new
+        what = ", ".join(f"{b.target_joints[0]}..{b.target_joints[-1]}" for b in new) or "none"
+        notes.append(f"symmetry: {len(new)} copies of {c.target_joints[0]}..{c.target_joints[-1]} follow it ({what})")
+    if not chains:
+        notes.append("symmetry: no bound chain to copy (joints driven by name have no symmetric copies)")
+    character.meta = dict(character.meta, _notes=notes)
+    return added
 
 
 def use_root_motion(character, clip, pairs, mode: str | None) -> None:

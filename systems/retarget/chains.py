@@ -247,18 +247,23 @@ def rebuild_rows(character) -> None:
 
 
 def bind_chain(character, target_names, track_index: int, params=None, view=DEFAULT_VIEW, up=DEFAULT_UP,
-               time_offset: float = 0.0, layer: int = 0, flip_y: bool = False) -> ChainBinding:
+               time_offset: float = 0.0, layer: int = 0, flip_y: bool = False, basis=None) -> ChainBinding:
     """Bind a target chain (joint names root→tip) to ``character.tracks[track_index]``.
 
     The target basis and the per-bone frames are fixed now, from the current modeling pose and
     the given camera, so the motion keeps one meaning for the whole recording. ``params`` are
-    the chain's u values on the track (default: its own unit arc length, the whole track)."""
+    the chain's u values on the track (default: its own unit arc length, the whole track);
+    ``basis`` (3, 3) a given chain basis instead of the camera's (a symmetric copy's,
+    :mod:`systems.retarget.symmetry`)."""
     sk = character.skeleton
     idx = sk.chain(list(target_names))
     if not 0 <= track_index < len(character.tracks):
         raise ValueError(f"no track {track_index} in the motion library")
     pos, rot = _rest_world(character)
-    basis, warning = chain_basis(pos[idx], view, up, flip_y)
+    if basis is None:
+        basis, warning = chain_basis(pos[idx], view, up, flip_y)
+    else:
+        basis, warning = np.asarray(basis, np.float64), None
     u = chain_params(pos[idx]) if params is None else np.asarray(params, np.float64)
     if u.shape != (len(idx),) or np.any(np.diff(u) < 0) or u.min() < 0 or u.max() > 1:
         raise ValueError("chain params must rise within [0, 1], one per chain joint")
