@@ -1,7 +1,10 @@
 """The picture of docs/retargeting.md: the built-in walk retargeted onto the squid with root
 motion on (the default), so the squid walks across the floor instead of on the spot; frames of
 the project as ``animesh pose`` poses it, rendered offscreen with the project's renderer, the
-same camera for every frame. Writes ``docs/img/retarget_walk.png`` (8 frames, a 4×2 sheet).
+same camera for every frame. Writes ``docs/img/retarget_walk.png`` (8 frames, a 4×2 sheet),
+and ``docs/img/retarget_symmetry.png``: the walk's left leg bound to one squid arm (``arm0``,
+its joints drawn), above on its own, below with ``--symmetry --symmetry-phase 0.15``: the
+seven other arms follow it, each a little later (a 4×2 sheet).
 
     python -m animesh.benchmarks.make_retarget_picture [--work out/retarget] [--out docs/img] [--size 320x240]
 """
@@ -21,8 +24,31 @@ from animesh.systems.retarget.root_motion import KEY, shift_positions
 from animesh.systems.skinning import skin_vertices
 
 
+ONE_ARM = ("LeftUpLeg,LeftLeg,LeftFoot,LeftToeBase="
+           + ",".join(f"arm0_{i}" for i in range(9)))
+
+
 def commands(work: str) -> list[list[str]]:
-    return [["retarget", "--stream", "walk", "--target", "squid", "--out", f"{work}/walk.animesh"]]
+    one = ["retarget", "--stream", "walk", "--target", "squid", "--bind", ONE_ARM, "--root-motion", "off"]
+    return [["retarget", "--stream", "walk", "--target", "squid", "--out", f"{work}/walk.animesh"],
+            one + ["--out", f"{work}/one_arm.animesh"],
+            one + ["--symmetry", "--symmetry-phase", "0.15", "--out", f"{work}/symmetry.animesh"]]
+
+
+def symmetry_frames(project: str, label: str, times, size=(320, 240)):
+    """Frames of a squid project at ``times``, seen from the front and below, ``arm0``'s joints drawn."""
+    ch, _ = open_project(project)
+    wp, wr = pose_at(ch, np.asarray(times, np.float64))
+    arm = ch.skeleton.chain([f"arm0_{i}" for i in range(9)])
+    w, h = size
+    camera = Camera(eye=(0.0, -0.9, 1.6), target=(0.0, -0.3, 0.0), up=(0, 1, 0), aspect=w / h)
+    frames = []
+    with Renderer(w, h, headless=True) as r:
+        for i, t in enumerate(times):
+            v, n = skin_vertices(ch.skin, wp[i], wr[i])
+            frames.append(r.render(v, n, ch.skin.triangles, wp[i, arm], np.arange(-1, len(arm) - 1, dtype=np.int16),
+                                   camera, colors=ch.skin.colors, text=f"{label}  t = {t:.2f} s"))
+    return frames
 
 
 def walk_frames(project: str, count: int = 8, size=(320, 240)):
@@ -68,6 +94,11 @@ def main(argv=None) -> int:
     png = write_png(os.path.join(a.out, "retarget_walk.png"), contact_sheet(frames, cols=4))
     print(f"wrote {png} ({os.path.getsize(png) / 1e6:.2f} MB, {backend} rendering); root motion "
           f"{rm.get('mode')} × {rm.get('scale', 0):.4g}")
+    times = np.linspace(0.4, 1.6, 4)
+    sheet = (symmetry_frames(f"{a.work}/one_arm.animesh", "one arm", times, size)
+             + symmetry_frames(f"{a.work}/symmetry.animesh", "--symmetry", times, size))
+    png = write_png(os.path.join(a.out, "retarget_symmetry.png"), contact_sheet(sheet, cols=4))
+    print(f"wrote {png} ({os.path.getsize(png) / 1e6:.2f} MB)")
     return 0
 
 

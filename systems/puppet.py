@@ -34,6 +34,7 @@ from animesh.systems.layout import define_tables
 from animesh.systems.retarget.chains import DEFAULT_UP, DEFAULT_VIEW, chain_basis, chain_params
 from animesh.systems.retarget.joints import is_joint_pair
 from animesh.systems.retarget.live import LiveChain, LiveLibrary, LiveRows, source_world_pose
+from animesh.systems.retarget.symmetry import symmetric_copies
 from animesh.systems.skinning import RUNS_PARALLEL_THRESHOLD, compact_layout, skin_compact
 from animesh.systems.takes import Timeline, record, timeline
 
@@ -58,6 +59,9 @@ class Link:
     view: np.ndarray = field(default_factory=lambda: DEFAULT_VIEW.copy())
     up: np.ndarray = field(default_factory=lambda: DEFAULT_UP.copy())
     flip_y: bool = False
+    # Symmetric copies (systems.retarget.symmetry): (live chain k, target joints, basis rotation
+    # (3, 3), time offset) — each follows chain k's motion in its own frame.
+    copies: list = field(default_factory=list)
     newest_engine_time: float = 0.0
     newest_device_time: float = float("-inf")
     consumed: int = 0
@@ -102,6 +106,22 @@ def link_source(world, source_entity: int, character_entity: int, source, pairs,
     return link
 
 
+def follow_symmetric_live(link: Link, character, part: str, phase: float = 0.0, kind: str = "auto") -> list[str]:
+    """The chains symmetric to the live chain through joint ``part`` follow it, copy k
+    ``k × phase`` seconds behind (:mod:`systems.retarget.symmetry`); replaces that chain's
+    earlier copies. Returns the copies' names (root..tip)."""
+    hit = [k for k, t in enumerate(link.targets) if part in t]
+    if not hit:
+        raise UserError(f"symmetry: no live chain runs through {part!r}")
+    k = hit[0]
+    link.copies = [c for c in link.copies if c[0] != k]
+    used = [n for t in link.targets for n in t] + [n for c in link.copies for n in c[1]]
+    found = symmetric_copies(character, link.targets[k], kind=kind, exclude=used)
+    link.copies += [(k, list(c.joints), c.basis_rotation, -i * float(phase)) for i, c in enumerate(found, start=1)]
+    bind_link_targets(link, character)
+    return [f"{c.joints[0]}..{c.joints[-1]}" for c in found]
+
+
 def bind_link_targets(link: Link, character) -> list[str]:
     """(Re)make the target side of ``link`` on ``character`` from its current modeling pose:
     after an edit the joints are found again by name. A target chain the edit broke is dropped
@@ -130,6 +150,20 @@ def bind_link_targets(link: Link, character) -> list[str]:
         rows.append(r)
         bound.append(ChainBinding(chain_id=k, track=k, target_joints=list(tgt), params=u, basis=basis,
                                   frames=frames, source_joints=list(link.chains[k].names)))
+        for track, joints, turn, offset in link.copies:
+            if track != k:
+                continue
+            try:
+                ci = sk.chain(joints)
+            except (KeyError, ValueError) as e:
+                dropped.append(f"{joints[0]}..{joints[-1]}: {e.args[0] if e.args else e}")
+                continue
+            cb = quat.from_matrix(np.asarray(turn) @ basis)
+            c = empty_bindings(len(ci) - 1)
+            c["joint"], c["track"], c["chain_id"] = ci[:-1], k, len(link.targets) + len(rows)
+            c["u0"], c["u1"], c["time_offset"] = u[:-1], u[1:], offset
+            c["frame"] = quat.multiply(quat.conjugate(cb)[None], rot[ci[:-1]])
+            rows.append(c)
     if dropped:
         # Keep the surviving chains' tracks where they are: rows refer to tracks by index.
         link.targets = [link.targets[k] if k in keep else [] for k in range(len(link.targets))]

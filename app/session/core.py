@@ -294,6 +294,11 @@ class Session:
         link = puppet.link_source(self.world, self.se, self.ce, self.source, parsed, flip_y=flip_y)
         return {"bound": [[_chain_text(s.names), _chain_text(t)] for s, t in zip(link.chains, link.targets)]}
 
+    def _do_symmetry(self, part: str, phase: float = 0.0) -> dict:
+        self._not_recording("symmetry")
+        link = self._need_link("symmetry")
+        return {"following": puppet.follow_symmetric_live(link, self.character, part, float(phase))}
+
     def _do_release(self, part: str | None = None) -> dict:
         self._not_recording("release")
         link = self._need_link("release")

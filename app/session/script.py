@@ -34,6 +34,7 @@ COMMANDS: dict[str, dict[str, tuple[str, bool]]] = {
     "select": {"candidate": (_INT, False), "extend": (_BOOL, False)},
     "bind": {"pairs": (_LIST, True), "flip_y": (_BOOL, False)},
     "release": {"part": (_STR, False)},
+    "symmetry": {"part": (_STR, True), "phase": (_NUM, False)},
     "record_start": {},
     "record_stop": {},
     "play": {},

@@ -207,3 +207,35 @@ def test_symmetry_options_on_the_command_line(tmp_path, capsys):
     assert main(["replay", "--stream", str(WALK), "--target", "squid", "--bind", bind,
                  "--symmetry-phase", "0.1"]) == 2
     assert "--symmetry-phase needs --symmetry" in capsys.readouterr().err
+
+
+def test_the_session_symmetry_op_makes_every_arm_follow_the_live_bound_one(small_squid):
+    from animesh.app.session.core import Session, pose_rows
+    from animesh.app.session.runner import run_commands
+    from animesh.app.session.script import parse_script
+    from animesh.systems.editing.log import EditLog
+    seen = []
+    s = Session()
+    s.open_log(EditLog(small_squid))
+    script = [{"t": 0.0, "do": "source", "stream": "walk"},
+              {"t": 0.0, "do": "bind", "pairs": [",".join(LEG) + "=" + ",".join(ARM)]},
+              {"t": 0.0, "do": "symmetry", "part": "arm0_3", "phase": 0.0},
+              {"t": 0.5, "do": "symmetry", "part": "mantle_1"},
+              {"t": 1.5, "do": "end"}]
+    run_commands(s, parse_script(script), on_tick=lambda s: seen.append(pose_rows(s)))
+    done = [e for e in s.entries if e["do"] == "symmetry" and e["ok"]]
+    assert len(done) == 1 and len(done[0]["result"]["following"]) == 7
+    assert any("no live chain runs through 'mantle_1'" in e.get("error", "") for e in s.entries)
+    wp = np.array([p for p, _ in seen])
+    wr = np.array([r for _, r in seen])
+    copies = {c.joints[0]: c for c in symmetric_copies(s.character, ARM)}
+    i0 = _arm(s.character, 0)
+    turn0 = quat.multiply(wr[1:, i0[:-1]], quat.conjugate(wr[1:2, i0[:-1]]))
+    assert np.abs(turn0[..., :3]).max() > 0.05  # the bound arm moves
+    for a in range(1, 8):
+        ik = _arm(s.character, a)
+        assert np.linalg.norm(wp[1:, ik[-1]] - wp[1, ik[-1]], axis=1).max() > 0.01
+        r = quat.from_matrix(copies[f"arm{a}_0"].basis_rotation)
+        turn = quat.multiply(wr[1:, ik[:-1]], quat.conjugate(wr[1:2, ik[:-1]]))
+        expect = quat.multiply(r[None, None], quat.multiply(turn0, quat.conjugate(r)[None, None]))
+        assert np.abs(np.abs(np.sum(turn * expect, axis=-1)) - 1.0).max() < 1e-9
