@@ -34,6 +34,7 @@ from animesh.systems.layout import define_tables
 from animesh.systems.retarget.chains import DEFAULT_UP, DEFAULT_VIEW, chain_basis, chain_params
 from animesh.systems.retarget.joints import is_joint_pair
 from animesh.systems.retarget.live import LiveChain, LiveLibrary, LiveRows, source_world_pose
+from animesh.systems.retarget.root_motion import LiveRootMotion, source_mover
 from animesh.systems.retarget.symmetry import symmetric_copies
 from animesh.systems.skinning import RUNS_PARALLEL_THRESHOLD, compact_layout, skin_compact
 from animesh.systems.takes import Timeline, record, timeline
@@ -62,6 +63,7 @@ class Link:
     # Symmetric copies (systems.retarget.symmetry): (live chain k, target joints, basis rotation
     # (3, 3), time offset) — each follows chain k's motion in its own frame.
     copies: list = field(default_factory=list)
+    root_motion: LiveRootMotion | None = None  # the source root's travel moves the target
     newest_engine_time: float = 0.0
     newest_device_time: float = float("-inf")
     consumed: int = 0
@@ -104,6 +106,23 @@ def link_source(world, source_entity: int, character_entity: int, source, pairs,
     bind_link_targets(link, character)
     world.objects.setdefault("link", {})[source_entity] = link
     return link
+
+
+def link_root_motion(world, link: Link, character, source, mode: str | None) -> dict | None:
+    """Let the source root's travel move the link's character (``mode`` scale, copy, or None
+    for replay's default for chains, scale; off: none). The roots start back at rest. Returns
+    the setting a project stores, or None."""
+    joints = world.table("joints")
+    roots = np.asarray(character.skeleton.roots(), np.int64)
+    joints.columns["offset"][joints.rows(link.character).start + roots] = character.skeleton.offset[roots]
+    mode = "scale" if mode is None else mode
+    if mode == "off":
+        link.root_motion = None
+        return None
+    clip = getattr(source, "clip", None)
+    mover = source_mover(clip) if clip is not None else None
+    link.root_motion = LiveRootMotion(mode, source.topology.skeleton, character, mover)
+    return link.root_motion.setting()
 
 
 def follow_symmetric_live(link: Link, character, part: str, phase: float = 0.0, kind: str = "auto") -> list[str]:
@@ -219,6 +238,8 @@ def ingest(world) -> None:
                         continue
                     link.library.set_params(k, chain.params)
                 link.library.append(k, fr.t_device + link.clock_offset, chain.rotations(wp, wr))
+            if link.root_motion is not None:
+                link.root_motion.update(wp, wr is not None)
             link.newest_device_time = fr.t_device
             link.newest_engine_time = fr.t_engine if live_clock else polled_at
             link.pending_latency.append(link.newest_engine_time)
@@ -252,6 +273,10 @@ def retarget(world) -> None:
         if len(link.rows) and link.library.count.max() > 0:
             rows = joints.rows(link.character)
             link.library.sample_into(link.rows, tl.engine_array, anim[rows][None])
+        rm = link.root_motion
+        if rm is not None:
+            # The skeleton roots carry the travel: the whole character moves, rotations untouched.
+            joints.columns["offset"][joints.rows(link.character).start + rm.roots] = rm.rest_offsets + rm.travel
 
 
 def _global_parents(table) -> np.ndarray:
@@ -334,7 +359,8 @@ def puppet_schedule(with_skin: bool = True) -> Schedule:
     s.add(timeline, "fixed", reads=("clock", TIMELINE, "character"), writes=(TIMELINE,))
     s.add(record, "fixed", after=("ingest", "timeline"), reads=(TIMELINE, "link", "clock"), writes=(TIMELINE,))
     s.add(retarget, "fixed", after=("ingest", "timeline"),
-          reads=(TIMELINE, "character", "motion", "bindings", "joints", "link"), writes=("joints.animation",))
+          reads=(TIMELINE, "character", "motion", "bindings", "joints", "link"),
+          writes=("joints.animation", "joints.offset"))
     s.add(fk, "fixed", after=("retarget",), reads=("joints",),
           writes=("joints.world_pos", "joints.world_rot", "joints.prev_pos", "joints.prev_rot", "joints.fresh"))
     s.add(interpolate, "interpolate", reads=("joints", "clock"), writes=("joints.display_pos", "joints.display_rot"))

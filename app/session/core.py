@@ -31,6 +31,7 @@ from animesh.systems.editing.log import EditLog, op_from_json
 from animesh.systems.editing.shape_ops import AddShape
 from animesh.systems.editing.take_ops import AddTake
 from animesh.systems.layout import spawn_character, store_character
+from animesh.systems.retarget.root_motion import MODES as ROOT_MOTION_MODES
 from animesh.systems.takes import start_recording, stop_recording, take_data
 
 
@@ -64,6 +65,9 @@ class Session:
         self.entries: list[dict] = []
         self.changes = 0          # counts every change worth an autosave
         self.extend = False
+        # The source's root motion: off (default: a take does not record the travel yet, so a
+        # saved session would replay otherwise than it showed), scale or copy.
+        self.root_motion: str = "off"
         self._ticks = 0           # ticks simulated so far
         self._digest = hashlib.sha256()
         self.tick_seconds = 0.0   # wall time spent simulating ticks (commands not included)
@@ -199,8 +203,11 @@ class Session:
         return self._edit(AddShape(source=str(target), part=part, prefix=prefix, shape=shape))
 
     def _do_source(self, stream: str | None = None, device: str | None = None, loop: bool = False,
-                   listen: str = "127.0.0.1", port: int | None = None) -> dict:
+                   listen: str = "127.0.0.1", port: int | None = None, root_motion: str | None = None) -> dict:
         self._not_recording("source")
+        if root_motion is not None and root_motion not in ROOT_MOTION_MODES:
+            raise UserError(f"source: root_motion {root_motion!r}: use off, scale or copy")
+        self.root_motion = root_motion or "off"
         if stream is not None:
             clip = load_stream(stream)
             src = ClipSource(clip, loop=loop, start=self.time)
@@ -274,6 +281,7 @@ class Session:
             state.cursor = int(candidate)
         strategy = "extend" if (self.extend if extend is None else extend) else "stop"
         link = ms.select(self.world, strategy)
+        self._root_motion(link)
         return {"rank": state.current.rank, "bound": [[_chain_text(s.names), _chain_text(t)]
                                                       for s, t in zip(link.chains, link.targets)]}
 
@@ -292,7 +300,13 @@ class Session:
                     raise UserError(f"bind: {side} chain {_chain_text(names)}: {e.args[0] if e.args else e}") from None
         ms.stop_matching(self.world)
         link = puppet.link_source(self.world, self.se, self.ce, self.source, parsed, flip_y=flip_y)
+        self._root_motion(link)
         return {"bound": [[_chain_text(s.names), _chain_text(t)] for s, t in zip(link.chains, link.targets)]}
+
+    def _root_motion(self, link) -> None:
+        """The source's root-motion setting on a new link, stored in the project."""
+        setting = puppet.link_root_motion(self.world, link, self.character, self.source, self.root_motion)
+        self.character.meta = dict(self.character.meta, session_root_motion=setting or {"mode": "off"})
 
     def _do_symmetry(self, part: str, phase: float = 0.0) -> dict:
         self._not_recording("symmetry")

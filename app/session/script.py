@@ -27,7 +27,7 @@ COMMANDS: dict[str, dict[str, tuple[str, bool]]] = {
     "load": {"target": (_STR, True)},
     "add": {"target": (_STR, True), "part": (_STR, False), "as": (_STR, False)},
     "source": {"stream": (_STR, False), "device": (_STR, False), "loop": (_BOOL, False),
-               "listen": (_STR, False), "port": (_INT, False)},
+               "listen": (_STR, False), "port": (_INT, False), "root_motion": (_STR, False)},
     "match": {"view": (_ANY, False), "source_joints": (_LIST, False), "extend": (_BOOL, False),
               "top": (_INT, False), "mirror": (_BOOL, False)},
     "cycle": {"by": (_INT, False)},

@@ -135,3 +135,43 @@ def shift_positions(character, times, world_positions) -> np.ndarray:
     if d is None:
         return world_positions
     return world_positions + d[:, None, :]
+
+
+class LiveRootMotion:
+    """Root motion of a live link (a session's source): the source mover's world position
+    relative to where it was first seen, times the mode's scale (``copy`` 1, ``scale`` the
+    ratio of hip heights as :func:`travel_scale`), is ``travel`` (3,), which the puppet adds to
+    the target's skeleton roots every tick. The mover is the clip's (:func:`source_mover`)
+    for a recorded stream, else the source skeleton's first root."""
+
+    def __init__(self, mode: str, source_skeleton, character, mover: int | None = None) -> None:
+        if mode not in MODES or mode == "off":
+            raise UserError(f"root_motion {mode!r}: use scale or copy (off attaches none)")
+        self.mode = mode
+        self.skeleton = source_skeleton
+        self.mover = int(source_skeleton.roots()[0]) if mover is None else int(mover)
+        tgt = forward_kinematics(character.skeleton, character.modeling)[0]
+        self._target_height = _hip_height(np.asarray(tgt, np.float64), int(character.skeleton.roots()[0]))
+        self.roots = np.asarray(character.skeleton.roots(), np.int64)
+        self.rest_offsets = character.skeleton.offset[self.roots].copy()
+        self.first: np.ndarray | None = None
+        self.scale = 1.0
+        self.travel = np.zeros(3)
+
+    def update(self, world_positions, rotations_source: bool) -> None:
+        """Take a source frame's world positions (J, 3); a mover not seen holds the travel."""
+        p = np.asarray(world_positions[self.mover], np.float64)
+        if not np.isfinite(p).all():
+            return
+        if self.first is None:
+            self.first = p.copy()
+            if self.mode == "scale":
+                rest = forward_kinematics(self.skeleton)[0] if rotations_source else np.nan_to_num(world_positions)
+                hs = _hip_height(np.asarray(rest, np.float64), self.mover)
+                ok = hs > 0 and self._target_height > 0 and np.isfinite(hs) and np.isfinite(self._target_height)
+                self.scale = self._target_height / hs if ok else 1.0
+        self.travel = (p - self.first) * self.scale
+
+    def setting(self) -> dict:
+        """What a project stores of it."""
+        return {"mode": self.mode, "source_joint": self.skeleton.names[self.mover], "scale": float(self.scale)}

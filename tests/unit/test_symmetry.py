@@ -239,3 +239,4 @@ def test_the_session_symmetry_op_makes_every_arm_follow_the_live_bound_one(small
         turn = quat.multiply(wr[1:, ik[:-1]], quat.conjugate(wr[1:2, ik[:-1]]))
         expect = quat.multiply(r[None, None], quat.multiply(turn0, quat.conjugate(r)[None, None]))
         assert np.abs(np.abs(np.sum(turn * expect, axis=-1)) - 1.0).max() < 1e-9
+
