@@ -46,6 +46,9 @@ def add_arguments(p) -> None:
     p.add_argument("--loop", action="store_true", help="tick by tick through the engine loop instead of one batch")
     add_root_motion_argument(p)
     add_symmetry_arguments(p)
+    p.add_argument("--feet", action="store_true",
+                   help="hold the target's feet still while the source's feet are in contact (two-bone IK on "
+                        "LeftUpLeg, LeftLeg, LeftFoot and the right leg)")
 
 
 def add_symmetry_arguments(p) -> None:
@@ -100,13 +103,16 @@ def run(args) -> int:
                         "give a --stream and leave out --loop")
     if args.symmetry_phase and not args.symmetry:
         raise UserError("--symmetry-phase needs --symmetry")
+    if args.feet and (args.loop or clip is None):
+        raise UserError("--feet plants the feet a --stream's contacts show, in one batch: give a --stream "
+                        "and leave out --loop")
     if args.loop:
         t0 = time.perf_counter()
         res, tel = replay_loop(character, clip, pairs, args.dt, root_motion=args.root_motion)
         res["loop_seconds"] = time.perf_counter() - t0
     else:
         res, tel = replay_batch(character, clip, pairs, args.dt, flip_y=args.flip_y, root_motion=args.root_motion,
-                                symmetry=args.symmetry, symmetry_phase=args.symmetry_phase)
+                                symmetry=args.symmetry, symmetry_phase=args.symmetry_phase, feet=args.feet)
     names = [str(n) for n in res["joint_names"]]
     digest = poses_digest(res["times"], names, res["world_positions"], res["world_rotations"])
     if args.out:

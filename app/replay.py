@@ -26,6 +26,7 @@ from animesh.systems.fk import forward_kinematics
 from animesh.systems.layout import spawn_character
 from animesh.systems.retarget import chains as retarget
 from animesh.systems.retarget.chains import first_seen
+from animesh.systems.retarget.feet import plant_feet
 from animesh.systems.retarget.joints import is_joint_pair, joint_map
 from animesh.systems.retarget.root_motion import KEY as ROOT_MOTION
 from animesh.systems.retarget.root_motion import attach_root_motion, shift_positions
@@ -196,12 +197,14 @@ def poses_digest(times, names, positions, rotations) -> str:
 
 
 def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None, flip_y: bool = False,
-                 root_motion: str | None = None, symmetry: str | None = None, symmetry_phase: float = 0.0):
+                 root_motion: str | None = None, symmetry: str | None = None, symmetry_phase: float = 0.0,
+                 feet: bool = False):
     """Bind ``pairs`` on ``character`` and pose every tick. Returns (result dict, telemetry).
     ``flip_y`` flips the y axis of every chain basis (DESIGN §4: the user's way to turn the
     transferred rotations the other way round the bone); ``root_motion`` off, scale, copy or
     None (the default for the pairs; ``systems.retarget.root_motion``); ``symmetry`` auto,
-    rotation or mirror: the bound chains' symmetric copies follow (:func:`follow_symmetric`)."""
+    rotation or mirror: the bound chains' symmetric copies follow (:func:`follow_symmetric`);
+    ``feet``: the target's feet held still during the source's contacts (``systems.retarget.feet``)."""
     tel = Telemetry()
     view = retarget.DEFAULT_VIEW if view is None else view
     up = retarget.DEFAULT_UP if up is None else up
@@ -219,6 +222,11 @@ def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=N
     t2 = time.perf_counter()
     wp, wr = forward_kinematics(character.skeleton, character.modeling, anim)
     wp = shift_positions(character, times, wp)
+    if feet and clip is not None:
+        wp, wr, planted = plant_feet(character.skeleton, clip, times, wp, wr)
+        character.meta = dict(character.meta, _notes=list(character.meta.get("_notes", [])) + [
+            f"feet: {', '.join(planted)} held during the source's contacts" if planted else
+            "feet: no leg named LeftUpLeg, LeftLeg, LeftFoot (or Right…) on both sides: nothing planted"])
     t3 = time.perf_counter()
     n = max(len(times), 1)
     for _ in range(min(n, 4096)):  # per-tick figures, amortised over the batch
