@@ -4,7 +4,9 @@ the project as ``animesh pose`` poses it, rendered offscreen with the project's 
 same camera for every frame. Writes ``docs/img/retarget_walk.png`` (8 frames, a 4×2 sheet),
 and ``docs/img/retarget_symmetry.png``: the walk's left leg bound to one squid arm (``arm0``,
 its joints drawn), above on its own, below with ``--symmetry --symmetry-phase 0.15``: the
-seven other arms follow it, each a little later (a 4×2 sheet).
+seven other arms follow it, each a little later (a 4×2 sheet); and
+``docs/img/retarget_feet.png``: the walk onto a BVH humanoid (tests/data/dme_rest.bvh), the
+left foot's path over its longest contact without and with ``--feet`` (skeletons, close on the foot; a 4×2 sheet).
 
     python -m animesh.benchmarks.make_retarget_picture [--work out/retarget] [--out docs/img] [--size 320x240]
 """
@@ -76,6 +78,40 @@ def walk_frames(project: str, count: int = 8, size=(320, 240)):
     return frames, backend, ch.meta.get(KEY, {})
 
 
+def feet_frames(size=(320, 240)):
+    """The walk onto the BVH humanoid without and with --feet, around the left foot's longest
+    contact: skeletons from the side, the planted ankle highlighted."""
+    from animesh.app.replay import replay_batch, resolve_pairs
+    from animesh.scenes.loaders import builtin_walk_path, load_stream, load_target
+    from animesh.systems.retarget.feet import LEGS, foot_contacts
+    target = os.path.join(os.path.dirname(__file__), "..", "tests", "data", "dme_rest.bvh")
+    clip = load_stream(str(builtin_walk_path()))
+    rows, slides = [], []
+    for feet in (False, True):
+        ch = load_target(target)
+        ch.tracks = list(ch.tracks)
+        res, _ = replay_batch(ch, clip, resolve_pairs(ch, clip, []), feet=feet)
+        t, wp = res["times"], res["world_positions"]
+        on = foot_contacts(clip, LEGS[0], t)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+        spans = list(zip(edges[::2], edges[1::2]))
+        a, b = max(spans, key=lambda s: s[1] - s[0])
+        ankle = ch.skeleton.index("LeftFoot")
+        pick = np.linspace(a, b - 1, 4).round().astype(int)
+        centre = wp[a, ankle] + np.array([0.0, 1.5, 0.0])  # the same camera for both rows
+        w, h = size
+        camera = Camera(eye=tuple(centre + np.array([9.0, 0.8, 0.0])), target=tuple(centre), up=(0, 1, 0), aspect=w / h)
+        slide = float(np.linalg.norm(wp[a:b, ankle] - wp[a, ankle], axis=1).max())
+        slides.append(slide)
+        with Renderer(w, h, headless=True) as r:
+            for i in pick:
+                rows.append(r.render(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32),
+                                     wp[i], ch.skeleton.parent, camera, highlight_joints=[ankle],
+                                     text=f"{'--feet' if feet else 'no --feet'}  t = {t[i]:.2f} s  ankle moved "
+                                          f"{np.linalg.norm(wp[i, ankle] - wp[a, ankle]):.2f}"))
+    return rows, slides
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m animesh.benchmarks.make_retarget_picture",
                                  description=__doc__.splitlines()[0])
@@ -99,6 +135,10 @@ def main(argv=None) -> int:
              + symmetry_frames(f"{a.work}/symmetry.animesh", "--symmetry", times, size))
     png = write_png(os.path.join(a.out, "retarget_symmetry.png"), contact_sheet(sheet, cols=4))
     print(f"wrote {png} ({os.path.getsize(png) / 1e6:.2f} MB)")
+    sheet, slides = feet_frames(size)
+    png = write_png(os.path.join(a.out, "retarget_feet.png"), contact_sheet(sheet, cols=4))
+    print(f"wrote {png} ({os.path.getsize(png) / 1e6:.2f} MB); left ankle over its longest contact moves "
+          f"{slides[0]:.3g} without --feet, {slides[1]:.3g} with (file units)")
     return 0
 
 
