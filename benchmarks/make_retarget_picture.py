@@ -19,8 +19,11 @@ import numpy as np
 
 from animesh.app import cli
 from animesh.app.gif import contact_sheet, write_png
+from animesh.app.replay import replay_batch, resolve_pairs
+from animesh.scenes.loaders import builtin_walk_path, load_stream, load_target
 from animesh.scenes.project import open_project
 from animesh.systems.render.renderer import Camera, Renderer
+from animesh.systems.retarget.feet import LEGS, foot_contacts
 from animesh.systems.retarget.chains import pose_at
 from animesh.systems.retarget.root_motion import KEY, shift_positions
 from animesh.systems.skinning import skin_vertices
@@ -81,9 +84,6 @@ def walk_frames(project: str, count: int = 8, size=(320, 240)):
 def feet_frames(size=(320, 240)):
     """The walk onto the BVH humanoid without and with --feet, around the left foot's longest
     contact: skeletons from the side, the planted ankle highlighted."""
-    from animesh.app.replay import replay_batch, resolve_pairs
-    from animesh.scenes.loaders import builtin_walk_path, load_stream, load_target
-    from animesh.systems.retarget.feet import LEGS, foot_contacts
     target = os.path.join(os.path.dirname(__file__), "..", "tests", "data", "dme_rest.bvh")
     clip = load_stream(str(builtin_walk_path()))
     rows, slides = [], []
