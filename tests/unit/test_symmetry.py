@@ -12,6 +12,7 @@ from animesh.components.character import Character
 from animesh.components.motion import Clip
 from animesh.components.skeleton import Skeleton
 from animesh.scenes.loaders import load_stream, load_target
+from animesh.systems.fk import forward_kinematics
 from animesh.systems.retarget import chains as retarget
 from animesh.systems.retarget.symmetry import reflection_across, rotation_about, symmetric_copies
 from support.paths import WALK
@@ -221,6 +222,7 @@ def test_the_session_symmetry_op_makes_every_arm_follow_the_live_bound_one(small
               {"t": 0.0, "do": "bind", "pairs": [",".join(LEG) + "=" + ",".join(ARM)]},
               {"t": 0.0, "do": "symmetry", "part": "arm0_3", "phase": 0.0},
               {"t": 0.5, "do": "symmetry", "part": "mantle_1"},
+              {"t": 1.2, "do": "release", "part": "arm0_2"},
               {"t": 1.5, "do": "end"}]
     run_commands(s, parse_script(script), on_tick=lambda s: seen.append(pose_rows(s)))
     done = [e for e in s.entries if e["do"] == "symmetry" and e["ok"]]
@@ -228,6 +230,12 @@ def test_the_session_symmetry_op_makes_every_arm_follow_the_live_bound_one(small
     assert any("no live chain runs through 'mantle_1'" in e.get("error", "") for e in s.entries)
     wp = np.array([p for p, _ in seen])
     wr = np.array([r for _, r in seen])
+    # Releasing the bound arm releases its copies: every arm is back at rest.
+    rest = forward_kinematics(s.character.skeleton, s.character.modeling)[0]
+    for a in (0, 5):
+        assert np.allclose(wp[-1, _arm(s.character, a)], rest[_arm(s.character, a)], atol=1e-9)
+    cut = int(round(1.2 / s.dt))
+    wp, wr = wp[:cut], wr[:cut]
     copies = {c.joints[0]: c for c in symmetric_copies(s.character, ARM)}
     i0 = _arm(s.character, 0)
     turn0 = quat.multiply(wr[1:, i0[:-1]], quat.conjugate(wr[1:2, i0[:-1]]))
