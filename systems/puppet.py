@@ -35,6 +35,8 @@ from animesh.systems.layout import define_tables
 from animesh.systems.retarget.chains import DEFAULT_UP, DEFAULT_VIEW, chain_basis, chain_params
 from animesh.systems.retarget.joints import is_joint_pair
 from animesh.systems.retarget.live import LiveChain, LiveLibrary, LiveRows, source_world_pose
+from animesh.systems.retarget.root_motion import LiveRootMotion, source_mover
+from animesh.systems.retarget.symmetry import symmetric_copies
 from animesh.systems.skinning import RUNS_PARALLEL_THRESHOLD, compact_layout, skin_compact
 from animesh.systems.takes import Timeline, record, timeline
 
@@ -59,6 +61,10 @@ class Link:
     view: np.ndarray = field(default_factory=lambda: DEFAULT_VIEW.copy())
     up: np.ndarray = field(default_factory=lambda: DEFAULT_UP.copy())
     flip_y: bool = False
+    # Symmetric copies (systems.retarget.symmetry): (live chain k, target joints, basis rotation
+    # (3, 3), time offset) — each follows chain k's motion in its own frame.
+    copies: list = field(default_factory=list)
+    root_motion: LiveRootMotion | None = None  # the source root's travel moves the target
     consumed: int = 0   # frames that reached the live tracks
     rejected: int = 0   # frames of the source refused by ingest (systems.capture.Capture.rejected)
     pending_latency: list = field(default_factory=list)  # arrivals (time.monotonic) not yet posed
@@ -100,6 +106,39 @@ def link_source(world, source_entity: int, character_entity: int, source, pairs,
     return link
 
 
+def link_root_motion(world, link: Link, character, source, mode: str | None) -> dict | None:
+    """Let the source root's travel move the link's character (``mode`` scale, copy, or None
+    for replay's default for chains, scale; off: none). The roots start back at rest. Returns
+    the setting a project stores, or None."""
+    joints = world.table("joints")
+    roots = np.asarray(character.skeleton.roots(), np.int64)
+    joints.columns["offset"][joints.rows(link.character).start + roots] = character.skeleton.offset[roots]
+    mode = "scale" if mode is None else mode
+    if mode == "off":
+        link.root_motion = None
+        return None
+    clip = getattr(source, "clip", None)
+    mover = source_mover(clip) if clip is not None else None
+    link.root_motion = LiveRootMotion(mode, source.topology.skeleton, character, mover)
+    return link.root_motion.setting()
+
+
+def follow_symmetric_live(link: Link, character, part: str, phase: float = 0.0, kind: str = "auto") -> list[str]:
+    """The chains symmetric to the live chain through joint ``part`` follow it, copy k
+    ``k × phase`` seconds behind (:mod:`systems.retarget.symmetry`); replaces that chain's
+    earlier copies. Returns the copies' names (root..tip)."""
+    hit = [k for k, t in enumerate(link.targets) if part in t]
+    if not hit:
+        raise UserError(f"symmetry: no live chain runs through {part!r}")
+    k = hit[0]
+    link.copies = [c for c in link.copies if c[0] != k]
+    used = [n for t in link.targets for n in t] + [n for c in link.copies for n in c[1]]
+    found = symmetric_copies(character, link.targets[k], kind=kind, exclude=used)
+    link.copies += [(k, list(c.joints), c.basis_rotation, -i * float(phase)) for i, c in enumerate(found, start=1)]
+    bind_link_targets(link, character)
+    return [f"{c.joints[0]}..{c.joints[-1]}" for c in found]
+
+
 def bind_link_targets(link: Link, character) -> list[str]:
     """(Re)make the target side of ``link`` on ``character`` from its current modeling pose:
     after an edit the joints are found again by name. A target chain the edit broke is dropped
@@ -128,6 +167,20 @@ def bind_link_targets(link: Link, character) -> list[str]:
         rows.append(r)
         bound.append(ChainBinding(chain_id=k, track=k, target_joints=list(tgt), params=u, basis=basis,
                                   frames=frames, source_joints=list(link.chains[k].names)))
+        for track, joints, turn, offset in link.copies:
+            if track != k:
+                continue
+            try:
+                ci = sk.chain(joints)
+            except (KeyError, ValueError) as e:
+                dropped.append(f"{joints[0]}..{joints[-1]}: {e.args[0] if e.args else e}")
+                continue
+            cb = quat.from_matrix(np.asarray(turn) @ basis)
+            c = empty_bindings(len(ci) - 1)
+            c["joint"], c["track"], c["chain_id"] = ci[:-1], k, len(link.targets) + len(rows)
+            c["u0"], c["u1"], c["time_offset"] = u[:-1], u[1:], offset
+            c["frame"] = quat.multiply(quat.conjugate(cb)[None], rot[ci[:-1]])
+            rows.append(c)
     if dropped:
         # Keep the surviving chains' tracks where they are: rows refer to tracks by index.
         link.targets = [link.targets[k] if k in keep else [] for k in range(len(link.targets))]
@@ -204,6 +257,8 @@ def ingest(world) -> None:
                         continue
                     link.library.set_params(k, chain.params)
                 link.library.append(k, t, chain.rotations(wp, wr))
+            if link.root_motion is not None:
+                link.root_motion.update(wp, wr is not None)
             link.pending_latency.append(fr.t_arrival if np.isfinite(fr.t_arrival) else polled_at)
             link.consumed += 1
         if link is not None:
@@ -237,6 +292,10 @@ def retarget(world) -> None:
         if len(link.rows) and link.library.count.max() > 0:
             rows = joints.rows(link.character)
             link.library.sample_into(link.rows, tl.engine_array, anim[rows][None])
+        rm = link.root_motion
+        if rm is not None:
+            # The skeleton roots carry the travel: the whole character moves, rotations untouched.
+            joints.columns["offset"][joints.rows(link.character).start + rm.roots] = rm.rest_offsets + rm.travel
 
 
 def _global_parents(table) -> np.ndarray:
@@ -320,7 +379,8 @@ def puppet_schedule(with_skin: bool = True) -> Schedule:
     s.add(record, "fixed", after=("ingest", "timeline"), reads=(TIMELINE, "link", "clock"), writes=(TIMELINE,))
     # record keeps what the live tracks showed at this tick; retarget then poses from them.
     s.add(retarget, "fixed", after=("ingest", "timeline", "record"),
-          reads=(TIMELINE, "character", "motion", "bindings", "joints", "link"), writes=("joints.animation",))
+          reads=(TIMELINE, "character", "motion", "bindings", "joints", "link"),
+          writes=("joints.animation", "joints.offset"))
     s.add(fk, "fixed", after=("retarget",), reads=("joints",),
           writes=("joints.world_pos", "joints.world_rot", "joints.prev_pos", "joints.prev_rot", "joints.fresh"))
     s.add(interpolate, "interpolate", reads=("joints", "clock"), writes=("joints.display_pos", "joints.display_rot"))
