@@ -19,7 +19,8 @@ from animesh.systems.matching.ranking import match_pairs_for_replay
 from animesh.systems.retarget.chains import bind_clip_chains
 
 HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SHARED = "/work/shared/assets"
+# The real motion beside the checkout (shared/assets, where the workplace lays it), if present.
+SHARED = os.environ.get("ANIMESH_SHARED_ASSETS", os.path.join(os.path.dirname(HERE), "shared", "assets"))
 
 
 def motion_files() -> list[str]:

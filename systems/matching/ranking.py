@@ -317,7 +317,8 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
             order = order[mask[order]]
     ndeg = int(degenerate.sum())
     if ndeg:
-        notes.append(f"{ndeg} candidate sub-trees are seen entirely end-on and score 0")
+        notes.append(f"{ndeg} candidate sub-tree{' is' if ndeg == 1 else 's are'} seen entirely end-on and "
+                     f"score{'s' if ndeg == 1 else ''} 0")
     k = len(order) if top is None else min(int(top), len(order))
     picks = list(range(k))
     if every_level and k < len(order):
