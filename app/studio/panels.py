@@ -108,7 +108,7 @@ def _tab(app, label: str, wid: str) -> bool:
     return bool(shown[0] if isinstance(shown, tuple) else shown)
 
 
-def _begin(title: str, rect, flags=0) -> bool:
+def begin_window(title: str, rect, flags=0) -> bool:
     x, y, w, h = rect
     imgui.set_next_window_pos((x, y))
     imgui.set_next_window_size((w, h))
@@ -157,7 +157,7 @@ def menu_bar(app) -> float:
 
 # ---------------------------------------------------------------------------- source
 def source_panel(app, rect) -> None:
-    if _begin("Source", rect):
+    if begin_window("Source", rect):
         if imgui.begin_tab_bar("##source_tabs"):
             if _tab(app, "Source", "tab_source"):
                 _source_panel_body(app)
@@ -262,7 +262,7 @@ def _inset(app, size) -> None:
 
 def matching_panel(app, rect) -> None:
     st, ui = app.studio, app.ui
-    if _begin("Matching", rect):
+    if begin_window("Matching", rect):
         avail = imgui.get_content_region_avail()
         _inset(app, (avail.x, min(150.0, 0.35 * rect[3])))
         mstate = st.matching
@@ -346,7 +346,7 @@ def matching_panel(app, rect) -> None:
 
 # ---------------------------------------------------------------------------- edit and files
 def edit_panel(app, rect) -> None:
-    if _begin("Edit", rect):
+    if begin_window("Edit", rect):
         if imgui.begin_tab_bar("##edit_tabs"):
             if _tab(app, "Edit", "tab_edit"):
                 _edit_panel_body(app)

@@ -20,7 +20,7 @@ from animesh.app.studio.panels import (
     PLAYHEAD,
     REC_COLOR,
     RULER_H,
-    _begin,
+    begin_window,
     col32,
 )
 
@@ -81,7 +81,7 @@ def zoom_row(app, end: float) -> None:
 def timeline_panel(app, rect) -> None:
     st, ui = app.studio, app.ui
     tl = st.timeline
-    if not _begin("Takes and timeline", rect):
+    if not begin_window("Takes and timeline", rect):
         imgui.end()
         return
     rec = st.timeline.recording

@@ -80,7 +80,9 @@ def test_demo_animation_exports_validates_and_reimports_with_the_same_poses(tmp_
     parser = argparse.ArgumentParser()
     cmd_export.add_arguments(parser)
     out = tmp_path / "squid.glb"
-    assert cmd_export.run(parser.parse_args(["squid", "--stream", "walk", "--out", str(out), "--fps", "30"])) == 0
+    # The poses compared below are the chains' own: the root's travel is another test's.
+    args = ["squid", "--stream", "walk", "--out", str(out), "--fps", "30", "--root-motion", "off"]
+    assert cmd_export.run(parser.parse_args(args)) == 0
     assert errors(validate(out)) == []
     squid = load_target("squid")
     bind_clip_chains(squid, load_stream("walk"), resolve_pairs(squid, load_stream("walk"), []))

@@ -91,7 +91,7 @@ def test_a_take_from_a_sparse_stream_is_as_smooth_as_the_stream(small_squid, spa
     names = ch.skeleton.names
     tip = names.index("tentacle0_11")
     b, _ = replay.replay_batch(copy.deepcopy(small_squid), load_stream(sparse_glb),
-                               [parse_bind(f"{MIXAMO_ARM}={TENTACLE}")])
+                               [parse_bind(f"{MIXAMO_ARM}={TENTACLE}")], root_motion="off")  # a session's default
     ticks = np.array([k for k, _, _ in seen])
     playheads = np.array([p for _, p, _ in seen])
     take_tip = pose_at(ch, playheads)[0][:, tip]

@@ -443,7 +443,7 @@ def test_cli_replay_match_0_drives_the_chosen_part_of_the_squid(capsys, tmp_path
     walk = str(WALK)
     npz = tmp_path / "poses.npz"
     assert main(["replay", "--stream", walk, "--target", "squid", "--match", "0", "--json",
-                 "--out", str(npz)]) == 0
+                 "--out", str(npz), "--root-motion", "off"]) == 0  # which part moves, not where to
     d = json.loads(capsys.readouterr().out)
     chosen = [b["target"] for b in d["bindings"]]
     # Two arms from their first joint on: the root's bone, shared by all ten appendages, is
