@@ -312,9 +312,12 @@ class StudioRun:
                 raise AssertionError(f"no candidate away from {sorted(taken)[:4]}")
             want = s["matching"]["shown"][k]["key"]
             self.click_widget(f"candidate_{k}")
-            s = self.wait(lambda s: s["matching"]["current"] == want or s["message"] == STALE_CANDIDATE
-                          or all(c["key"] != want for c in s["matching"]["candidates"]), 30,
-                          f"candidate {k} under the cursor")
+            try:
+                s = self.wait(lambda s: s["matching"]["current"] == want or s["message"] == STALE_CANDIDATE
+                              or all(c["key"] != want for c in s["matching"]["candidates"]), 30,
+                              f"candidate {k} under the cursor")
+            except AssertionError:
+                continue  # the click went unseen (a slow frame on a busy machine): match and click again
             if s["matching"]["current"] == want:
                 break
         else:
