@@ -1,5 +1,5 @@
 """The ceilings every reader and command holds to: one table, so a file refused by one reader is
-refused by all, and docs/formats.md ("Ceilings") can list them with their reasons.
+refused by all, and the README can list them, with their reasons, in one table.
 
 Each is far above what real material needs and low enough that no input makes the work or the
 memory it asks for run away; each is checked while a file is parsed, before the work that grows
