@@ -25,6 +25,11 @@ class FixedClock:
     dropped_time: float = 0.0
     frame_end: float = 0.0  # the time this frame's fixed steps will reach (what ingest polls up to)
 
+    def due(self, frame_delta: float) -> int:
+        """The steps :meth:`advance` would run for ``frame_delta``, changing nothing."""
+        d = min(max(frame_delta, 0.0), self.max_delta)
+        return min(int((self.accumulator + d + 1e-6 * self.dt) // self.dt), self.max_steps)
+
     def advance(self, frame_delta: float) -> int:
         d = min(max(frame_delta, 0.0), self.max_delta)
         self.dropped_time += max(frame_delta, 0.0) - d
@@ -61,22 +66,33 @@ class Loop:
             self.schedule.run_stage(self.world, "startup")
             self._started = True
 
-    def frame(self, frame_delta: float, draw: bool = True) -> int:
+    def frame(self, frame_delta: float, draw: bool = True, after_step=None) -> int:
         """Advance by ``frame_delta`` seconds; returns the fixed steps run. ``draw=False`` skips
-        the skin and render stages (a headless run that wants no picture of this frame)."""
+        the skin and render stages (a headless run that wants no picture of this frame).
+        ``after_step()`` runs after every fixed step (tick 0 included), between ticks, where a
+        command may change the World; when it returns True the frame runs no further step (its
+        time is dropped)."""
         self.startup()
         t0 = time.perf_counter()
         steps = self.clock.advance(frame_delta)
         self.clock.frame_end = (self.clock.tick + steps) * self.clock.dt
         self.schedule.run_stage(self.world, "ingest")
         first = 0
+        stop = False
         if not self._ticked:
             self._ticked = True
             first = 1
             self.schedule.run_stage(self.world, "fixed")
-        for _ in range(steps):
+            stop = after_step is not None and bool(after_step())
+        ran = 0
+        while ran < steps and not stop:
             self.clock.step()
             self.schedule.run_stage(self.world, "fixed")
+            ran += 1
+            stop = after_step is not None and bool(after_step())
+        if ran < steps:
+            self.clock.dropped_time += (steps - ran) * self.clock.dt
+        steps = ran
         for stage in ("interpolate", "skin", "render") if draw else ("interpolate",):
             self.schedule.run_stage(self.world, stage)
         elapsed = time.perf_counter() - t0

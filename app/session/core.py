@@ -37,6 +37,17 @@ from animesh.systems.retarget.root_motion import MODES as ROOT_MOTION_MODES
 from animesh.systems.takes import start_recording, stop_recording, take_data
 
 
+MAX_CATCH_UP = 0.25  # seconds of ticks one frame may catch up after a slow frame; more is dropped
+
+
+def pace(clock) -> None:
+    """The sessions' pacing policy on a FixedClock: a frame catches up at most MAX_CATCH_UP
+    seconds of ticks (30 at 120 Hz, cheap next to a frame), the rest of a longer frame is
+    dropped rather than raced through."""
+    clock.max_delta = MAX_CATCH_UP
+    clock.max_steps = max(int(round(MAX_CATCH_UP / clock.dt)), 1)
+
+
 def _chain_text(names) -> str:
     return f"{names[0]}..{names[-1]}"
 
@@ -57,6 +68,7 @@ class Session:
 
     def __init__(self, dt: float = DEFAULT_DT) -> None:
         self.world, self.loop, _, _ = build_world(dt=dt, with_skin=True, matching=True)
+        pace(self.loop.clock)
         self.timeline = self.world.resource(puppet.TIMELINE)
         self.dt = dt
         self.ce: int | None = None
@@ -104,11 +116,8 @@ class Session:
         return self._digest.hexdigest()
 
     # ------------------------------------------------------------------ ticking
-    def step(self, draw: bool = False) -> None:
-        """Simulate one tick (the first call simulates tick 0); ``draw`` also skins for a picture."""
-        t0 = time.perf_counter()
-        self.loop.frame(0.0 if self._ticks == 0 else self.dt, draw=draw)
-        self.tick_seconds += time.perf_counter() - t0
+    def _ticked(self) -> None:
+        """After every tick, however it was run: the count and the poses' digest."""
         self._ticks += 1
         if self.ce is not None:
             joints = self.world.table("joints")
@@ -116,30 +125,45 @@ class Session:
             self._digest.update(joints.columns["world_pos"][rows].tobytes())
             self._digest.update(joints.columns["world_rot"][rows].tobytes())
 
-    def frame(self, wall_delta: float, draw: bool = False) -> int:
-        """Advance by ``wall_delta`` seconds of wall time under the session's one pacing policy
-        (engine.clock.FixedClock): the ticks due run, at most ``max_steps`` of them; a frame
-        longer than ``max_delta`` skips the rest of its time, which is counted in telemetry
+    def step(self, draw: bool = False) -> None:
+        """Simulate one tick (the first call simulates tick 0); ``draw`` also skins for a picture.
+        The scripted path: one tick, never skipping."""
+        t0 = time.perf_counter()
+        self.loop.frame(0.0 if self._ticks == 0 else self.dt, draw=draw, after_step=self._ticked)
+        self.tick_seconds += time.perf_counter() - t0
+
+    def frame_end(self, wall_delta: float) -> float:
+        """The session time the last tick of :meth:`frame` (``wall_delta``) would reach, without
+        running it (what a simulated device is fed up to before the frame)."""
+        if self._ticks == 0:
+            return 0.0
+        return (self.loop.clock.tick + self.loop.clock.due(max(float(wall_delta), 0.0))) * self.dt
+
+    def frame(self, wall_delta: float, draw: bool = False, after_tick=None) -> int:
+        """Advance by ``wall_delta`` seconds of wall time under the session's one pacing policy:
+        the ticks due run, at most ``MAX_CATCH_UP`` seconds of them; a longer frame (a stall, a
+        paused process) skips the rest of its time, which is counted in telemetry
         (``ticks_dropped``; ``clock.dropped_time`` in seconds) and which ingest re-anchors every
-        live source across (systems.capture). Returns the ticks run. The first frame runs
-        tick 0. What a window, a kiosk or a live session calls each frame; ``step`` is the
-        scripted path (one tick, never skipping)."""
+        live source across (systems.capture). Returns the ticks run. The first frame runs tick 0.
+        What a window, a kiosk, a demo and a live session call each frame; ``step`` is the
+        scripted path. ``after_tick()`` runs between ticks (a command due then); returning
+        True ends the frame there."""
         t0 = time.perf_counter()
         clock = self.loop.clock
         dropped = clock.dropped_time
-        first = self._ticks == 0
-        steps = self.loop.frame(0.0 if first else max(float(wall_delta), 0.0), draw=draw)
+        before = self._ticks
+        if after_tick is None:
+            hook = self._ticked
+        else:
+            def hook():
+                self._ticked()
+                return after_tick()
+        self.loop.frame(0.0 if before == 0 else max(float(wall_delta), 0.0), draw=draw, after_step=hook)
         skipped = clock.dropped_time - dropped
         if skipped > 0:
             self.loop.schedule.telemetry.count("ticks_dropped", int(round(skipped / clock.dt)))
         self.tick_seconds += time.perf_counter() - t0
-        self._ticks = clock.tick + 1
-        if self.ce is not None and steps + first:
-            joints = self.world.table("joints")
-            rows = joints.rows(self.ce)
-            self._digest.update(joints.columns["world_pos"][rows].tobytes())
-            self._digest.update(joints.columns["world_rot"][rows].tobytes())
-        return steps + first
+        return self._ticks - before
 
     # ------------------------------------------------------------------ commands
     def execute(self, do: str, args: dict | None = None, t: float | None = None) -> dict:

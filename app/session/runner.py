@@ -125,37 +125,61 @@ class Autosave:
 
 def run_commands(session: Session, commands: list[Command], gif: GifRecorder | None = None,
                  realtime: bool = False, autosave: Autosave | None = None, on_tick=None, on_command=None) -> int:
-    """Run ``commands`` on ``session`` tick by tick; returns the ticks simulated. ``on_tick``
-    (session) is called after every tick (tests read poses there), ``on_command`` (entry) after
-    every command."""
+    """Run ``commands`` on ``session``; returns the ticks simulated. Scripted, tick by tick as
+    fast as the CPU goes (``Session.step``); ``realtime``, frames paced by the wall clock
+    through the session's pacing policy (``Session.frame``: a stall's time beyond a quarter
+    second is dropped, not raced through). Either way a command runs between the ticks its
+    time falls between. ``on_tick`` (session) is called after every tick (tests read poses
+    there), ``on_command`` (entry) after every command."""
     every = gif.every(session.dt) if gif is not None else 0
     pending = list(commands)
-    start = time.monotonic()
     ended = False
-    while not ended:
+
+    def run_due() -> bool:
+        """The commands due before the next tick; True once the script is over."""
+        nonlocal ended
         eps = 1e-9 * max(1.0, session.time)
-        while pending and pending[0].t <= session.time + eps:
+        while not ended and pending and pending[0].t <= session.time + eps:
             c = pending.pop(0)
             entry = session.execute(c.do, c.args, t=c.t)
             if on_command is not None:
                 on_command(entry)
-            if c.do == "end":
-                ended = True
-                break
-        if ended or not pending:
-            break
-        if realtime:
-            wait = start + session.time - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
-        draw = gif is not None and session.next_tick % every == 0
-        session.step(draw=draw)
-        if draw:
-            gif.draw(session, status_text(session))
+            ended = c.do == "end"
+        return ended or not pending
+
+    def after_tick() -> bool:
         if on_tick is not None:
             on_tick(session)
         if autosave is not None:
             now = time.monotonic()
             if autosave.due(session, now):
                 autosave.save(session)
+        return run_due()
+
+    done = run_due()
+    if not realtime:
+        while not done:
+            draw = gif is not None and session.next_tick % every == 0
+            session.step(draw=draw)
+            if draw:
+                gif.draw(session, status_text(session))
+            done = after_tick()
+        return session.next_tick
+    last = time.monotonic()
+    while not done:
+        now = time.monotonic()
+        delta, last = now - last, now
+        first, end = session.next_tick, int(round(session.frame_end(delta) / session.dt))
+        draw = gif is not None and (end // every) * every >= first
+        over = []
+
+        def between() -> bool:
+            if after_tick():
+                over.append(True)
+            return bool(over)
+        session.frame(delta, draw=draw, after_tick=between)
+        if draw and session.next_tick > first:
+            gif.draw(session, status_text(session))
+        done = bool(over)
+        time.sleep(max(session.dt - session.loop.clock.accumulator, 0.0))
     return session.next_tick

@@ -33,7 +33,6 @@ LOG_NAME = "session-log.json"
 SCRIPT_NAME = "session-script.json"  # the same commands as a script: animesh session --script replays it
 ERRORS_NAME = "studio-errors.log"
 CUT_FLASH_SECONDS = 1.5       # how long a cut shows its two halves in two tints
-MAX_TICKS_PER_FRAME = 30       # 0.25 s at 120 Hz: a longer stall drops time rather than racing
 
 def script_of(entries: list[dict]) -> list[dict]:
     """Session log entries as a session script: ``{"t", "do", ...arguments}`` each."""
@@ -88,7 +87,7 @@ class Studio(MatchActions, TakeActions):
         self.bind_pairs: list[str] = []
         self._groups: list[int] = []
         self._redo_groups: list[int] = []
-        self._t0: float | None = None
+        self._last_now: float | None = None  # the wall time of the last advance
         self._drawn_changes = -1
         self.internal_errors = 0
 
@@ -200,28 +199,28 @@ class Studio(MatchActions, TakeActions):
 
     # ------------------------------------------------------------------ time
     def advance(self, now: float) -> int:
-        """Run the ticks due at wall-clock ``now`` (monotonic seconds): 120 a second whatever
-        the frame rate, at most MAX_TICKS_PER_FRAME at once; at least one when something
-        changed since the last drawn tick (so a frame never shows a stale skin). Returns the
-        ticks run; the last one also skins for drawing."""
+        """Run the ticks due at wall-clock ``now`` (monotonic seconds) through the session's
+        pacing policy (Session.frame: 120 a second whatever the frame rate, a stall's time
+        beyond a quarter second dropped); at least one when something changed since the last
+        drawn tick (so a frame never shows a stale skin). Returns the ticks run; the last one
+        also skins for drawing."""
         s = self.session
-        if self._t0 is None:
-            self._t0 = now - s.time
-        due = int((now - self._t0) / s.dt) + 1 - s.next_tick
-        if due > MAX_TICKS_PER_FRAME:
-            self._t0 += (due - MAX_TICKS_PER_FRAME) * s.dt
-            due = MAX_TICKS_PER_FRAME
-        if due <= 0 and s.changes != self._drawn_changes:
-            due = 1
-        for i in range(max(due, 0)):
-            s.step(draw=i == due - 1)
-            self._after_tick()
-        if due > 0:
+        delta = 0.0 if self._last_now is None else now - self._last_now
+        self._last_now = now
+        if s.next_tick and s.loop.clock.due(delta) == 0:
+            ran = 0
+            if s.changes != self._drawn_changes:
+                s.step(draw=True)
+                self._after_tick()
+                ran = 1
+        else:
+            ran = s.frame(delta, draw=True, after_tick=self._after_tick)
+        if ran:
             self._drawn_changes = s.changes
         self._check_dwell()
         if self.autosave.due(s, now):
             self.autosave.save(s)
-        return max(due, 0)
+        return ran
 
     def _after_tick(self) -> None:
         if self.count_in_end is not None and self.session.time >= self.count_in_end - 1e-9:

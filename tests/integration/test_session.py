@@ -303,3 +303,25 @@ def test_sigkill_during_a_take_loses_at_most_a_second_and_recover_reopens_it(tmp
     # slack on a busy machine) of the take is lost.
     assert ch.takes[0].duration >= recorded - 1.0 - 0.5, (ch.takes[0].duration, recorded)
     assert ch.takes[0].part == "tentacle0_0"
+
+
+def test_realtime_runs_every_command_at_its_tick_and_gives_the_scripted_poses(_squid_cached):
+    """``--realtime`` paces frames by the wall clock through the session's pacing policy; a
+    recorded stream is sampled by session time, so the ticks, each command's tick and every
+    pose are the scripted run's (an ``end`` that falls inside a frame ends it there)."""
+    import copy
+    script = [{"t": 0.0, "do": "source", "stream": "walk"},
+              {"t": 0.0, "do": "bind", "pairs": [f"{LEFT}={','.join(T0)}"]},
+              {"t": 0.1, "do": "record_start"}, {"t": 0.6, "do": "record_stop"},
+              {"t": 0.65, "do": "bind", "pairs": [f"{RIGHT}={','.join(ARM2)}"]},
+              {"t": 0.9, "do": "end"}]
+    scripted = run(copy.deepcopy(_squid_cached), script)
+    live = Session()
+    live.open_log(EditLog(copy.deepcopy(_squid_cached)))
+    ticks = run_commands(live, parse_script(script), realtime=True)
+    assert ticks == scripted.next_tick == round(0.9 / live.dt)
+    assert [(e["tick"], e["do"], e["ok"]) for e in live.entries] == [
+        (e["tick"], e["do"], e["ok"]) for e in scripted.entries]
+    assert live.poses_sha256() == scripted.poses_sha256()
+    live.close()
+    scripted.close()

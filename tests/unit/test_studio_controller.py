@@ -63,10 +63,11 @@ def test_ticks_follow_the_wall_clock_whatever_the_frame_rate(tmp_path, squid_fil
         st.advance(100.0)
         frames(st, 2.0, 100.0, fps)
         assert abs(st.session.next_tick - (1 + 2.0 / DT)) <= 2
-    # a stall of a second runs at most MAX_TICKS_PER_FRAME at once and drops the rest
+    # a stall of a second runs a quarter second of ticks at once and drops the rest
     before = st.session.next_tick
     st.advance(100.0 + 2.0 + 1.0)
-    assert st.session.next_tick - before == 30
+    assert st.session.next_tick - before == round(0.25 / DT)
+    assert st.session.loop.schedule.telemetry.counters["ticks_dropped"] >= round(0.75 / DT) - 1
 
 
 def test_count_in_then_record_then_a_second_pass_and_one_lane_per_take(tmp_path, squid_file):
