@@ -39,7 +39,6 @@ from animesh.scenes.loaders import load_stream
 
 log = logging.getLogger("animesh.kiosk")
 
-MAX_LAG = 0.25        # seconds of kiosk time a slow frame may catch up; more is dropped
 STATUS_EVERY = 0.5    # seconds between status snapshots
 SCREENSHOT_AFTER = 0.8  # a screen is photographed this long after it appears (--screenshots)
 
@@ -212,25 +211,27 @@ class Kiosk:
         write_json(meta, {"own_takes": st.session.own_takes})
 
     # ------------------------------------------------------------------ frames
-    def frame(self, target: float) -> str:
-        """Tick every creature up to kiosk time ``target``, apply the rules, draw."""
+    def frame(self, wall_delta: float) -> str:
+        """Advance every creature by ``wall_delta`` seconds under the sessions' one pacing
+        policy (Session.frame: a stall's time beyond a quarter second is dropped and counted),
+        apply the rules, draw."""
         if self.stall_at is not None and self.now - self.opened >= self.stall_at:
             log.warning("--test-stall: the frame loop hangs now (kiosk time %.1f s)", self.now)
             while True:
                 time.sleep(3600)
         sessions = [st.session for st in self.stages]
         s0 = sessions[0]
-        due = max(int(round((target - s0.time) / s0.dt)), 0)
+        end = s0.frame_end(wall_delta)  # the time this frame's last tick reaches
+        ticks = end >= s0.time - 1e-9
+        self.tick_time = end
+        if self.bridge is not None:  # a simulation: the children's frames up to that tick
+            self.bridge.feed(end)
         draw = self.display is not None and (not self.lazy or self._draw_once
-                                             or any(target >= at for at in self._shot_due.values()))
+                                             or any(end + s0.dt >= at for at in self._shot_due.values()))
         self._draw_once = False
-        for i in range(due):
-            self.tick_time = s0.time
-            if self.bridge is not None:
-                self.bridge.feed(self.tick_time)
-            last = i == due - 1
-            for s in sessions:
-                s.step(draw=draw and last)
+        for s in sessions:
+            s.frame(wall_delta, draw=draw and ticks)
+        self._align()  # every creature at the same tick, whatever rounding did
         self.now = s0.time
         screen = self.director.update(self.now)
         if self.audience is not None:
@@ -277,10 +278,10 @@ class Kiosk:
             self._last_status = mono
             self.status.publish(self.snapshot())
 
-    def _one(self, target: float) -> bool:
+    def _one(self, wall_delta: float) -> bool:
         t0 = time.perf_counter()
         try:
-            self.frame(target)
+            self.frame(wall_delta)
             ok = True
         except Exception as e:  # never a traceback on screen: log it, the next frame tries again
             self.frame_errors += 1
@@ -298,7 +299,7 @@ class Kiosk:
         """Frames paced by the wall clock until the exit chord (or ``seconds``, or SIGTERM);
         returns the exit status."""
         period = 1.0 / self.cfg.screen.fps
-        start_mono, start_t = time.monotonic(), self.now
+        start_mono = last = time.monotonic()
         last_good = start_mono
         why, code = "stopped by the exit keys", 0
         if self.watchdog is not None:
@@ -307,11 +308,8 @@ class Kiosk:
         try:
             while not self._stop:
                 mono = time.monotonic()
-                target = start_t + (mono - start_mono)
-                if target - self.now > MAX_LAG:  # we fell behind: drop the time, do not race
-                    start_t -= target - self.now - MAX_LAG
-                    target = self.now + MAX_LAG
-                if self._one(target):
+                wall_delta, last = mono - last, mono
+                if self._one(wall_delta):
                     last_good = time.monotonic()
                 elif time.monotonic() - last_good > self.cfg.watchdog.stall_seconds:
                     why, code = "frames kept failing (see the log)", STALL_EXIT
@@ -348,7 +346,7 @@ class Kiosk:
         end = self.now + seconds
         wall = time.perf_counter()
         while self.now < end - 1e-9:
-            self._one(self.now + step)
+            self._one(step)
             self._publish()
             if on_frame is not None:
                 on_frame(self)
