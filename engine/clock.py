@@ -5,25 +5,33 @@ import time
 from dataclasses import dataclass
 
 DEFAULT_DT = 1.0 / 120.0
-MAX_FRAME_DELTA = 0.25
-MAX_STEPS = 8
+MAX_FRAME_DELTA = 0.25  # seconds of ticks one frame catches up; a longer frame's rest is dropped
 
 
 @dataclass
 class FixedClock:
     """Accumulator clock: ``advance(frame_delta)`` returns how many fixed steps to run (at most
     ``max_steps``, the frame delta clamped to ``max_delta``) and leaves ``alpha`` for render
-    interpolation. ``time`` is the simulated time of the last fixed step."""
+    interpolation. ``time`` is the simulated time of the last fixed step.
+
+    The defaults are the engine's one pacing policy (docs/DESIGN.md §8): a slow frame catches
+    up all its ticks, up to a quarter second of them (30 at 120 Hz, cheap beside a frame); what
+    a longer frame (a stall, a paused process) holds beyond that is dropped, not raced through,
+    and counted in ``dropped_time`` (and by the Loop in telemetry, ``ticks_dropped``)."""
 
     dt: float = DEFAULT_DT
     max_delta: float = MAX_FRAME_DELTA
-    max_steps: int = MAX_STEPS
+    max_steps: int | None = None  # None: as many as max_delta holds
     time: float = 0.0
     tick: int = 0
     accumulator: float = 0.0
     alpha: float = 0.0
     dropped_time: float = 0.0
     frame_end: float = 0.0  # the time this frame's fixed steps will reach (what ingest polls up to)
+
+    def __post_init__(self) -> None:
+        if self.max_steps is None:
+            self.max_steps = max(int(round(self.max_delta / self.dt)), 1)
 
     def due(self, frame_delta: float) -> int:
         """The steps :meth:`advance` would run for ``frame_delta``, changing nothing."""
@@ -74,6 +82,7 @@ class Loop:
         time is dropped)."""
         self.startup()
         t0 = time.perf_counter()
+        dropped = self.clock.dropped_time
         steps = self.clock.advance(frame_delta)
         self.clock.frame_end = (self.clock.tick + steps) * self.clock.dt
         self.schedule.run_stage(self.world, "ingest")
@@ -93,6 +102,9 @@ class Loop:
         if ran < steps:
             self.clock.dropped_time += (steps - ran) * self.clock.dt
         steps = ran
+        if self.clock.dropped_time > dropped:
+            self.schedule.telemetry.count("ticks_dropped",
+                                          int(round((self.clock.dropped_time - dropped) / self.clock.dt)))
         for stage in ("interpolate", "skin", "render") if draw else ("interpolate",):
             self.schedule.run_stage(self.world, stage)
         elapsed = time.perf_counter() - t0

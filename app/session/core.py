@@ -22,6 +22,7 @@ from animesh.components.character import Character
 from animesh.devices.clip_source import ClipSource
 from animesh.devices.routes import open_engine_source
 from animesh.engine.clock import DEFAULT_DT
+from animesh.engine.clock import MAX_FRAME_DELTA as MAX_CATCH_UP
 from animesh.engine.errors import UserError
 from animesh.scenes.loaders import load_stream, load_target, parse_bind
 from animesh.scenes.project import open_project, save_project
@@ -35,17 +36,6 @@ from animesh.systems.editing.part_ops import empty_character
 from animesh.systems.layout import spawn_character, store_character
 from animesh.systems.retarget.root_motion import MODES as ROOT_MOTION_MODES
 from animesh.systems.takes import start_recording, stop_recording, take_data
-
-
-MAX_CATCH_UP = 0.25  # seconds of ticks one frame may catch up after a slow frame; more is dropped
-
-
-def pace(clock) -> None:
-    """The sessions' pacing policy on a FixedClock: a frame catches up at most MAX_CATCH_UP
-    seconds of ticks (30 at 120 Hz, cheap next to a frame), the rest of a longer frame is
-    dropped rather than raced through."""
-    clock.max_delta = MAX_CATCH_UP
-    clock.max_steps = max(int(round(MAX_CATCH_UP / clock.dt)), 1)
 
 
 def _chain_text(names) -> str:
@@ -68,7 +58,6 @@ class Session:
 
     def __init__(self, dt: float = DEFAULT_DT) -> None:
         self.world, self.loop, _, _ = build_world(dt=dt, with_skin=True, matching=True)
-        pace(self.loop.clock)
         self.timeline = self.world.resource(puppet.TIMELINE)
         self.dt = dt
         self.ce: int | None = None
@@ -140,8 +129,9 @@ class Session:
         return (self.loop.clock.tick + self.loop.clock.due(max(float(wall_delta), 0.0))) * self.dt
 
     def frame(self, wall_delta: float, draw: bool = False, after_tick=None) -> int:
-        """Advance by ``wall_delta`` seconds of wall time under the session's one pacing policy:
-        the ticks due run, at most ``MAX_CATCH_UP`` seconds of them; a longer frame (a stall, a
+        """Advance by ``wall_delta`` seconds of wall time under the engine's one pacing policy
+        (engine.clock.FixedClock): the ticks due run, at most ``MAX_CATCH_UP`` seconds of them;
+        a longer frame (a stall, a
         paused process) skips the rest of its time, which is counted in telemetry
         (``ticks_dropped``; ``clock.dropped_time`` in seconds) and which ingest re-anchors every
         live source across (systems.capture). Returns the ticks run. The first frame runs tick 0.
@@ -149,8 +139,6 @@ class Session:
         scripted path. ``after_tick()`` runs between ticks (a command due then); returning
         True ends the frame there."""
         t0 = time.perf_counter()
-        clock = self.loop.clock
-        dropped = clock.dropped_time
         before = self._ticks
         if after_tick is None:
             hook = self._ticked
@@ -159,9 +147,6 @@ class Session:
                 self._ticked()
                 return after_tick()
         self.loop.frame(0.0 if before == 0 else max(float(wall_delta), 0.0), draw=draw, after_step=hook)
-        skipped = clock.dropped_time - dropped
-        if skipped > 0:
-            self.loop.schedule.telemetry.count("ticks_dropped", int(round(skipped / clock.dt)))
         self.tick_seconds += time.perf_counter() - t0
         return self._ticks - before
 

@@ -116,12 +116,15 @@ def test_loop_runs_the_stages_in_order_with_n_fixed_steps():
 
 # ------------------------------------------------------------------ clock
 
-def test_frame_delta_is_clamped_to_a_quarter_second_and_eight_steps():
+def test_frame_delta_is_clamped_to_a_quarter_second_of_steps():
     c = FixedClock()
     assert c.dt == DEFAULT_DT == 1 / 120
-    assert c.advance(10.0) == 8           # 10 s is clamped to 0.25 s = 30 steps, capped at 8
+    assert c.advance(10.0) == 30          # 10 s is clamped to 0.25 s = 30 steps
     assert 0.0 <= c.alpha < 1.0
-    assert math.isclose(c.dropped_time, 10.0 - 8 * c.dt, rel_tol=1e-12)
+    assert math.isclose(c.dropped_time, 10.0 - 30 * c.dt, rel_tol=1e-12)
+    c8 = FixedClock(max_steps=8)
+    assert c8.advance(10.0) == 8          # a cap on steps drops what the clamp kept
+    assert math.isclose(c8.dropped_time, 10.0 - 8 * c8.dt, rel_tol=1e-12)
     c2 = FixedClock(dt=0.1)
     assert c2.advance(0.25) == 2          # clamp alone: 0.25 s at 0.1 s steps
     assert math.isclose(c2.alpha, 0.5, rel_tol=1e-9)
@@ -164,7 +167,7 @@ def test_accumulator_conserves_time(deltas, dt):
     total_steps = 0
     for d in deltas:
         n = c.advance(d)
-        assert 0 <= n <= 8
+        assert 0 <= n <= c.max_steps == max(round(0.25 / dt), 1)
         # Within rounding here; the exact bound alpha < 1 is test_alpha_stays_below_one_... below.
         assert 0.0 <= c.alpha < 1.0 + 1e-9
         assert 0.0 <= c.accumulator < dt * (1 + 1e-9)
