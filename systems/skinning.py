@@ -188,20 +188,14 @@ def _frozen(a) -> np.ndarray:
     return a
 
 
-_layouts: dict[int, tuple] = {}
-
-
 def compact_layout(skin) -> CompactSkin:
-    """The compact layout of a components.skin.Skin, made once per Skin (a Skin never changes
-    in place: an edit makes a new one), so storing a character again after an edit of its
-    motion costs no re-sort."""
-    hit = _layouts.get(id(skin))
-    if hit is not None and hit[0]() is skin:
-        return hit[1]
-    layout = compact_skin(skin.joints, skin.weights, skin.rest_vertices, skin.rest_normals)
-    for key in [k for k, (ref, _) in _layouts.items() if ref() is None]:
-        del _layouts[key]
-    _layouts[id(skin)] = (weakref.ref(skin), layout)
+    """The compact layout of a components.skin.Skin, made once per Skin and kept on it (a Skin
+    never changes in place: an edit makes a new one), so storing a character again after an
+    edit of its motion costs no re-sort."""
+    layout = skin.__dict__.get("_compact_layout")
+    if layout is None:
+        layout = compact_skin(skin.joints, skin.weights, skin.rest_vertices, skin.rest_normals)
+        skin.__dict__["_compact_layout"] = layout
     return layout
 
 

@@ -171,13 +171,11 @@ class Display:
         return Camera(eye=(0.0, 0.4, d), target=(0.0, 0.4, 0.0), up=(0, 1, 0), aspect=aspect)
 
     def _placement(self, stage_index: int, character) -> tuple[float, np.ndarray]:
-        key = (stage_index, id(character.skin))
-        p = self._placements.get(key)
-        if p is None:
-            if len(self._placements) > 64:
-                self._placements.clear()
-            p = self._placements[key] = _placement(character)
-        return p
+        # Held with the skin it was made for, so an edit (a new skin) is noticed by identity.
+        hit = self._placements.get(stage_index)
+        if hit is None or hit[0] is not character.skin:
+            hit = self._placements[stage_index] = (character.skin, _placement(character))
+        return hit[1]
 
     def draw(self, director, now: float) -> np.ndarray:
         """The frame for the director's screen at kiosk time ``now``."""

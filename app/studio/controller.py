@@ -104,12 +104,18 @@ class Studio(MatchActions, TakeActions):
         log = self.session.log
         if log is None:
             return None
-        return (id(log), log.cursor, id(log.ops[log.cursor - 1]) if log.cursor else None)
+        # The objects themselves (held by the marker, so compared by identity safely).
+        return (log, log.cursor, log.ops[log.cursor - 1] if log.cursor else None)
 
     @property
     def dirty(self) -> bool:
         """Something changed since the project was opened or saved."""
-        return self.character is not None and self._marker() != self._saved_marker
+        if self.character is None:
+            return False
+        now, saved = self._marker(), self._saved_marker
+        if now is None or saved is None:
+            return now is not saved
+        return not (now[0] is saved[0] and now[1] == saved[1] and now[2] is saved[2])
 
     @property
     def title(self) -> str:

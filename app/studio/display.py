@@ -25,7 +25,8 @@ class PartPaint:
     hidden joints change (a frame that changes nothing reuses them)."""
 
     def __init__(self) -> None:
-        self._skin_id: int | None = None
+        self._skin = None    # the skin and level painted last (held: compared by identity)
+        self._level = None
         self._dominant = np.zeros(0, np.int64)
         self._key = None
         self._out = None
@@ -35,12 +36,12 @@ class PartPaint:
         indices not drawn; level: a systems.render.lod Level to draw instead of the full mesh
         (or None). Returns (triangles (T', 3) int32, colors (V', 3) float32 or the skin's own
         colours when nothing is tinted), V' the level's vertices."""
-        if self._skin_id != id(skin):
-            self._skin_id, self._dominant, self._key = id(skin), dominant_joints(skin), None
-        key = (tuple((tuple(int(j) for j in js), tuple(c)) for js, c in tints), tuple(sorted(int(j) for j in hidden)),
-               id(level))
-        if key == self._key:
+        if self._skin is not skin:
+            self._skin, self._dominant, self._key = skin, dominant_joints(skin), None
+        key = (tuple((tuple(int(j) for j in js), tuple(c)) for js, c in tints), tuple(sorted(int(j) for j in hidden)))
+        if key == self._key and level is self._level:
             return self._out
+        self._level = level
         tris, colors, dominant = skin.triangles, skin.colors, self._dominant
         if level is not None:
             tris, dominant = level.triangles, dominant[level.keep]

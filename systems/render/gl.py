@@ -141,7 +141,11 @@ class _LastFrame:
         """Names of ``arrays`` that differ from last time (all of them when ``key`` differs, or
         "key" alone); remembers the new values."""
         out = set()
-        if key != self.key:
+        # By identity, element by element: a key may hold the object drawn (held here, so its
+        # identity cannot be reused by another while it is the last key).
+        same = (isinstance(self.key, tuple) and len(self.key) == len(key)
+                and all(a is b or (isinstance(a, str) and a == b) for a, b in zip(key, self.key)))
+        if not same:
             out.add("key")
             self.key = key
         for name, a in arrays.items():
@@ -451,7 +455,7 @@ class GLState:
         """One frame of ``skin`` (a components.skin.Skin: rest data uploaded when another skin is
         given) posed on the GPU by ``mats`` (J, 3, 4) float32, as :meth:`draw`."""
         ov = rs.overlay_vertices(prims)
-        changed = self._changed(("gpu", id(skin)), {"view": self._view(camera), "mats": mats, "c": c, "ov": ov,
+        changed = self._changed(("gpu", skin), {"view": self._view(camera), "mats": mats, "c": c, "ov": ov,
                                                     "text": text_patch})
         if changed is None:
             return self.read_frame() if readback else None

@@ -7,7 +7,6 @@ rotation is ``q(u_{k+1})``, mapped into world space by the target basis.
 """
 from __future__ import annotations
 
-from collections import OrderedDict
 
 import numpy as np
 
@@ -325,23 +324,25 @@ class NodePack:
         return out
 
 
-_PACKS: OrderedDict = OrderedDict()
+_PACKS: list = []   # (bindings, tracks, track count, NodePack), the most recent first
 PACK_CACHE_SIZE = 8
 
 
 def node_pack(character) -> NodePack:
-    """The NodePack of a character's bindings and tracks, from a cache of the last
-    PACK_CACHE_SIZE characters sampled: repeated sampling of one character resamples its
-    tracks once, and the characters an edit log keeps for undo hold no packs of their own."""
-    key = (id(character.bindings), id(character.tracks), len(character.tracks))
-    hit = _PACKS.get(key)
-    if hit is not None and hit[0] is character.bindings and hit[1] is character.tracks:
-        _PACKS.move_to_end(key)
-        return hit[2]
-    pack = NodePack(character.bindings, character.tracks)
-    _PACKS[key] = (character.bindings, character.tracks, pack)
-    while len(_PACKS) > PACK_CACHE_SIZE:
-        _PACKS.popitem(last=False)
+    """The NodePack of a character's bindings and tracks, from the last PACK_CACHE_SIZE packs
+    made: repeated sampling of one character resamples its tracks once, and the characters an
+    edit log keeps for undo hold no packs of their own. An entry holds its bindings and tracks
+    (so they cannot be freed and their identity reused) and is found by identity: an edit makes
+    new arrays and lists, never changes these in place."""
+    bindings, tracks = character.bindings, character.tracks
+    for i, (b, t, n, pack) in enumerate(_PACKS):
+        if b is bindings and t is tracks and n == len(tracks):
+            if i:
+                _PACKS.insert(0, _PACKS.pop(i))
+            return pack
+    pack = NodePack(bindings, tracks)
+    _PACKS.insert(0, (bindings, tracks, len(tracks), pack))
+    del _PACKS[PACK_CACHE_SIZE:]
     return pack
 
 

@@ -253,3 +253,24 @@ def test_a_users_own_engine_and_devices_packages_do_not_collide_with_ours(tmp_pa
                        env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(tmp_path)})
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["engine", "devices", "World"]
+
+
+# Where ``id()`` may appear: a set of the buffers one call has counted, dropped when it returns
+# (the arrays are alive all the while, so no identity is reused).
+ID_ALLOWED = {"systems/editing/log.py"}
+
+
+def test_no_cache_is_keyed_by_object_identity():
+    """A cache keyed by ``id(obj)`` hands a new object the entry of a dead one that had the same
+    address; caches here hold what they were made for and compare it by identity, or key by
+    value. The check reads every module's syntax tree for calls of the builtin ``id``."""
+    found = []
+    for p in PACKAGES:
+        for path in sorted((ROOT / p).rglob("*.py")):
+            rel = path.relative_to(ROOT).as_posix()
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+            for node in ast.walk(tree):
+                if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "id"
+                        and rel not in ID_ALLOWED):
+                    found.append(f"{rel}:{node.lineno}")
+    assert not found, "id() used (a cache keyed by identity?): " + ", ".join(found)
