@@ -43,6 +43,11 @@ def add_arguments(p) -> None:
                    help="tick length in seconds, 0.0001 to 1 (default 1/120)")
     p.add_argument("--flip-y", action="store_true",
                    help="flip the y axis of the chain bases (turns the transferred rotations the other way)")
+    p.add_argument("--swing", default="view", choices=("view", "body", "auto"), metavar="view|body|auto",
+                   help="the frame the chains' rotations are carried in: the view's chain bases (view, the "
+                        "default), both bodies' own left-right/up/forward axes, so a walk's legs swing in the "
+                        "character's own fore-aft plane whichever way its legs point (body), or body only for "
+                        "the chains the view bases would turn sideways (auto: a four-legged creature)")
     p.add_argument("--loop", action="store_true", help="tick by tick through the engine loop instead of one batch")
     add_root_motion_argument(p)
     add_symmetry_arguments(p)
@@ -106,13 +111,17 @@ def run(args) -> int:
     if args.feet and (args.loop or clip is None):
         raise UserError("--feet plants the feet a --stream's contacts show, in one batch: give a --stream "
                         "and leave out --loop")
+    if args.swing != "view" and (args.loop or clip is None):
+        raise UserError(f"--swing {args.swing} binds the chains a --stream binds, in one batch: give a --stream "
+                        "and leave out --loop")
     if args.loop:
         t0 = time.perf_counter()
         res, tel = replay_loop(character, clip, pairs, args.dt, root_motion=args.root_motion)
         res["loop_seconds"] = time.perf_counter() - t0
     else:
         res, tel = replay_batch(character, clip, pairs, args.dt, flip_y=args.flip_y, root_motion=args.root_motion,
-                                symmetry=args.symmetry, symmetry_phase=args.symmetry_phase, feet=args.feet)
+                                symmetry=args.symmetry, symmetry_phase=args.symmetry_phase, feet=args.feet,
+                                swing=args.swing)
     names = [str(n) for n in res["joint_names"]]
     digest = poses_digest(res["times"], names, res["world_positions"], res["world_rotations"])
     if args.out:

@@ -197,19 +197,21 @@ def poses_digest(times, names, positions, rotations) -> str:
 
 def replay_batch(character, clip, pairs, dt: float = DEFAULT_DT, view=None, up=None, flip_y: bool = False,
                  root_motion: str | None = None, symmetry: str | None = None, symmetry_phase: float = 0.0,
-                 feet: bool = False):
+                 feet: bool = False, swing: str = "view"):
     """Bind ``pairs`` on ``character`` and pose every tick. Returns (result dict, telemetry).
     ``flip_y`` flips the y axis of every chain basis (DESIGN §4: the user's way to turn the
     transferred rotations the other way round the bone); ``root_motion`` off, scale, copy or
     None (the default for the pairs; ``systems.retarget.root_motion``); ``symmetry`` auto,
     rotation or mirror: the bound chains' symmetric copies follow (:func:`follow_symmetric`);
-    ``feet``: the target's feet held still during the source's contacts (``systems.retarget.feet``)."""
+    ``feet``: the target's feet held still during the source's contacts (``systems.retarget.feet``);
+    ``swing`` view, body or auto: the frame the chains' rotations are carried in
+    (``systems.retarget.body_frame``)."""
     tel = Telemetry()
     view = retarget.DEFAULT_VIEW if view is None else view
     up = retarget.DEFAULT_UP if up is None else up
     t0 = time.perf_counter()
     if pairs:
-        bound = retarget.bind_clip_chains(character, clip, pairs, view, up, flip_y=flip_y)
+        bound = retarget.bind_clip_chains(character, clip, pairs, view, up, flip_y=flip_y, swing=swing)
         if symmetry:
             follow_symmetric(character, bound, symmetry, symmetry_phase)
     use_root_motion(character, clip, pairs, root_motion)

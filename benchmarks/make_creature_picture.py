@@ -7,7 +7,7 @@ walk's performer) and written as files the command line reads, so the same creat
 
     animesh model --stroke DIR/body.json --out DIR/body.animesh
     animesh edit DIR/body.animesh --ops DIR/creature_ops.json --out DIR/creature.animesh
-    animesh replay --stream walk --target DIR/creature.animesh --match 0 --json
+    animesh replay --stream walk --target DIR/creature.animesh --match 0 --swing auto --json
 
 and this script runs exactly those steps (in-process), then binds the walk by matching, as
 ``animesh replay --match K`` does: the performer's legs and spine (two branches down, one up,
@@ -96,9 +96,10 @@ def write_scripts(work: str) -> tuple[str, str]:
     return body, ops
 
 
-def build(work: str):
+def build(work: str, swing: str = "auto"):
     """The creature project, made by the command line as the README shows; returns the
-    Character with the walk bound by matching."""
+    Character with the walk bound by matching (``swing``: as ``animesh replay --swing``; auto
+    keeps the hind legs' swing in the creature's fore-aft plane)."""
     body, ops = write_scripts(work)
     pb, pc = os.path.join(work, "body.animesh"), os.path.join(work, "creature.animesh")
     for argv in (["model", "--stroke", body, "--out", pb], ["edit", pb, "--ops", ops, "--out", pc]):
@@ -107,7 +108,7 @@ def build(work: str):
     ch, _ = open_project(pc)
     clip = load_stream("walk")
     matches = [match_pairs_for_replay(clip, ch, k, "stop", source_joints=SOURCE_JOINTS) for k in (0, 1)]
-    bind_clip_chains(ch, clip, matches[0] + matches[1])
+    bind_clip_chains(ch, clip, matches[0] + matches[1], swing=swing)
     log = EditLog(ch)
     for _, target in matches[1]:            # the second part half a stride later: a trot
         log.apply({"op": "time_shift", "part": target[0], "seconds": HALF_STRIDE})

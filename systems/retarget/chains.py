@@ -132,14 +132,15 @@ def cumulative_rotations(world_delta, basis) -> np.ndarray:
 
 
 def track_from_clip(clip: Clip, chain_names, view=DEFAULT_VIEW, up=DEFAULT_UP, rest_frame=None,
-                    flip_y: bool = False, name: str = "") -> MotionTrack:
+                    flip_y: bool = False, name: str = "", basis=None) -> MotionTrack:
     """MotionTrack of a source chain (K+1 joint names root→tip) of ``clip``.
 
     The rest pose is the zero-rotation pose (the offsets) of a rotation clip, or frame 0 of a
     position clip, unless ``rest_frame`` names a frame. Q_{j+1}(t) is the world rotation of
     source bone j from its rest orientation: G_j(t) · G_j(rest)^-1 for rotation clips, the
     shortest arc between the rest and current bone directions for position clips and for a
-    path that runs child→parent somewhere (see :func:`path_indices`)."""
+    path that runs child→parent somewhere (see :func:`path_indices`). ``basis`` (3, 3): a given
+    basis instead of the chain's (a body frame, :mod:`systems.retarget.body_frame`)."""
     sk = clip.skeleton
     idx, down = path_indices(sk, list(chain_names))
     world_positions = clip.world_positions
@@ -165,7 +166,7 @@ def track_from_clip(clip: Clip, chain_names, view=DEFAULT_VIEW, up=DEFAULT_UP, r
         rest_pos = rest_pos[idx]
         g_rest = rest_rot[idx[:-1]]
         delta = quat.multiply(wr[:, idx[:-1]], quat.conjugate(g_rest)[None])
-    basis, _ = chain_basis(rest_pos, view, up, flip_y)
+    basis = chain_basis(rest_pos, view, up, flip_y)[0] if basis is None else np.asarray(basis, np.float64)
     return MotionTrack(times=clip.times - clip.times[0], params=chain_params(rest_pos), basis=basis,
                        rotations=cumulative_rotations(delta, basis), source_joints=list(chain_names),
                        name=name or f"{clip.name}:{chain_names[0]}..{chain_names[-1]}")
@@ -357,19 +358,39 @@ def pose_at(character, t):
     return forward_kinematics(character.skeleton, character.modeling, animation_at(character, t))
 
 
-def bind_clip_chains(character, clip: Clip, pairs, view=DEFAULT_VIEW, up=DEFAULT_UP, flip_y: bool = False):
+def bind_clip_chains(character, clip: Clip, pairs, view=DEFAULT_VIEW, up=DEFAULT_UP, flip_y: bool = False,
+                     swing: str = "view"):
     """For each (source chain names, target chain names) pair: a track from ``clip`` added to
     the library and the target chain bound to it. Pairs of single joints (``(["LeftArm"],
     ["mixamorig:LeftArm"])``) are bound joint by joint (:mod:`systems.retarget.joints`; there is
-    no chain basis to flip). Returns the ChainBindings."""
+    no chain basis to flip). ``swing``: "view" (the chain bases of DESIGN §4), "body" (both
+    bodies' own frames: a leg's fore-aft swing stays in the character's fore-aft plane) or
+    "auto" (the body frame for the chains whose view bases would turn it sideways),
+    :mod:`systems.retarget.body_frame`. Returns the ChainBindings."""
+    from animesh.systems.retarget import body_frame
+    if swing not in body_frame.SWINGS:
+        raise ValueError(f"swing {swing!r}: one of {', '.join(body_frame.SWINGS)}")
     out = []
     singles = [p for p in pairs if is_joint_pair(p)]
     if singles:
         out += bind_joint_pairs(character, clip, singles)
         rebuild_rows(character)
-    for src, tgt in (p for p in pairs if not is_joint_pair(p)):
+    chained = [p for p in pairs if not is_joint_pair(p)]
+    frames = None
+    if swing != "view" and chained:
+        src = body_frame.source_frame(view, up)
+        frames = (src, body_frame.character_frame(character, src))
+    rest, _ = _rest_world(character)
+    for src, tgt in chained:
         # The flip is the target's: flipping both bases would cancel out.
         track = track_from_clip(clip, src, view, up)
+        basis = None
+        if frames is not None:
+            own = chain_basis(rest[character.skeleton.chain(list(tgt))], view, up, flip_y)[0]
+            if swing == "body" or not body_frame.keeps_swing(track.basis, own, *frames):
+                track = track_from_clip(clip, src, view, up, basis=frames[0])
+                basis = frames[1]
         character.tracks.append(track)
-        out.append(bind_chain(character, tgt, len(character.tracks) - 1, view=view, up=up, flip_y=flip_y))
+        out.append(bind_chain(character, tgt, len(character.tracks) - 1, view=view, up=up, flip_y=flip_y,
+                              basis=basis))
     return out

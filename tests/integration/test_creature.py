@@ -66,3 +66,60 @@ def test_the_creature_walks_in_a_trot_while_its_body_stays(built):
     offsets = {c.target_joints[0]: c.time_offset for c in ch.chains}
     first = {t[0] for _, t in matches[0]}
     assert {offsets[n] for n in second} == {-creature.HALF_STRIDE} and {offsets[n] for n in first} == {0.0}
+
+
+def _foot_paths(ch, times):
+    """Each bound leg's foot: the principal direction (3,) of its path and its extent (metres)."""
+    sk = ch.skeleton
+    pos, _ = pose_at(ch, times)
+    out = {}
+    for c in ch.chains:
+        leg = c.target_joints[0].rsplit("_", 1)[0]
+        if leg in ("front_l", "front_r", "back_l", "back_r"):
+            p = pos[:, sk.index(c.target_joints[-1])]
+            p = p - p.mean(axis=0)
+            _, s, vt = np.linalg.svd(p, full_matrices=False)
+            out[leg] = (vt[0], s[0] / np.sqrt(len(p)))
+    return out
+
+
+def _rebound(work, swing, turn_degrees=0.0):
+    """The sketched creature (turned about up by ``turn_degrees``) with the walk bound by
+    matching, as ``animesh replay --match 0/1 --swing SWING``, no root motion."""
+    from animesh.scenes.loaders import load_stream
+    from animesh.systems.editing.log import EditLog
+    from animesh.systems.matching.ranking import match_pairs_for_replay
+    from animesh.systems.retarget.chains import bind_clip_chains
+    ch, _ = open_project(work / "creature.animesh")
+    if turn_degrees:
+        log = EditLog(ch)
+        root = ch.skeleton.names[int(ch.skeleton.roots()[0])]
+        log.apply({"op": "transform", "part": root, "rotate": [0.0, turn_degrees, 0.0]})
+        ch = log.current
+    clip = load_stream("walk")
+    pairs = [p for k in (0, 1) for p in match_pairs_for_replay(clip, ch, k, "stop",
+                                                                  source_joints=creature.SOURCE_JOINTS)]
+    bind_clip_chains(ch, clip, pairs, swing=swing)
+    ch.meta.pop("root_motion", None)
+    return ch
+
+
+@pytest.mark.parametrize("turn, forward", [(0.0, (0, 0, 1)), (90.0, (1, 0, 0))])
+def test_the_legs_swing_fore_aft_in_the_creatures_own_plane(built, turn, forward):
+    # Facing the performer's way (+Z) or turned a quarter to face +X (the matching view then
+    # sees it side-on): every foot's path runs along the creature's own forward axis.
+    work, _, _ = built
+    times = np.arange(0.0, 2.2, 1.0 / 30.0)
+    paths = _foot_paths(_rebound(work, "auto", turn), times)
+    assert sorted(paths) == ["back_l", "back_r", "front_l", "front_r"]
+    for leg, (direction, extent) in paths.items():
+        assert abs(direction @ np.array(forward, float)) > 0.95, (leg, direction)   # within 18°
+        assert extent > 0.03, leg                                                   # and it does step
+
+
+def test_the_view_bases_alone_swing_the_hind_legs_sideways(built):
+    # Why the body frame: the hind legs start from the hip and slant back, so the view's chain
+    # bases carry the walk's fore-aft swing onto another axis.
+    work, _, _ = built
+    paths = _foot_paths(_rebound(work, "view"), np.arange(0.0, 2.2, 1.0 / 30.0))
+    assert max(abs(paths[leg][0][0]) for leg in ("back_l", "back_r")) > 0.5
