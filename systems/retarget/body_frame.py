@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from animesh.systems.fk import forward_kinematics
 from animesh.systems.modeling.symmetry import mesh_spacing, symmetry_planes
 
 SWINGS = ("view", "body", "auto")
@@ -95,7 +96,6 @@ def target_frame(points, source, vertices=None, triangles=None) -> np.ndarray:
 
 def character_frame(character, source) -> np.ndarray:
     """:func:`target_frame` of a character's rest skin (or its rest joints)."""
-    from animesh.systems.fk import forward_kinematics
     skin = character.skin
     if skin is not None and skin.vertex_count:
         return target_frame(skin.rest_vertices, source, skin.rest_vertices, skin.triangles)

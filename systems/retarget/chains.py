@@ -17,6 +17,7 @@ from animesh.components.motion import Clip, MotionTrack
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.kernels.resampled import resample_nodes_kernel, sample_nodes_kernel
 from animesh.systems.kernels.sampling import sample_bindings_kernel
+from animesh.systems.retarget import body_frame
 from animesh.systems.retarget.joints import bind_joint_pairs, is_joint_pair
 
 DEFAULT_VIEW = np.array([0.0, 0.0, -1.0])
@@ -367,7 +368,6 @@ def bind_clip_chains(character, clip: Clip, pairs, view=DEFAULT_VIEW, up=DEFAULT
     bodies' own frames: a leg's fore-aft swing stays in the character's fore-aft plane) or
     "auto" (the body frame for the chains whose view bases would turn it sideways),
     :mod:`systems.retarget.body_frame`. Returns the ChainBindings."""
-    from animesh.systems.retarget import body_frame
     if swing not in body_frame.SWINGS:
         raise ValueError(f"swing {swing!r}: one of {', '.join(body_frame.SWINGS)}")
     out = []

@@ -123,3 +123,23 @@ def test_the_view_bases_alone_swing_the_hind_legs_sideways(built):
     work, _, _ = built
     paths = _foot_paths(_rebound(work, "view"), np.arange(0.0, 2.2, 1.0 / 30.0))
     assert max(abs(paths[leg][0][0]) for leg in ("back_l", "back_r")) > 0.5
+
+
+def test_replay_swing_auto_on_the_command_line_steps_the_hind_legs_fore_aft(built, tmp_path, capsys):
+    from animesh.app.cli import main
+    work, _, _ = built
+    target = str(work / "creature.animesh")
+    out = tmp_path / "hind.npz"
+    assert main(["replay", "--stream", "walk", "--target", target, "--match", "1", "--swing", "auto",
+                 "--root-motion", "off", "--out", str(out), "--json"]) == 0
+    saved = np.load(out)
+    names = [str(n) for n in saved["joint_names"]]
+    for leg in ("back_l", "back_r"):
+        tip = max((n for n in names if n.startswith(leg + "_") and n[len(leg) + 1:].isdigit()),
+                  key=lambda n: int(n.rsplit("_", 1)[1]))
+        p = saved["world_positions"][:, names.index(tip)]
+        _, _, vt = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)
+        assert abs(vt[0][2]) > 0.95, (leg, vt[0])
+    capsys.readouterr()
+    assert main(["replay", "--stream", "walk", "--target", target, "--match", "1", "--swing", "body", "--loop"]) == 2
+    assert "--swing body" in capsys.readouterr().err
