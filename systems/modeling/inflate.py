@@ -35,7 +35,7 @@ import numpy as np
 
 from animesh.systems.modeling.axis import ChordalAxis, OutlineDistance
 
-INTERIOR_SPACING = 1.5    # interior edge length / outline spacing
+INTERIOR_SPACING = 1.2    # interior edge length / outline spacing
 INTERIOR_RADIUS_SHARE = 0.15   # interior edge length / the axis radius (90th percentile), at least
 MIN_ANGLE = 28.0           # degrees, triangle's quality bound
 RIM_ROW_2 = 1.1           # and of a second row, over the outline's points

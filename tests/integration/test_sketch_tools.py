@@ -93,7 +93,7 @@ def test_a_leg_sketched_onto_a_body_meets_it_in_a_blended_seam():
         mesh_edit.SEAM_BLEND_RINGS = old
     p99 = {k: np.percentile(dihedral_angles(s.rest_vertices, s.triangles), 99) for k, s in
            (("blended", blended), ("bare", bare))}
-    assert p99["blended"] < 27.0 and p99["blended"] < 0.75 * p99["bare"]
+    assert p99["blended"] < 25.0 and p99["blended"] < 0.75 * p99["bare"]
     m = trimesh.Trimesh(blended.rest_vertices.astype(np.float64), blended.triangles, process=False)
     assert m.is_watertight and m.is_volume and self_intersections(blended.rest_vertices, blended.triangles) == 0
     np.testing.assert_allclose(blended.weights.sum(axis=1), 1.0, atol=1e-5)
