@@ -61,6 +61,8 @@ class OutlineDistance:
         from scipy.spatial import cKDTree
         self.a = np.asarray(outline, np.float64)
         self.b = np.roll(self.a, -1, axis=0)
+        self.ab = self.b - self.a                                   # each side i→i+1, once
+        self.ab2 = np.maximum(np.einsum("kj,kj->k", self.ab, self.ab), 1e-300)
         self.tree = cKDTree(self.a)
         self.k = min(neighbours, len(self.a))
 
@@ -70,9 +72,8 @@ class OutlineDistance:
         _, idx = self.tree.query(p, k=self.k)
         idx = idx.reshape(len(p), -1)
         sides = np.concatenate([idx, (idx - 1) % len(self.a)], axis=1)   # sides i→i+1 and i-1→i
-        a, b = self.a[sides], self.b[sides]
-        ab = b - a
-        t = np.einsum("nkj,nkj->nk", p[:, None] - a, ab) / np.maximum(np.einsum("nkj,nkj->nk", ab, ab), 1e-300)
+        a, ab = self.a[sides], self.ab[sides]
+        t = np.einsum("nkj,nkj->nk", p[:, None] - a, ab) / self.ab2[sides]
         q = a + np.clip(t, 0.0, 1.0)[..., None] * ab
         d2 = np.einsum("nkj,nkj->nk", p[:, None] - q, p[:, None] - q)
         best = np.argmin(d2, axis=1)
@@ -177,19 +178,27 @@ def chordal_axis(outline: np.ndarray, distance: OutlineDistance | None = None, r
             pos.append(p)
         return key_of[key]
 
+    corners = tris.tolist()          # Python ints: the loop below runs once per triangle side
+
     def mid(t, k):
-        a, b = _side(tris[t], k)
-        return node(("e", min(a, b), max(a, b)), 0.5 * (outline[a] + outline[b]))
+        tri = corners[t]
+        a, b = tri[(k + 1) % 3], tri[(k + 2) % 3]
+        key = ("e", min(a, b), max(a, b))
+        if key not in key_of:
+            key_of[key] = len(pos)
+            pos.append(0.5 * (outline[a] + outline[b]))
+        return key_of[key]
 
     edges = []
     if not blob:
-        for t in np.nonzero(~absorbed)[0]:
-            inner = [k for k in range(3) if nbr[t, k] >= 0]
-            if kinds[t] == 2:
+        across, kind_of = nbr.tolist(), kinds.tolist()
+        for t in np.nonzero(~absorbed)[0].tolist():
+            inner = [k for k in range(3) if across[t][k] >= 0]
+            if kind_of[t] == 2:
                 edges.append((mid(t, inner[0]), mid(t, inner[1])))
-            elif kinds[t] == 3:
-                c = node(("c", int(t)), outline[tris[t]].mean(axis=0))
-                live = [k for k in inner if (int(t), k) not in cut]
+            elif kind_of[t] == 3:
+                c = node(("c", t), outline[tris[t]].mean(axis=0))
+                live = [k for k in inner if (t, k) not in cut]
                 for k in live:                                       # none: a lone junction, one node
                     edges.append((c, mid(t, k)))
     if blob or not pos:

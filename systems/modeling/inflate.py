@@ -29,7 +29,7 @@ an inner edge both ends, on the rim — such edges are split before lifting.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -56,6 +56,13 @@ class PlanarMesh:
     triangles: np.ndarray
     rim: np.ndarray
     axis_vertex: np.ndarray
+    _adjacency: tuple | None = field(default=None, repr=False, compare=False)
+
+    def umbrella(self):
+        """(adjacency CSR (P, P), degree (P,)) of the triangulation, built once."""
+        if self._adjacency is None:
+            self._adjacency = _umbrella(self.triangles, len(self.points))
+        return self._adjacency
 
 
 @dataclass
@@ -185,7 +192,7 @@ def _harmonic(plane: PlanarMesh, fixed: np.ndarray, values: list[np.ndarray]) ->
     from scipy import sparse
     from scipy.sparse.linalg import splu
     n = len(plane.points)
-    a, deg = _umbrella(plane.triangles, n)
+    a, deg = plane.umbrella()
     lap = (sparse.diags(deg) - a).tocsr()
     is_fixed = np.zeros(n, bool)
     is_fixed[fixed] = True
@@ -262,7 +269,7 @@ def inflate(outline: np.ndarray, axis: ChordalAxis, spacing: float,
     k_at = np.einsum("nk,nk->n", bary, k[corners])
     z = k_at * np.sqrt(2.0 * np.maximum(u_at, 0.0))
     z[plane.rim] = 0.0
-    return _lift(PlanarMesh(moved, plane.triangles, plane.rim, plane.axis_vertex), z, d, radius)
+    return _lift(PlanarMesh(moved, plane.triangles, plane.rim, plane.axis_vertex, plane._adjacency), z, d, radius)
 
 
 def ball_height(points: np.ndarray, axis: ChordalAxis, distance: OutlineDistance,
@@ -322,7 +329,7 @@ def shape_factor(plane: PlanarMesh, g: np.ndarray, axis: ChordalAxis, spacing: f
     inner = (g > 1e-12) & (target > 0)
     w = np.where(inner, np.minimum(g / radius, 1.0) ** K_WEIGHT_POWER, 0.0)
     ratio = np.where(inner, target / np.maximum(g, 1e-300), 0.0)
-    a, deg = _umbrella(plane.triangles, len(g))
+    a, deg = plane.umbrella()
     step = sparse.diags(0.5 / np.maximum(deg, 1)) @ a
     edge = INTERIOR_SPACING * spacing
     sigma = 0.5 * float(np.percentile(axis.radius, 90)) if len(axis.radius) else edge
@@ -342,8 +349,22 @@ def locate(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> tu
     outside)."""
     from scipy.spatial import cKDTree
     cen = points[triangles].mean(axis=1)
-    kk = min(8, len(triangles))
-    _, cand = cKDTree(cen).query(queries, k=kk)
+    tree = cKDTree(cen)
+    # The 4 triangles with the nearest centres hold almost every query; the few they miss
+    # look among 8.
+    tri, bary, inside = _best_of(points, triangles, queries, tree, min(4, len(triangles)))
+    miss = np.nonzero(~inside)[0]
+    if len(miss) and len(triangles) > 4:
+        tri[miss], bary[miss], _ = _best_of(points, triangles, queries[miss], tree, min(8, len(triangles)))
+    out = np.clip(bary, 0.0, 1.0)
+    out /= out.sum(axis=1, keepdims=True)
+    return tri, out
+
+
+def _best_of(points, triangles, queries, tree, kk):
+    """Among each query's ``kk`` triangles with the nearest centres, the one whose smallest
+    barycentric coordinate is largest: (triangle (N,), barycentrics (N, 3), inside (N,) bool)."""
+    _, cand = tree.query(queries, k=kk)
     cand = cand.reshape(len(queries), kk)
     a, b, c = (points[triangles[cand, i]] for i in range(3))
     v0, v1, v2 = b - a, c - a, queries[:, None] - a
@@ -352,11 +373,10 @@ def locate(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> tu
     l1 = (v2[..., 0] * v1[..., 1] - v2[..., 1] * v1[..., 0]) / den
     l2 = (v0[..., 0] * v2[..., 1] - v0[..., 1] * v2[..., 0]) / den
     bary = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
-    best = np.argmax(bary.min(axis=-1), axis=1)
+    low = bary.min(axis=-1)
+    best = np.argmax(low, axis=1)
     rows = np.arange(len(queries))
-    out = np.clip(bary[rows, best], 0.0, 1.0)
-    out /= out.sum(axis=1, keepdims=True)
-    return cand[rows, best], out
+    return cand[rows, best], bary[rows, best], low[rows, best] >= 0.0
 
 
 def _signed_areas(p, t):
@@ -385,7 +405,7 @@ def _safe_move(p, move, tris):
 
 
 def _relax(f, plane: PlanarMesh, steps: int) -> np.ndarray:
-    a, deg = _umbrella(plane.triangles, len(f))
+    a, deg = plane.umbrella()
     for _ in range(steps):
         f = 0.5 * f + 0.5 * (a @ f) / np.maximum(deg, 1)
     return f
@@ -401,7 +421,7 @@ def ridge_band(inward, plane: PlanarMesh, rings: int = 2) -> np.ndarray:
     ridge = np.zeros(len(inward), bool)
     cos = np.einsum("ij,ij->i", inward[e[:, 0]], inward[e[:, 1]])
     ridge[e[cos < 0.5].ravel()] = True
-    a, _ = _umbrella(t, len(inward))
+    a, _ = plane.umbrella()
     band = ridge.astype(np.float64)
     grown = ridge
     for k in range(rings):

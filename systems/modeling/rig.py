@@ -63,7 +63,8 @@ def _adjacency(n, edges):
 
 def _branches(adj, alive):
     """Paths (node lists) between special nodes (degree ≠ 2) of the live part of a tree."""
-    deg = np.array([sum(alive[j] for j in nb) if alive[i] else 0 for i, nb in enumerate(adj)])
+    alive = np.asarray(alive, bool).tolist()     # Python bools: this loop is pure Python
+    deg = [sum(alive[j] for j in nb) if alive[i] else 0 for i, nb in enumerate(adj)]
     special = [i for i in range(len(adj)) if alive[i] and deg[i] != 2]
     seen = set()
     out = []
