@@ -335,10 +335,11 @@ def shape_factor(plane: PlanarMesh, g: np.ndarray, axis: ChordalAxis, spacing: f
     sigma = 0.5 * float(np.percentile(axis.radius, 90)) if len(axis.radius) else edge
     # a lazy walk's spread after n steps is about edge·sqrt(n/4): n for a spread of sigma
     steps = int(np.clip(4.0 * (sigma / edge) ** 2, K_SMOOTHING, K_MAX_STEPS))
-    num, den = w * ratio, w.copy()
+    lazy = (sparse.identity(len(g), format="csr") * 0.5 + step).tocsr()
+    both = np.stack([w * ratio, w], axis=1)          # numerator and weight, diffused together
     for _ in range(steps):
-        num = 0.5 * num + step @ num
-        den = 0.5 * den + step @ den
+        both = lazy @ both
+    num, den = both[:, 0], both[:, 1]
     k = np.where(den > 1e-300, num / np.maximum(den, 1e-300), 1.0)
     return np.clip(k, K_RANGE[0], K_RANGE[1])
 
