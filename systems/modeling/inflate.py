@@ -228,9 +228,7 @@ def poisson(plane: PlanarMesh) -> np.ndarray:
         vals += [-w, -w, w, w]
     stiff = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                               shape=(n, n)).tocsr()
-    mass = np.zeros(n)
-    for k in range(3):
-        np.add.at(mass, t[:, k], area / 3.0)
+    mass = np.bincount(t.T.ravel(), weights=np.tile(area / 3.0, 3), minlength=n)
     free = np.nonzero(~plane.rim)[0]
     u = np.zeros(n)
     u[free] = spsolve(stiff[free][:, free].tocsc(), mass[free])
@@ -458,7 +456,7 @@ def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     v = np.asarray(vertices, np.float64)
     t = np.asarray(triangles, np.int64)
     fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
-    vn = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(vn, t[:, k], fn)
+    # bincount adds in the order np.add.at would, corner 0 of every triangle first: the same sums
+    at = t.T.ravel()
+    vn = np.stack([np.bincount(at, weights=np.tile(fn[:, c], 3), minlength=len(v)) for c in range(3)], axis=1)
     return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
