@@ -376,11 +376,11 @@ def bind_clip_chains(character, clip: Clip, pairs, view=DEFAULT_VIEW, up=DEFAULT
         out += bind_joint_pairs(character, clip, singles)
         rebuild_rows(character)
     chained = [p for p in pairs if not is_joint_pair(p)]
-    frames = None
+    frames = rest = None
     if swing != "view" and chained:
-        src = body_frame.source_frame(view, up)
-        frames = (src, body_frame.character_frame(character, src))
-    rest, _ = _rest_world(character)
+        performer = body_frame.source_frame(view, up)
+        frames = (performer, body_frame.character_frame(character, performer))
+        rest, _ = _rest_world(character)
     for src, tgt in chained:
         # The flip is the target's: flipping both bases would cancel out.
         track = track_from_clip(clip, src, view, up)
