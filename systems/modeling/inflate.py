@@ -29,13 +29,13 @@ an inner edge both ends, on the rim — such edges are split before lifting.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from animesh.systems.modeling.axis import ChordalAxis, OutlineDistance
 
-INTERIOR_SPACING = 1.5    # interior edge length / outline spacing
+INTERIOR_SPACING = 1.2    # interior edge length / outline spacing
 INTERIOR_RADIUS_SHARE = 0.15   # interior edge length / the axis radius (90th percentile), at least
 MIN_ANGLE = 28.0           # degrees, triangle's quality bound
 RIM_ROW_2 = 1.1           # and of a second row, over the outline's points
@@ -56,6 +56,13 @@ class PlanarMesh:
     triangles: np.ndarray
     rim: np.ndarray
     axis_vertex: np.ndarray
+    _adjacency: tuple | None = field(default=None, repr=False, compare=False)
+
+    def umbrella(self):
+        """(adjacency CSR (P, P), degree (P,)) of the triangulation, built once."""
+        if self._adjacency is None:
+            self._adjacency = _umbrella(self.triangles, len(self.points))
+        return self._adjacency
 
 
 @dataclass
@@ -183,15 +190,14 @@ def _harmonic(plane: PlanarMesh, fixed: np.ndarray, values: list[np.ndarray]) ->
     """Harmonic functions (P,) on the planar mesh (uniform weights, natural boundary), one per
     array in ``values``, each taking its values at the vertices ``fixed``."""
     from scipy import sparse
-    from scipy.sparse.linalg import splu
     n = len(plane.points)
-    a, deg = _umbrella(plane.triangles, n)
+    a, deg = plane.umbrella()
     lap = (sparse.diags(deg) - a).tocsr()
     is_fixed = np.zeros(n, bool)
     is_fixed[fixed] = True
     free = np.nonzero(~is_fixed)[0]
     out = []
-    solve = splu(lap[free][:, free].tocsc()).solve if len(free) else None
+    solve = _spd_solver(lap[free][:, free]) if len(free) else None
     coupling = lap[free][:, fixed] if len(free) else None
     for v in values:
         f = np.zeros(n)
@@ -202,11 +208,18 @@ def _harmonic(plane: PlanarMesh, fixed: np.ndarray, values: list[np.ndarray]) ->
     return out
 
 
+def _spd_solver(matrix):
+    """The solve function of a sparse symmetric positive definite matrix: SuperLU with a
+    symmetric ordering and no pivoting (a quarter faster than its general default here)."""
+    from scipy.sparse.linalg import splu
+    return splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True}).solve
+
+
 def poisson(plane: PlanarMesh) -> np.ndarray:
     """(P,) u with −Δu = 1 inside, u = 0 on the rim: linear finite elements (cotangent
     stiffness, lumped mass)."""
     from scipy import sparse
-    from scipy.sparse.linalg import spsolve
     p, t = plane.points, plane.triangles
     n = len(p)
     rows, cols, vals = [], [], []
@@ -221,12 +234,10 @@ def poisson(plane: PlanarMesh) -> np.ndarray:
         vals += [-w, -w, w, w]
     stiff = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                               shape=(n, n)).tocsr()
-    mass = np.zeros(n)
-    for k in range(3):
-        np.add.at(mass, t[:, k], area / 3.0)
+    mass = np.bincount(t.T.ravel(), weights=np.tile(area / 3.0, 3), minlength=n)
     free = np.nonzero(~plane.rim)[0]
     u = np.zeros(n)
-    u[free] = spsolve(stiff[free][:, free].tocsc(), mass[free])
+    u[free] = _spd_solver(stiff[free][:, free])(mass[free])
     return np.maximum(u, 0.0)
 
 
@@ -262,7 +273,7 @@ def inflate(outline: np.ndarray, axis: ChordalAxis, spacing: float,
     k_at = np.einsum("nk,nk->n", bary, k[corners])
     z = k_at * np.sqrt(2.0 * np.maximum(u_at, 0.0))
     z[plane.rim] = 0.0
-    return _lift(PlanarMesh(moved, plane.triangles, plane.rim, plane.axis_vertex), z, d, radius)
+    return _lift(PlanarMesh(moved, plane.triangles, plane.rim, plane.axis_vertex, plane._adjacency), z, d, radius)
 
 
 def ball_height(points: np.ndarray, axis: ChordalAxis, distance: OutlineDistance,
@@ -322,16 +333,17 @@ def shape_factor(plane: PlanarMesh, g: np.ndarray, axis: ChordalAxis, spacing: f
     inner = (g > 1e-12) & (target > 0)
     w = np.where(inner, np.minimum(g / radius, 1.0) ** K_WEIGHT_POWER, 0.0)
     ratio = np.where(inner, target / np.maximum(g, 1e-300), 0.0)
-    a, deg = _umbrella(plane.triangles, len(g))
+    a, deg = plane.umbrella()
     step = sparse.diags(0.5 / np.maximum(deg, 1)) @ a
     edge = INTERIOR_SPACING * spacing
     sigma = 0.5 * float(np.percentile(axis.radius, 90)) if len(axis.radius) else edge
     # a lazy walk's spread after n steps is about edge·sqrt(n/4): n for a spread of sigma
     steps = int(np.clip(4.0 * (sigma / edge) ** 2, K_SMOOTHING, K_MAX_STEPS))
-    num, den = w * ratio, w.copy()
+    lazy = (sparse.identity(len(g), format="csr") * 0.5 + step).tocsr()
+    both = np.stack([w * ratio, w], axis=1)          # numerator and weight, diffused together
     for _ in range(steps):
-        num = 0.5 * num + step @ num
-        den = 0.5 * den + step @ den
+        both = lazy @ both
+    num, den = both[:, 0], both[:, 1]
     k = np.where(den > 1e-300, num / np.maximum(den, 1e-300), 1.0)
     return np.clip(k, K_RANGE[0], K_RANGE[1])
 
@@ -342,8 +354,22 @@ def locate(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> tu
     outside)."""
     from scipy.spatial import cKDTree
     cen = points[triangles].mean(axis=1)
-    kk = min(8, len(triangles))
-    _, cand = cKDTree(cen).query(queries, k=kk)
+    tree = cKDTree(cen)
+    # The 4 triangles with the nearest centres hold almost every query; the few they miss
+    # look among 8.
+    tri, bary, inside = _best_of(points, triangles, queries, tree, min(4, len(triangles)))
+    miss = np.nonzero(~inside)[0]
+    if len(miss) and len(triangles) > 4:
+        tri[miss], bary[miss], _ = _best_of(points, triangles, queries[miss], tree, min(8, len(triangles)))
+    out = np.clip(bary, 0.0, 1.0)
+    out /= out.sum(axis=1, keepdims=True)
+    return tri, out
+
+
+def _best_of(points, triangles, queries, tree, kk):
+    """Among each query's ``kk`` triangles with the nearest centres, the one whose smallest
+    barycentric coordinate is largest: (triangle (N,), barycentrics (N, 3), inside (N,) bool)."""
+    _, cand = tree.query(queries, k=kk)
     cand = cand.reshape(len(queries), kk)
     a, b, c = (points[triangles[cand, i]] for i in range(3))
     v0, v1, v2 = b - a, c - a, queries[:, None] - a
@@ -352,11 +378,10 @@ def locate(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> tu
     l1 = (v2[..., 0] * v1[..., 1] - v2[..., 1] * v1[..., 0]) / den
     l2 = (v0[..., 0] * v2[..., 1] - v0[..., 1] * v2[..., 0]) / den
     bary = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
-    best = np.argmax(bary.min(axis=-1), axis=1)
+    low = bary.min(axis=-1)
+    best = np.argmax(low, axis=1)
     rows = np.arange(len(queries))
-    out = np.clip(bary[rows, best], 0.0, 1.0)
-    out /= out.sum(axis=1, keepdims=True)
-    return cand[rows, best], out
+    return cand[rows, best], bary[rows, best], low[rows, best] >= 0.0
 
 
 def _signed_areas(p, t):
@@ -385,7 +410,7 @@ def _safe_move(p, move, tris):
 
 
 def _relax(f, plane: PlanarMesh, steps: int) -> np.ndarray:
-    a, deg = _umbrella(plane.triangles, len(f))
+    a, deg = plane.umbrella()
     for _ in range(steps):
         f = 0.5 * f + 0.5 * (a @ f) / np.maximum(deg, 1)
     return f
@@ -401,7 +426,7 @@ def ridge_band(inward, plane: PlanarMesh, rings: int = 2) -> np.ndarray:
     ridge = np.zeros(len(inward), bool)
     cos = np.einsum("ij,ij->i", inward[e[:, 0]], inward[e[:, 1]])
     ridge[e[cos < 0.5].ravel()] = True
-    a, _ = _umbrella(t, len(inward))
+    a, _ = plane.umbrella()
     band = ridge.astype(np.float64)
     grown = ridge
     for k in range(rings):
@@ -437,7 +462,7 @@ def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     v = np.asarray(vertices, np.float64)
     t = np.asarray(triangles, np.int64)
     fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
-    vn = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(vn, t[:, k], fn)
+    # bincount adds in the order np.add.at would, corner 0 of every triangle first: the same sums
+    at = t.T.ravel()
+    vn = np.stack([np.bincount(at, weights=np.tile(fn[:, c], 3), minlength=len(v)) for c in range(3)], axis=1)
     return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
