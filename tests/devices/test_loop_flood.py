@@ -55,6 +55,20 @@ PEER = textwrap.dedent("""
 """)
 
 
+def udp_drops(port: int) -> int:
+    """Datagrams the kernel dropped for the UDP socket bound to ``port`` (its receive buffer
+    was full): the ``drops`` column of /proc/net/udp, 0 where there is none."""
+    try:
+        lines = Path("/proc/net/udp").read_text().splitlines()[1:]
+    except OSError:
+        return 0
+    for line in lines:
+        f = line.split()
+        if len(f) > 12 and int(f[1].split(":")[1], 16) == port:
+            return int(f[12])
+    return 0
+
+
 def test_the_loop_keeps_its_tick_rate_through_a_10x_flood(small_squid):
     from animesh.app.replay import build_world
     from animesh.engine.clock import RealtimeDriver
@@ -84,6 +98,7 @@ def test_the_loop_keeps_its_tick_rate_through_a_10x_flood(small_squid):
         ran = driver.run(seconds=run_s)
         wall = time.perf_counter() - t0
         sent_frames = int(peer.communicate(timeout=10)[0].strip() or 0)
+        lost = udp_drops(bridge.port)  # before the socket closes
     finally:
         if peer.poll() is None:
             peer.kill()
@@ -92,7 +107,7 @@ def test_the_loop_keeps_its_tick_rate_through_a_10x_flood(small_squid):
     per_frame = tel.series("frame")[before:] * 1e3
     st = bridge.status
     print(f"\nflood {FLOOD_HZ:.0f} Hz x 15 joints for {seconds} s: sent {sent_frames} frames, "
-          f"ingested {st.frames}, dropped {st.dropped}, faults {st.faults}; loop {ran} frames in {wall:.2f} s, "
+          f"ingested {st.frames}, dropped {st.dropped}, faults {st.faults}, datagrams the kernel dropped {lost}; loop {ran} frames in {wall:.2f} s, "
           f"per-frame p50 {np.percentile(per_frame, 50):.2f} ms p99 {np.percentile(per_frame, 99):.2f} ms "
           f"max {per_frame.max():.2f} ms (quiet: p50 {np.percentile(quiet, 50):.2f} ms "
           f"p99 {np.percentile(quiet, 99):.2f} ms)")
@@ -104,7 +119,8 @@ def test_the_loop_keeps_its_tick_rate_through_a_10x_flood(small_squid):
     assert sent_frames > 0.5 * FLOOD_HZ * seconds  # it was a flood
     assert st.dropped > 0  # the bounded queue dropped the oldest, and counted
     # Every frame the peer sent was either ingested or counted as dropped (the last one may
-    # still be assembling; the kernel may lose a few datagrams under load, and a lost or late
-    # datagram can split one OSCeleton frame in two, since only a repeated joint ends a frame).
-    assert 0.9 * sent_frames <= st.frames + st.dropped <= sent_frames + 2
+    # still be assembling), but for the datagrams the kernel dropped when its buffer was full
+    # on a busy machine: each loses at most one frame, or splits one in two (only a repeated
+    # joint ends an OSCeleton frame).
+    assert sent_frames - 1 - lost <= st.frames + st.dropped <= sent_frames + 2 + lost
     assert st.faults == 0
