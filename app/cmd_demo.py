@@ -11,7 +11,8 @@ from animesh.app import argtypes, demo_matching
 from animesh.app.camera_control import CameraControl
 from animesh.app.demo_output import budget_line, parse_size, process_age, telemetry_text, write_outputs
 from animesh.app.gif import contact_sheet, write_gif, write_png
-from animesh.app.replay import build_world, resolve_pairs
+from animesh.app.replay import resolve_pairs
+from animesh.app.session.core import live_session
 from animesh.app.vmc_out import VmcOut, parse_address
 from animesh.devices.clip_source import ClipSource
 from animesh.devices.joint_sets import arm_chains
@@ -166,7 +167,8 @@ def run(args) -> int:
             raise UserError("--match ranks a recorded --stream; it cannot be used with --device")
         pairs = match_pairs_for_replay(clip, character, args.match, frame=0, mirror=args.mirror)
         print(f"--match {args.match} chose: " + "; ".join(f"{s[0]}..{s[-1]} -> {t[0]}..{t[-1]}" for s, t in pairs))
-    world, loop, ce = build_world(character, source, pairs, rest="first" if args.rest == "first" else "auto")
+    session = live_session(character, source, pairs, rest="first" if args.rest == "first" else "auto")
+    world, loop, ce = session.world, session.loop, session.ce
     vmc = None
     if vmc_address is not None:
         vmc = VmcOut(world, ce, *vmc_address)
@@ -218,7 +220,7 @@ def run(args) -> int:
         for i in range(n):
             if args.device:  # a live device runs in real time: one GIF frame per 1/fps s
                 time.sleep(max(start + i / args.fps - time.perf_counter(), 0.0))
-            loop.frame(0.0 if i == 0 else 1.0 / args.fps)
+            session.frame(0.0 if i == 0 else 1.0 / args.fps, draw=True)
             frames.append(draw())
             if first_frame_s is None:
                 first_frame_s = process_age()
@@ -227,7 +229,7 @@ def run(args) -> int:
                           contact_sheet(frames[:: max(len(frames) // 8, 1)][:8], cols=4))
     else:
         renderer.open_window("animesh — squid")
-        driver = RealtimeDriver(loop, fps=args.fps)
+        driver = RealtimeDriver(session, fps=args.fps)
 
         def on_frame(w):
             nonlocal first_frame_s

@@ -22,13 +22,13 @@ import numpy as np
 
 from animesh.app.demo_output import parse_size, process_age, write_outputs
 from animesh.app.gif import contact_sheet, write_gif, write_png
+from animesh.app.session.core import live_session
 from animesh.engine.clock import DEFAULT_DT, RealtimeDriver
 from animesh.engine.errors import UserError
 from animesh.engine.jit import prepare
 from animesh.scenes.scene_cache import squid
 from animesh.systems import match_system as ms
 from animesh.systems import puppet
-from animesh.systems.build import build_world
 from animesh.systems.capture import ensure_capture
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.layout import skinned_mesh
@@ -71,8 +71,10 @@ class MatchingSession:
         self.source = source
         self.strategy = strategy
         self.script = list(SCRIPT) if script else []
-        self.world, self.loop, self.ce, self.se = build_world(character, source, dt=dt, with_skin=with_skin,
-                                                              matching=True)
+        self.live = live_session(character, source, dt=dt)  # the Session it runs
+        self.with_skin = with_skin
+        self.world, self.loop, self.ce, self.se = (self.live.world, self.live.loop, self.live.ce,
+                                                   self.live.se)
         self.state = ms.start_matching(self.world, self.se, self.ce, top=top, mirror=mirror)
         self.tap = ensure_capture(self.world, self.se)  # the newest frame ingest captured
         self.shown: list[dict] = []
@@ -106,7 +108,7 @@ class MatchingSession:
         return bool(self.state.active)
 
     def frame(self, dt: float) -> None:
-        self.loop.frame(dt)
+        self.live.frame(dt, draw=self.with_skin)
         if self.script:
             while self.script and self.script[0][0] <= self.time + 1e-9:
                 self.act(self.script.pop(0)[1])
@@ -345,7 +347,7 @@ def run(args, source, seconds: float) -> int:
         else:
             win, script = None, []
         print(KEY_HELP)
-        driver = RealtimeDriver(session.loop, fps=args.fps)
+        driver = RealtimeDriver(session.live, fps=args.fps)
         opened = time.perf_counter()
 
         def on_frame(w):

@@ -135,10 +135,12 @@ class HeadlessDriver:
 
 
 class RealtimeDriver:
-    """Wall clock (time.perf_counter) frames at up to ``fps``; ``stop()`` or ``seconds`` end it."""
+    """Wall clock (time.perf_counter) frames at up to ``fps``; ``stop()`` or ``seconds`` end it.
+    ``runner`` is a Loop or anything with the same ``frame(frame_delta, draw=)`` and ``world``
+    (an app Session, whose ``frame`` is the same policy with its own bookkeeping)."""
 
-    def __init__(self, loop: Loop, fps: float = 60.0) -> None:
-        self.loop = loop
+    def __init__(self, runner, fps: float = 60.0) -> None:
+        self.runner = runner
         self.fps = fps
         self._stop = False
 
@@ -153,10 +155,10 @@ class RealtimeDriver:
             now = time.perf_counter()
             if seconds is not None and now - start >= seconds:
                 break
-            self.loop.frame(now - last)
+            self.runner.frame(now - last, draw=True)
             last = now
             frames += 1
-            if on_frame is not None and on_frame(self.loop.world) is False:
+            if on_frame is not None and on_frame(self.runner.world) is False:
                 break
             spare = period - (time.perf_counter() - now)
             if spare > 0:
