@@ -5,8 +5,9 @@ and motion once); the first pair's cost on a fresh worker (imports, numba's cach
 first build) with how many pairs amortise it. The load average is printed with the figures: on
 a shared machine the 2-worker figure says as much about the neighbours as about Dask.
 
-Every variant does what ``animesh batch`` does for a pair: the task computes it, the client (the
-loop itself, for the plain loop) writes its npz and its state file, and the future is released.
+Every variant does what ``animesh batch`` does for a pair: the task computes it and writes its
+npz into the batch's staging folder, the client renames it into place and writes the state file,
+and the future is released (the plain loop computes and writes in this process).
 Throughput is steady state: each worker's first pair (and the loop's) is timed apart. The CPU
 share of a pair (CPU time over wall time) tells whether the workers had their cores.
 
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from animesh.app.batch.plan import expand_motions, parse_targets, plan_pairs
-from animesh.app.batch.outputs import write_pair
+from animesh.app.batch.outputs import staging, write_pair
 from animesh.app.batch.runner import Progress, dask_client, run_on
 from animesh.app.batch.task import files_loaded, run_pair, warm_process
 from animesh.scenes.loaders import builtin_walk_path
@@ -73,8 +74,10 @@ def _firsts(client, pairs) -> tuple[list[dict], float, list[dict]]:
     the seconds from submit to the last written, the pairs left)."""
     addresses = sorted(client.scheduler_info()["workers"])
     t0 = time.perf_counter()
-    futures = [client.submit(run_pair, p, pure=False, workers=[a]) for p, a in zip(pairs, addresses)]
-    rows = [write_pair(p, f.result()) for p, f in zip(pairs, futures)]
+    with staging(pairs[0]["out_dir"]) as stage:
+        firsts = [dict(p, stage=stage) for p in pairs[:len(addresses)]]
+        futures = [client.submit(run_pair, p, pure=False, workers=[a]) for p, a in zip(firsts, addresses)]
+        rows = [write_pair(p, f.result()) for p, f in zip(firsts, futures)]
     return rows, time.perf_counter() - t0, pairs[len(addresses):]
 
 
@@ -167,7 +170,8 @@ def run(quick: bool) -> dict:
         "batch_dask_2w_files_loaded_per_worker": two["loaded"],
         "batch_dask_2w_pairs_per_worker": sorted(Counter(r["worker"] for r in two["rows"] + two["firsts"]).values()),
         # CPU seconds of one pair (median): the same work in the loop and on a worker; what the
-        # client spends per pair (receiving and writing the files) is the last figure.
+        # client spends per pair (taking the result, renaming the npz, writing the state) is the
+        # last figure.
         "batch_plain_pair_cpu_ms": round(plain["cpu_median"] * 1e3, 1),
         "batch_dask_1w_pair_cpu_ms": round(one["cpu_median"] * 1e3, 1),
         "batch_dask_2w_pair_cpu_ms": round(two["cpu_median"] * 1e3, 1),

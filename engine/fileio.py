@@ -56,7 +56,8 @@ def _temp_prefix(path: Path) -> str:
     return f".{path.name}{TEMP_MARK}{os.getpid()}-"
 
 
-def _process_gone(pid: int) -> bool:
+def process_gone(pid: int) -> bool:
+    """Whether no process of this machine has ``pid`` (a pid out of range counts as gone)."""
     if not 0 < pid <= 1 << 22:  # Linux's largest pid_max; 0 would signal our own group
         return True
     try:
@@ -86,7 +87,7 @@ def remove_stale_temps(path) -> list[Path]:
         if name.startswith(head) and name.endswith(".tmp"):
             pid_text = name[len(head):].split("-", 1)[0]
             try:
-                stale = _process_gone(int(pid_text)) or now - entry.stat().st_mtime > STALE_AFTER_S
+                stale = process_gone(int(pid_text)) or now - entry.stat().st_mtime > STALE_AFTER_S
             except (ValueError, OSError):
                 continue
         elif _LEGACY_TEMP.match(name):
@@ -103,6 +104,15 @@ def remove_stale_temps(path) -> list[Path]:
             except OSError:
                 pass
     return removed
+
+
+def file_mode(path) -> int:
+    """The permissions a file written over ``path`` gets: the existing file's, else what the
+    umask gives a new file."""
+    try:
+        return os.stat(path).st_mode & 0o777
+    except OSError:
+        return 0o666 & ~_UMASK
 
 
 def atomic_write(path, save, durable: bool = False) -> Path:
@@ -124,11 +134,7 @@ def atomic_write(path, save, durable: bool = False) -> Path:
             if durable:
                 fh.flush()
                 os.fsync(fh.fileno())
-        try:
-            mode = os.stat(path).st_mode & 0o777
-        except OSError:
-            mode = 0o666 & ~_UMASK
-        os.chmod(tmp, mode)
+        os.chmod(tmp, file_mode(path))
         os.replace(tmp, path)
     except OSError as e:
         raise UserError(f"cannot write {path}: {e.strerror or e}") from None

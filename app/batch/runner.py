@@ -7,8 +7,9 @@ is released as soon as its result is written, so the scheduler keeps no result o
 it would compute again when the worker dies (a pair that kills ``allowed-failures`` workers in a
 row becomes a failed row). Ctrl-C cancels this batch's queued and running tasks on any cluster
 and waits for the running ones to stop (a LocalCluster's workers are stopped; on an existing
-cluster, up to :data:`STOP_WAIT_S`, then they are abandoned: a worker writes nothing, so nothing
-lands after the command exits), and every pair gets its row ("not-run" for those).
+cluster, up to :data:`STOP_WAIT_S`, then they are abandoned: only the client puts an output in
+its place, and the staging folder the workers write into is gone, so nothing lands after the
+command exits), and every pair gets its row ("not-run" for those).
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ import urllib.request
 import warnings
 from pathlib import Path
 
-from animesh.app.batch.outputs import stored_poses, write_pair
+from animesh.app.batch.outputs import remove_stale_staging, staging, stored_poses, write_pair
 from animesh.app.batch.plan import STATE_DIR, completed_state
 from animesh.app.batch.task import LOCAL_WORKER_ENV, WarmKernels, run_pair, warm_process
 from animesh.engine.errors import UserError
@@ -35,8 +36,9 @@ STOP_WAIT_S = 10.0  # after Ctrl-C: how long the tasks already running get to st
 
 def sweep_temporaries(out_dir, target_names) -> int:
     """Remove the hidden ``.NAME.XXXX.tmp`` files that a killed writer leaves (never a complete
-    output: those are renamed into place whole). Returns how many were removed."""
-    removed = 0
+    output: those are renamed into place whole) and the staging folders of killed batches.
+    Returns how many were removed."""
+    removed = remove_stale_staging(out_dir)
     roots = [Path(out_dir) / t for t in target_names] + [Path(out_dir) / STATE_DIR, Path(out_dir)]
     for root in roots:
         if not root.is_dir():
@@ -324,12 +326,21 @@ def run_on(client, info, todo, pending, rows, progress, on_row=None, on_poses=No
     """Submit ``todo`` to ``client`` and take each result as it comes: written (Ctrl-C held back
     meanwhile, so a pair is written whole and counted, or not at all), its future released at
     once, its row put in ``rows`` by key. ``pending`` holds {task key: (future, pair)} of what has
-    not come back (what a Ctrl-C cancels). ``info["local"]``: the cluster is the runner's own."""
-    from distributed import as_completed
-
+    not come back (what a Ctrl-C cancels). ``info["local"]``: the cluster is the runner's own.
+    The workers that see the output folder write the outputs into a staging folder there, which
+    is removed (with whatever a cancelled task left in it) before this returns or raises."""
     if not info["local"]:  # the workers of an existing cluster warm their kernels now, not in a pair
         with contextlib.suppress(Exception):
             client.register_plugin(WarmKernels())
+    if not todo:
+        return
+    with staging(todo[0]["out_dir"]) as stage:
+        _run_staged(client, [dict(p, stage=stage) for p in todo], pending, rows, progress, on_row, on_poses, task)
+
+
+def _run_staged(client, todo, pending, rows, progress, on_row, on_poses, task) -> None:
+    from distributed import as_completed
+
     for p in todo:
         fut = client.submit(task, p, pure=False)
         pending[fut.key] = (fut, p)
@@ -350,7 +361,7 @@ def run_on(client, info, todo, pending, rows, progress, on_row=None, on_poses=No
                 row = write_pair(pair, result)
                 rows[pair["key"]] = row
             if on_poses is not None and row["status"] == "ok":
-                on_poses(pair, row, result["poses"])
+                on_poses(pair, row, stored_poses(pair) if result["poses"] is None else result["poses"])
             del result
             progress.update(row)
             if on_row is not None:

@@ -3,9 +3,11 @@ with the outputs' bytes. The task takes one plain dict (see :mod:`animesh.app.ba
 imports only animesh modules, so it runs the same on a local or a remote Dask worker.
 
 A pair never raises: a file that cannot be read or bound is a row with ``status: "failed"`` and
-its one-line reason. A worker writes nothing into the output folder: the client writes what a
-task returns (:mod:`animesh.app.batch.outputs`), so a task still running when the batch is
-cancelled, or one that a dead worker left half done, cannot leave a file there.
+its one-line reason. A worker never puts an output in its place: it writes each output whole
+into the batch's staging folder (when it sees that folder: a worker on the client's machine or
+on a shared file system) or returns its bytes, and the client renames or writes it into place
+(:mod:`animesh.app.batch.outputs`), so a task still running when the batch is cancelled, or one
+that a dead worker left half done, cannot leave an output there.
 
 Each worker process keeps the targets and motions it has loaded (by path, size and mtime), so a
 file reaches a worker once however many pairs use it, and warms its kernels when it starts
@@ -29,6 +31,7 @@ import numpy as np
 from distributed import WorkerPlugin
 from numba.core import event as numba_event
 
+from animesh.app.batch.outputs import discard, stage_visible
 from animesh.app.cmd_match import view_options
 from animesh.app.replay import poses_digest, replay_batch, resolve_pairs
 from animesh.components import quat
@@ -73,7 +76,8 @@ def _first_setup() -> dict | None:
 
 def dask_setup(worker=None) -> None:
     """Dask's preload hook (``dask worker --preload animesh.app.batch.task``): import and warm the
-    kernels when the worker starts, before its first pair. A worker of the runner's own
+    kernels when the worker starts, before its first pair, and stop Dask's profiler
+    (:func:`stop_profiler`). A worker of the runner's own
     LocalCluster also ignores SIGINT: Ctrl-C reaches the whole process group, and the runner
     stops its workers itself once it has cancelled what had not run."""
     if os.environ.get(LOCAL_WORKER_ENV):
@@ -83,7 +87,19 @@ def dask_setup(worker=None) -> None:
             # Faults come back as report rows; a worker stopped mid-start by the runner must
             # not print its traceback into the user's terminal (ANIMESH_DEBUG=1 keeps them).
             sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (lives as long as the process)
+    if worker is not None:
+        stop_profiler(worker)
     warm_process()
+
+
+def stop_profiler(worker) -> None:
+    """Stop Dask's statistical profiler on ``worker``: it walks the running task's stack 100
+    times a second, which cost a pair about an eighth of its CPU time (the dashboard's profile
+    page stays empty). Called by the preload, before the worker starts its periodic callbacks."""
+    for name in ("profile", "profile-cycle"):
+        callback = worker.periodic_callbacks.pop(name, None)
+        if callback is not None:
+            callback.stop()
 
 
 def threading_is_main() -> bool:
@@ -177,17 +193,36 @@ def _exported(write) -> bytes:
         os.unlink(tmp)
 
 
-def _output_bytes(pair: dict, character, res: dict, names: list[str]) -> dict[str, bytes]:
-    """{format: the file's bytes} for every format the pair asks for."""
-    files = {}
+def _staged(stage: dict, fmt: str, write) -> str:
+    """The path of a hidden file in the batch's staging folder that ``write(path)`` filled."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{fmt}.", suffix=".tmp", dir=stage["dir"])
+    os.close(fd)
+    try:
+        write(tmp)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return tmp
+
+
+def _write_npz(dest, **arrays) -> None:
+    """``np.savez`` into a binary file or onto a path as given (numpy would add ``.npz`` to it)."""
+    if isinstance(dest, (str, os.PathLike)):
+        with open(dest, "wb") as fh:
+            np.savez(fh, **arrays)
+    else:
+        np.savez(dest, **arrays)
+
+
+def _writers(pair: dict, character, res: dict, names: list[str]) -> dict:
+    """{format: write(path)} for every format the pair asks for."""
+    writers = {}
     times, wp, wr = res["times"], res["world_positions"], res["world_rotations"]
     poses = None
     for fmt in pair["formats"]:
         if fmt == "npz":  # the layout of `animesh replay --out` (app.replay.save_poses)
-            buf = io.BytesIO()
-            np.savez(buf, times=np.asarray(times), joint_names=np.array(names, dtype=str),
-                     world_positions=wp, world_rotations=wr)
-            files[fmt] = buf.getvalue()
+            writers[fmt] = lambda dest: _write_npz(dest, times=np.asarray(times), joint_names=np.array(names, dtype=str),
+                                                   world_positions=wp, world_rotations=wr)
             continue
         if poses is None:  # what FK composed: local rotations, and the skeleton's offsets
             sk = character.skeleton
@@ -196,11 +231,38 @@ def _output_bytes(pair: dict, character, res: dict, names: list[str]) -> dict[st
                                  np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape)
                                  if trans is None else trans)
         if fmt == "glb":
-            files[fmt] = _exported(lambda tmp: export_glb(tmp, character, poses, fps=pair["fps"],
-                                                          name=pair["motion_name"]))
+            writers[fmt] = lambda dest, poses=poses: export_glb(dest, character, poses, fps=pair["fps"],
+                                                                name=pair["motion_name"])
         else:
-            files[fmt] = _exported(lambda tmp: export_bvh(tmp, character, poses, fps=pair["fps"]))
-    return files
+            writers[fmt] = lambda dest, poses=poses: export_bvh(dest, character, poses, fps=pair["fps"])
+    return writers
+
+
+def _outputs(pair: dict, character, res: dict, names: list[str]) -> tuple[dict, dict]:
+    """({format: bytes}, {format: staged path}): every output written into the batch's staging
+    folder when this process sees it, else its bytes (an output that could not be staged, the
+    disk full say, falls back to bytes with the rest: the client then reports the fault)."""
+    writers = _writers(pair, character, res, names)
+    staged: dict[str, str] = {}
+    if stage_visible(pair.get("stage")):
+        try:
+            for fmt, write in writers.items():
+                staged[fmt] = _staged(pair["stage"], fmt, write)
+            return {}, staged
+        except OSError:
+            discard({"staged": staged})
+        except BaseException:  # the pair fails: it leaves nothing staged
+            discard({"staged": staged})
+            raise
+    files = {}
+    for fmt, write in writers.items():
+        if fmt == "npz":
+            buf = io.BytesIO()
+            write(buf)
+            files[fmt] = buf.getvalue()
+        else:
+            files[fmt] = _exported(write)
+    return files, {}
 
 
 def _one_line(e: BaseException) -> str:
@@ -225,9 +287,12 @@ def replay_options(pair: dict) -> dict:
 
 
 def run_pair(pair: dict) -> dict:
-    """Run one pair; returns {"row", "files": {format: bytes}, "poses": {"world_positions" (T, J, 3)
-    float64, "world_rotations" (T, J, 4) float64 (x, y, z, w)} when ``pair["keep_poses"]``, else
-    None}. Nothing is written: :func:`animesh.app.batch.outputs.write_pair` does that.
+    """Run one pair; returns {"row", "files": {format: bytes}, "staged": {format: path of the
+    file written in the batch's staging folder, ``pair["stage"]``, when this process sees it},
+    "poses": {"world_positions" (T, J, 3) float64, "world_rotations" (T, J, 4) float64 (x, y, z,
+    w)} when ``pair["keep_poses"]`` and no npz was staged (the client then reads them from it),
+    else None}. No output is put in its place: :func:`animesh.app.batch.outputs.write_pair` does
+    that (a failed pair stages nothing).
 
     row: key, target, motion, motion_file, target_file, status ("ok" / "failed"), error (one
     line or None), frames, ticks, duration (s), poses_sha256, joint_names, target_size (the
@@ -245,7 +310,7 @@ def run_pair(pair: dict) -> dict:
            "cpu_seconds": None, "setup_seconds": setup["setup_seconds"] if setup else 0.0,
            "kernels_compiled": setup["kernels_compiled"] if setup else None,
            "worker": f"{socket.gethostname()}:{os.getpid()}", "input_sha256": pair["input_sha256"]}
-    files, poses = {}, None
+    files, staged, poses = {}, {}, None
     _log_run("start", pair["key"])
     try:
         character = _target(pair["target"])
@@ -260,17 +325,19 @@ def run_pair(pair: dict) -> dict:
                    joint_names=names, target_size=character.skeleton.size(),
                    warnings=list(clip.warnings) + list(character.meta.get("warnings", [])),
                    bindings=[f"{','.join(s)}={','.join(t)}" for s, t in pairs])
-        files = _output_bytes(pair, character, res, names)
-        if pair.get("keep_poses"):
+        files, staged = _outputs(pair, character, res, names)
+        if pair.get("keep_poses") and not ("npz" in staged):  # else the client reads them from the npz
             poses = {"world_positions": np.asarray(res["world_positions"], np.float64),
                      "world_rotations": np.asarray(res["world_rotations"], np.float64)}
     except UserError as e:
         row.update(status="failed", error=_one_line(e))
-        files, poses = {}, None
+        discard({"staged": staged})
+        files, staged, poses = {}, {}, None
     except Exception as e:  # noqa: BLE001 (a bug, or a file our readers do not expect: one row, not a stopped batch)
         row.update(status="failed", error=f"internal error: {type(e).__name__}: {_one_line(e)}")
-        files, poses = {}, None
+        discard({"staged": staged})
+        files, staged, poses = {}, {}, None
     row["seconds"] = round(time.perf_counter() - t0, 6)
     row["cpu_seconds"] = round(time.process_time() - c0, 6)  # below seconds: the worker waited for a core
     _log_run("end", pair["key"])
-    return {"row": row, "files": files, "poses": poses}
+    return {"row": row, "files": files, "staged": staged, "poses": poses}
