@@ -31,6 +31,13 @@ from animesh.app.batch.task import LOCAL_WORKER_ENV, WarmKernels, run_pair, warm
 from animesh.engine.errors import UserError
 
 CONNECT_TIMEOUT_S = 15.0
+# Dask's housekeeping on the runner's own LocalCluster, slowed from its defaults (an event-loop
+# check every 20 ms, the system and memory monitors 2-10 times a second): on a two-core machine
+# they kept the client's process at 8 % of a core and each idle worker at 3 %, CPU the pairs
+# lose; at these intervals, 2 % and 0.5 %. An existing cluster keeps its own configuration.
+LOCAL_CLUSTER_CONFIG = {"distributed.admin.tick.interval": "1s",
+                        "distributed.admin.system-monitor.interval": "2s",
+                        "distributed.worker.memory.monitor-interval": "500ms"}
 STOP_WAIT_S = 10.0  # after Ctrl-C: how long the tasks already running get to stop
 
 
@@ -149,12 +156,13 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
     """A connected ``distributed.Client``: to ``scheduler`` (``tcp://HOST:8786``), or to a new
     LocalCluster on 127.0.0.1 with ``workers`` processes of one thread (default: one per core).
     Yields (client, {"scheduler", "dashboard", "local"})."""
+    import dask
     from distributed import Client, LocalCluster
 
     quiet = logging.CRITICAL  # a worker that loses the scheduler at shutdown is not news to the user
     cluster = client = None
     try:
-        with _sigint_deferred(), warnings.catch_warnings():
+        with _sigint_deferred(), warnings.catch_warnings(), dask.config.set(LOCAL_CLUSTER_CONFIG if not scheduler else {}):
             warnings.simplefilter("ignore")
             if scheduler:
                 client = _connect(Client, scheduler)

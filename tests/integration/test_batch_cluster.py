@@ -122,12 +122,15 @@ def test_ctrl_c_on_an_existing_cluster_stops_the_batch_and_nothing_lands_after_e
     walk_sha = reference_replay(str(WALK), "squid")["poses_sha256"]
     assert {npz_digest(p) for p in npzs} == {walk_sha}
     assert not list(out.rglob(".*.tmp"))
+    assert not list((out / STATE_DIR).glob("staging-*"))  # the workers' staging folder went with the batch
 
     # The cluster holds nothing of the batch: the scheduler forgot its tasks, and the worker
     # runs none of them (the batch waited for the running ones; it says when it abandoned some).
     from distributed import Client
     with Client(cluster, timeout=60) as client:
         assert client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) == 0
+        # The preload stopped Dask's sampling profiler (a share of every pair's CPU time).
+        assert not any(client.run(lambda dask_worker: "profile" in dask_worker.periodic_callbacks).values())
         held = sum(client.run(lambda dask_worker: len(dask_worker.state.tasks)).values())
         assert held <= report["abandoned"], (held, report["abandoned"])
         deadline = time.monotonic() + 120  # an abandoned task ends on its own and its result is dropped
