@@ -31,13 +31,19 @@ from animesh.app.batch.task import LOCAL_WORKER_ENV, WarmKernels, run_pair, warm
 from animesh.engine.errors import UserError
 
 CONNECT_TIMEOUT_S = 15.0
-# Dask's housekeeping on the runner's own LocalCluster, slowed from its defaults (an event-loop
-# check every 20 ms, the system and memory monitors 2-10 times a second): on a two-core machine
-# they kept the client's process at 8 % of a core and each idle worker at 3 %, CPU the pairs
-# lose; at these intervals, 2 % and 0.5 %. An existing cluster keeps its own configuration.
+# The runner's own LocalCluster, set up for pairs (an existing cluster keeps its configuration):
+# - Dask's housekeeping slowed from its defaults (an event-loop check every 20 ms, the system and
+#   memory monitors 2-10 times a second): on a two-core machine they kept the client's process
+#   at 8 % of a core and each idle worker at 3 %, CPU the pairs lose; at these intervals, 2 % and
+#   0.5 %.
+# - No MALLOC_TRIM_THRESHOLD_ in the workers' environment (Dask sets 65536 there to hand freed
+#   memory back at once): set at all, it turns off glibc's adaptive mmap threshold, so every
+#   large numpy temporary of a pair is a fresh mmap and its page faults, a quarter more CPU per
+#   pair. A worker then keeps the memory its largest pair freed, for its next pair.
 LOCAL_CLUSTER_CONFIG = {"distributed.admin.tick.interval": "1s",
                         "distributed.admin.system-monitor.interval": "2s",
-                        "distributed.worker.memory.monitor-interval": "500ms"}
+                        "distributed.worker.memory.monitor-interval": "500ms",
+                        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 STOP_WAIT_S = 10.0  # after Ctrl-C: how long the tasks already running get to stop
 
 
