@@ -3,9 +3,10 @@
 :class:`Audience` owns the server. ``publish(session, camera=None, performer=None)`` after a
 frame's ticks: when the session's character is another object than the one last sent (an
 edit, an undo, a new load: characters are never changed in place) the new one is encoded as
-GLB on the server's thread and sent to every page; then the joints' skinning matrices of the
-pose being shown go out as one frame message. The engine's cost is the matrices (J × 48 bytes)
-and a header: no vertex leaves the process after the GLB.
+GLB on a helper thread and sent to every page; then the joints' skinning matrices of the pose
+being shown go out as one frame message. The engine's cost is the matrices (J × 48 bytes) and
+a header copied into memory shared with the server's own process (app.audience.process): no
+vertex leaves the process after the GLB, and no page's traffic runs under the engine's GIL.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import threading
 import time
 
 from animesh.app.audience.protocol import frame_message, parse_listen
-from animesh.app.audience.server import AudienceServer
+from animesh.app.audience.process import ServerProcess
 from animesh.engine.errors import UserError
 from animesh.scenes.gltf_export import glb_bytes, glb_document
 from animesh.systems.fk import skin_matrices
@@ -58,6 +59,14 @@ def kiosk_view(director, stages) -> tuple:
     return session, scene_camera(session.character), (None if perf is None else (perf.id, perf.colour))
 
 
+def source_performer(session, colour) -> tuple | None:
+    """(name, colour) of the performer a studio shows: the source driving the session's
+    character, in ``colour`` (r, g, b 0..255: the colour the studio draws them in); None
+    without a source."""
+    src = session.source
+    return None if src is None else (src.name, colour)
+
+
 def hex_colour(rgb) -> str | None:
     if rgb is None:
         return None
@@ -80,12 +89,13 @@ def caption_of(session, performer: tuple | None = None) -> dict:
 
 
 class Audience:
-    """``Audience(listen)`` (``"[HOST:]PORT"`` or (host, port)) starts the server; ``close()``
-    stops it. One per process; a restarted session makes a new one on the same port."""
+    """``Audience(listen)`` (``"[HOST:]PORT"`` or (host, port)) starts the server in its own
+    process; ``close()`` stops it (it also ends by itself when this process ends). A restarted
+    session makes a new one on the same port."""
 
     def __init__(self, listen, max_fps: float = 60.0) -> None:
         host, port = parse_listen(listen) if isinstance(listen, str) else listen
-        self.server = AudienceServer(host, port, max_fps=max_fps)
+        self.server = ServerProcess(host, port, max_fps=max_fps)
         try:
             self.host, self.port = self.server.start()
         except OSError as e:
@@ -100,6 +110,11 @@ class Audience:
     @property
     def url(self) -> str:
         return self.server.url
+
+    @property
+    def server_pid(self) -> int | None:
+        """The server process's id (None once closed)."""
+        return self.server.pid
 
     def character_changed(self, character) -> None:
         """Send ``character`` to every page (encoded on a helper thread: never in the frame)."""
@@ -147,7 +162,7 @@ class Audience:
                 st = self.server.stats()
                 for k in ("clients", "frame_bytes_per_client_per_s", "frames_skipped", "bad_requests",
                           "closed_sent_data", "closed_too_big", "disconnects"):
-                    tel.counters["audience_" + k] = int(st[k])
+                    tel.counters["audience_" + k] = int(st.get(k, 0))
 
     def stats(self) -> dict:
         return self.server.stats()

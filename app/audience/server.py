@@ -1,4 +1,5 @@
-"""The audience server: the page over HTTP and the performance over a WebSocket, in the process.
+"""The audience server: the page over HTTP and the performance over a WebSocket, on one asyncio
+loop; app.audience.process runs it in a process of its own, away from the engine's GIL.
 
 ``websockets`` (already a dependency for the Leap device) does both: its ``process_request``
 hook answers plain GETs with the static page, so one port, one asyncio loop on one thread and
@@ -7,8 +8,9 @@ client that sends anything is closed (1008), one that sends more than :data:`MAX
 bytes is closed by websockets (1009), a handshake that is garbage or does not finish within
 :data:`OPEN_TIMEOUT` s (slowloris) is dropped. Each is counted and logged on one line.
 
-The engine thread hands over the newest frame with :meth:`AudienceServer.publish_frame` (a
-reference swap and, at most once per loop turn, a wake-up: it never waits for the network).
+Whoever feeds it (the server process's reader of the shared frame) hands over the newest
+frame with :meth:`AudienceServer.publish_frame` (a reference swap and, at most once per loop
+turn, a wake-up: it never waits for the network).
 On the loop, the newest frame goes out in one write per page (websockets' ``broadcast``, no
 per-page task), at most ``max_fps`` times a second; a page whose socket still holds more than
 :data:`SLOW_CLIENT_BYTES` unsent skips it, so a slow client skips frames, it never queues them.
@@ -168,7 +170,16 @@ class AudienceServer:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"http://{host}:{self.port}/"
 
-    # ------------------------------------------------------------------ from the engine
+    @property
+    def loop(self) -> asyncio.AbstractEventLoop | None:
+        return self._loop
+
+    def call_in_loop(self, fn) -> None:
+        """Run ``fn()`` on the server's loop (from any thread)."""
+        if self._loop is not None:
+            self._loop.call_soon_threadsafe(fn)
+
+    # ------------------------------------------------------------------ from the feeder
     def publish_frame(self, generation: int, data: bytes) -> None:
         """Make ``data`` (an AMF1 message for ``generation``) the newest frame. Never blocks."""
         self._seq += 1

@@ -41,7 +41,8 @@ LANE_SELECTED = col32(250, 200, 60)
 PLAYHEAD = col32(255, 70, 70)
 REC_COLOR = col32(230, 40, 40)
 SOURCE_BONE = col32(210, 210, 220)
-SOURCE_HL = col32(40, 230, 255)
+PERFORMER_RGB = (40, 230, 255)  # the performer's bound chains in the inset; the audience caption's colour
+SOURCE_HL = col32(*PERFORMER_RGB)
 PICKED = col32(255, 150, 40)
 
 

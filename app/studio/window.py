@@ -20,6 +20,7 @@ import traceback
 import numpy as np
 from imgui_bundle import imgui
 
+from animesh.app.audience.publish import source_performer
 from animesh.app.camera_control import CameraControl
 from animesh.app.studio import dialogs, display, panels, timeline
 from animesh.app.studio.controller import ERRORS_NAME, Studio
@@ -299,7 +300,8 @@ class StudioWindow(Interaction):
         self._panels()
         self._prepare_view()
         if self.audience is not None:  # the browsers see this frame's pose through this camera
-            self.audience.publish(st.session, camera=self.cam)
+            self.audience.publish(st.session, camera=self.cam,
+                                  performer=source_performer(st.session, panels.PERFORMER_RGB))
         self._guard(self._overlays)
         imgui.render()
         t2 = time.perf_counter()
