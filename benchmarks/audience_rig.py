@@ -3,7 +3,7 @@ on its own thread at the wall clock's pace (as ``animesh session --realtime`` ru
 handed to it between ticks, the time of every tick (step + publish) kept; Chromium found and
 started for Playwright; a swarm of WebSocket viewers in another process.
 
-``python -m animesh.benchmarks.audience_rig viewers WS_URL N SECONDS`` runs the swarm and
+``python -m animesh.benchmarks.audience_rig viewers WS_URL N SECONDS NICE`` runs the swarm and
 prints one JSON line: frames and bytes each viewer received."""
 from __future__ import annotations
 
@@ -151,13 +151,17 @@ async def _viewers(url: str, n: int, seconds: float) -> list[dict]:
     return await asyncio.gather(*(one() for _ in range(n)))
 
 
-def viewers_process(http_url: str, n: int, seconds: float) -> subprocess.Popen:
-    """``n`` WebSocket viewers for ``seconds`` in another process (stdout: one JSON line)."""
+def viewers_process(http_url: str, n: int, seconds: float, nice: int = 0) -> subprocess.Popen:
+    """``n`` WebSocket viewers for ``seconds`` in another process (stdout: one JSON line), at
+    scheduling priority ``nice`` (19: they take only CPU the engine leaves, as viewers on
+    their own machines would)."""
     return subprocess.Popen([sys.executable, "-m", "animesh.benchmarks.audience_rig", "viewers", ws_url(http_url),
-                             str(n), str(seconds)], stdout=subprocess.PIPE, text=True)
+                             str(n), str(seconds), str(int(nice))], stdout=subprocess.PIPE, text=True)
 
 
-if __name__ == "__main__" and len(sys.argv) == 5 and sys.argv[1] == "viewers":
+if __name__ == "__main__" and len(sys.argv) == 6 and sys.argv[1] == "viewers":
     import asyncio
 
+    if int(sys.argv[5]):
+        os.nice(int(sys.argv[5]))
     print(json.dumps(asyncio.run(_viewers(sys.argv[2], int(sys.argv[3]), float(sys.argv[4])))), flush=True)

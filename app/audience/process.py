@@ -39,6 +39,10 @@ STATS_SECONDS = 0.1                   # how often the server process refreshes i
 START_TIMEOUT = 120.0                 # seconds for the server process to bind (a loaded machine)
 STOP_TIMEOUT = 10.0
 PARENT_CHECK_SECONDS = 1.0
+# The pages yield the CPU to the performance: on a machine with fewer free cores than busy
+# processes, the engine's tick is scheduled before the server's sends (a frame a page gets a
+# little later costs less than a tick over its budget).
+SERVER_NICE = 10
 
 
 def _write_all(fd: int, data: bytes) -> None:
@@ -303,6 +307,11 @@ def main(argv: list[str]) -> int:
     from animesh.app.audience.server import AudienceServer
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the engine's to handle: it stops us
+    if hasattr(os, "nice"):
+        try:
+            os.nice(SERVER_NICE)
+        except OSError:
+            pass
     a = json.loads(argv[0])
     back = a["back"]
     handler = _PipeHandler(back)
