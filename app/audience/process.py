@@ -30,6 +30,7 @@ import sys
 import threading
 import time
 
+from animesh.app.audience.server import AudienceServer
 from animesh.app.audience.shared import FRAME_CAPACITY, SharedFrames
 
 log = logging.getLogger("animesh.audience")
@@ -304,8 +305,6 @@ class _PipeHandler(logging.Handler):
 
 
 def main(argv: list[str]) -> int:
-    from animesh.app.audience.server import AudienceServer
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the engine's to handle: it stops us
     if hasattr(os, "nice"):
         try:
