@@ -35,7 +35,7 @@ def _ticks(rig: LiveRig, seconds: float) -> tuple[np.ndarray, float, float]:
     """The ticks' times (ms) over ``seconds``, this process's CPU seconds per second meanwhile
     (the engine: what the viewers cost it besides the tick) and the audience server process's."""
     n0 = len(rig.tick_seconds)
-    pid = rig.audience.server_pid
+    pid = getattr(rig.audience, "server_pid", None)  # None: a server in the engine's process
     c0, s0, w0 = time.process_time(), _cpu_seconds(pid), time.monotonic()
     time.sleep(seconds)
     wall = time.monotonic() - w0

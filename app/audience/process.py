@@ -4,9 +4,10 @@ the engine: :class:`ServerProcess` in the engine's process, :func:`main` in the 
 
 What passes between them, all through descriptors the server process inherits (nothing named):
 
-* the newest frame through :class:`~animesh.app.audience.shared.SharedFrames` (the engine writes
-  it and drops one byte into the *wake* pipe without waiting: a full pipe means the server has a
-  wake-up pending anyway); the server reads the newest frame only;
+* the newest frame through :class:`~animesh.app.audience.shared.SharedFrames`: the engine
+  writes it and wakes nobody (a wake-up would hand the CPU to the server in the middle of the
+  engine's frame); the server, while a page watches, looks at it ``max_fps`` times a second and
+  sends the newest frame only;
 * the character (GLB) and the caption through the *control* pipe, written by a helper thread of
   the engine's process (a GLB of megabytes never waits in the frame), ``Q`` to stop;
 * back: one JSON line per log record (re-logged in the engine's process under the same logger,
@@ -76,7 +77,7 @@ class ServerProcess:
         self.pid: int | None = None
         self._proc: subprocess.Popen | None = None
         self._frames: SharedFrames | None = None
-        self._wake_w = self._control_w = self._back_r = -1
+        self._control_w = self._back_r = -1
         self._pending: dict[bytes, bytes] = {}
         self._cond = threading.Condition()
         self._stopping = False
@@ -96,24 +97,22 @@ class ServerProcess:
     def start(self) -> tuple[str, int]:
         frames = SharedFrames()
         control_r, control_w = os.pipe()
-        wake_r, wake_w = os.pipe()
         back_r, back_w = os.pipe()
-        args = {"frames": frames.fd, "capacity": frames.capacity, "control": control_r, "wake": wake_r,
+        args = {"frames": frames.fd, "capacity": frames.capacity, "control": control_r,
                 "back": back_w, "host": self.host, "port": self.port, "max_fps": self.max_fps,
                 "parent": os.getpid()}
         try:
             proc = subprocess.Popen([sys.executable, "-m", "animesh.app.audience.process", json.dumps(args)],
-                                    pass_fds=(frames.fd, control_r, wake_r, back_w), stdin=subprocess.DEVNULL)
+                                    pass_fds=(frames.fd, control_r, back_w), stdin=subprocess.DEVNULL)
         except BaseException:
-            for fd in (control_r, control_w, wake_r, wake_w, back_r, back_w):
+            for fd in (control_r, control_w, back_r, back_w):
                 os.close(fd)
             frames.close()
             raise
-        for fd in (control_r, wake_r, back_w):  # the server process's ends
+        for fd in (control_r, back_w):  # the server process's ends
             os.close(fd)
-        os.set_blocking(wake_w, False)
         self._proc, self.pid, self._frames = proc, proc.pid, frames
-        self._wake_w, self._control_w, self._back_r = wake_w, control_w, back_r
+        self._control_w, self._back_r = control_w, back_r
         back = os.fdopen(back_r, "rb", buffering=0, closefd=False)
         self._back = back
         try:
@@ -209,12 +208,9 @@ class ServerProcess:
     def _shut(self, kill: bool) -> None:
         proc = self._proc
         self._stopping = True
-        with self._frame_lock:  # end-of-file on both: the server process stops by itself
-            for name in ("_control_w", "_wake_w"):
-                fd = getattr(self, name)
-                if fd >= 0:
-                    os.close(fd)
-                    setattr(self, name, -1)
+        if self._control_w >= 0:  # end-of-file: the server process stops by itself
+            os.close(self._control_w)
+            self._control_w = -1
         try:
             proc.wait(timeout=0 if kill else STOP_TIMEOUT)
         except subprocess.TimeoutExpired:
@@ -232,13 +228,13 @@ class ServerProcess:
 
     # ------------------------------------------------------------------ from the engine
     def publish_frame(self, generation: int, data: bytes) -> None:
-        """Make ``data`` (an AMF1 message) the newest frame and wake the server. Never blocks
-        (the lock is only ever held as long by stop())."""
+        """Make ``data`` (an AMF1 message) the newest frame. Never blocks (the lock is held
+        that briefly by stop() too) and wakes nobody."""
         with self._frame_lock:
             self._publish(data)
 
     def _publish(self, data: bytes) -> None:
-        if self._frames is None or self._wake_w < 0:
+        if self._frames is None:
             return
         if not self._frames.write_frame(data):
             if not self._too_big_logged:
@@ -246,12 +242,6 @@ class ServerProcess:
                 log.warning("audience: a frame of %d bytes is over the %d the server takes: not sent",
                             len(data), FRAME_CAPACITY)
             return
-        try:
-            os.write(self._wake_w, b"\0")
-        except BlockingIOError:  # wake-ups pending already: the server reads the newest frame
-            pass
-        except OSError:
-            self._server_lost()
 
     def _hand(self, kind: bytes, body: bytes) -> None:
         with self._cond:
@@ -330,28 +320,26 @@ def main(argv: list[str]) -> int:
     except OSError as e:
         report({"failed": {"errno": e.errno or 0, "error": e.strerror or str(e)}})
         return 0
-    wake, control, parent = a["wake"], a["control"], a["parent"]
-    state = {"seq": 0}
+    control, parent = a["control"], a["parent"]
+    poll = server.min_interval if server.min_interval > 0 else 0.001
+    state = {"seq": 0, "stats": 0.0}
 
-    def on_wake() -> None:  # on the server's loop
-        try:
-            got = os.read(wake, 65536)
-        except OSError:
-            got = b""
-        if not got:  # the engine's process is gone
-            server.call_in_loop(lambda: server.loop.remove_reader(wake))
-            return
-        seq, data = frames.read_frame()
-        if data is not None and seq != state["seq"] and len(data) >= 8:
-            state["seq"] = seq
-            server.publish_frame(int.from_bytes(data[4:8], "little"), data)
-
-    def refresh_stats() -> None:
-        frames.write_stats({**server.stats(), "pid": os.getpid()})
-        server.loop.call_later(STATS_SECONDS, refresh_stats)
+    def look() -> None:  # on the server's loop: the newest frame while a page watches; the figures
+        now = time.monotonic()
+        if server.viewers:
+            seq = frames.newest_seq()
+            if seq != state["seq"]:
+                seq, data = frames.read_frame()
+                if data is not None and len(data) >= 8:
+                    state["seq"] = seq
+                    server.publish_frame(int.from_bytes(data[4:8], "little"), data)
+        if now - state["stats"] >= STATS_SECONDS:
+            state["stats"] = now
+            frames.write_stats({**server.stats(), "pid": os.getpid()})
+        server.loop.call_later(poll if server.viewers else STATS_SECONDS, look)
 
     frames.write_stats({**server.stats(), "pid": os.getpid()})
-    server.call_in_loop(lambda: (server.loop.add_reader(wake, on_wake), refresh_stats()))
+    server.call_in_loop(look)
     report({"ready": {"host": host, "port": port}})
     why = "told to stop"
     while True:

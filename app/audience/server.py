@@ -171,6 +171,11 @@ class AudienceServer:
         return f"http://{host}:{self.port}/"
 
     @property
+    def viewers(self) -> int:
+        """Pages connected now."""
+        return len(self._clients)
+
+    @property
     def loop(self) -> asyncio.AbstractEventLoop | None:
         return self._loop
 
