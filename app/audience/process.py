@@ -165,7 +165,8 @@ class ServerProcess:
                 chunk = self._back.read(65536)
             except (OSError, ValueError):
                 return
-            if not chunk:
+            if not chunk:  # it exited: told to, or not (then the pages wait for the next one)
+                self._server_lost()
                 return
             buf += chunk
 
@@ -189,9 +190,15 @@ class ServerProcess:
                 return
 
     def _server_lost(self) -> None:
+        proc = self._proc
         if not self._lost and not self._stopping:
-            log.warning("audience: the server process ended (exit %s); the pages wait for the next one",
-                        self._proc.poll() if self._proc is not None else "?")
+            try:
+                code = proc.wait(timeout=STOP_TIMEOUT) if proc is not None else "?"
+            except subprocess.TimeoutExpired:
+                code = "?"
+            if not self._stopping:
+                log.warning("audience: the server process ended (exit %s); the pages wait for the next one",
+                            code)
         self._lost = True
 
     def stop(self) -> None:

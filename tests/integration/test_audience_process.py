@@ -5,6 +5,7 @@ caption names the take and the performer's colour in the studio and the kiosk.""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import socket
@@ -16,7 +17,7 @@ import time
 import pytest
 from websockets.sync.client import connect
 
-from animesh.app.audience.protocol import CAPTION_MAGIC, CHARACTER_MAGIC, FRAME_MAGIC
+from animesh.app.audience.protocol import CAPTION_MAGIC, FRAME_MAGIC
 from animesh.app.audience.publish import Audience, caption_of, source_performer
 from animesh.app.audience.shared import SharedFrames
 from animesh.benchmarks.audience_rig import LEFT, T0, ws_url
@@ -92,6 +93,23 @@ def test_close_ends_the_server_process_and_leaves_nothing_behind():
     assert gone(pid) and port_refuses(port)
     assert not {e for e in shm_entries() - shm0 if "animesh" in e}
     assert open_fds() - fds0 == set(), "descriptors left open"
+
+
+def test_a_server_process_that_dies_is_one_warning_and_the_engine_goes_on(caplog):
+    caplog.set_level(logging.WARNING, logger="animesh.audience")
+    aud = Audience("127.0.0.1:0")
+    try:
+        os.kill(aud.server_pid, signal.SIGKILL)
+        frame = FRAME_MAGIC + (1).to_bytes(4, "little") + b"x" * 100
+        wait_for(lambda: aud.server.publish_frame(1, frame) or "server process ended" in caplog.text,
+                 "the warning that the server process ended")
+        aud.server.set_caption({"character": "x", "take": None, "performer": None, "colour": None})
+        for _ in range(100):  # publishing into a server that is gone neither raises nor waits
+            aud.server.publish_frame(1, frame)
+    finally:
+        aud.close()
+    lines = [r.getMessage() for r in caplog.records if "server process ended" in r.getMessage()]
+    assert len(lines) == 1 and "\n" not in lines[0]
 
 
 PARENT = """
