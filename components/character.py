@@ -12,6 +12,8 @@ from animesh.components.motion import MotionTrack, Take
 from animesh.components.skeleton import Skeleton
 from animesh.components.skin import Skin
 
+LOOP = "loop"  # meta key of the loop points: {"in": seconds, "out": seconds or None}
+
 
 @dataclass
 class Character:
@@ -57,6 +59,14 @@ class Character:
     def timeline_end(self) -> float:
         """Where the last take ends on the timeline, as each plays now (0 without takes)."""
         return max((self.take_start(t) + t.duration for t in self.takes), default=0.0)
+
+    def loop_points(self) -> tuple[float, float]:
+        """(in, out) timeline seconds the loop plays between: ``meta["loop"]`` (set by the
+        ``set_loop`` edit), an out left open meaning the end of the last take."""
+        lp = self.meta.get(LOOP)
+        a = float(lp.get("in", 0.0)) if isinstance(lp, dict) else 0.0
+        b = lp.get("out") if isinstance(lp, dict) else None
+        return a, self.timeline_end() if b is None else float(b)
 
     def shapes(self) -> list[list[str]]:
         """Joint names of each connected shape (one per root), in joint order."""

@@ -1,9 +1,9 @@
 """The timeline over all takes, and the recorder that turns live motion into a take (paper §3).
 
 :class:`Timeline` (the ``timeline`` resource) holds the playhead. It advances one tick per tick
-while playing; ``seek`` moves it; with ``loop`` on it wraps from the end of the last take to the
-start (never while recording). The playhead is kept as an anchor (``anchor_time`` at tick
-``anchor_tick``) so its value at a tick is one multiplication away from the tick count, not an
+while playing; ``seek`` moves it; with ``loop`` on it wraps from the loop's out point (the end
+of the last take unless set) to its in point (never while recording). The playhead is kept as
+an anchor (``anchor_time`` at tick ``anchor_tick``) so its value at a tick is one multiplication away from the tick count, not an
 accumulated sum.
 
 Recording: between ``start_recording`` and ``stop_recording`` the ``record`` system appends, at
@@ -99,15 +99,18 @@ class Timeline:
 
 
 def timeline(world) -> None:
-    """System (fixed): the playhead and the engine time of this tick; loop wraps at the end of
-    the last take (``timeline.end``, set from the characters' takes)."""
+    """System (fixed): the playhead and the engine time of this tick; loop wraps from the
+    character's loop out point (default: the end of the last take, ``timeline.end``) to its in
+    point (default 0), see ``Character.loop_points``."""
     tl: Timeline = world.resource("timeline")
     clock = world.resource("clock")
-    tl.end = max((ch.timeline_end() for _, ch in world.each("character")), default=0.0)
+    chars = [ch for _, ch in world.each("character")]
+    tl.end = max((ch.timeline_end() for ch in chars), default=0.0)
+    start, end = chars[0].loop_points() if chars else (0.0, tl.end)
     p = tl.at_tick(clock.tick)
-    if tl.loop and tl.recording is None and tl.end > 0 and p > tl.end + 1e-9:
-        tl.anchor_time, tl.anchor_tick = 0.0, clock.tick
-        p = 0.0
+    if tl.loop and tl.recording is None and end > start and p > end + 1e-9:
+        tl.anchor_time, tl.anchor_tick = start, clock.tick
+        p = start
     tl.playhead = p
     tl.playhead_array[0] = p
     tl.engine_array[0] = clock.time

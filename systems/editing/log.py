@@ -1,7 +1,8 @@
 """The edit log and the registry of operations: :data:`OPS` maps each ``"op"`` name to its
 class (skeleton and skin operations from :mod:`systems.editing.skeleton_ops`, motion and layer
 operations from :mod:`systems.editing.motion_ops`, takes from :mod:`systems.editing.take_ops`,
-added shapes from :mod:`systems.editing.shape_ops`, sketched parts from :mod:`systems.editing.part_ops`);
+added shapes from :mod:`systems.editing.shape_ops`, sketched parts from :mod:`systems.editing.part_ops`,
+names, take splits and trims and the loop points from :mod:`systems.editing.name_ops`);
 :func:`op_from_json` builds one from its JSON
 object; :class:`EditLog` walks a list of operations with undo and redo."""
 from __future__ import annotations
@@ -12,6 +13,7 @@ from animesh.engine.limits import MAX_EDITS, MAX_EDITS_PER_RUN, MAX_JOINTS, MAX_
 from animesh.systems.editing.base import EditError, Op, json_key
 from animesh.systems.editing.cut_ops import CutStroke
 from animesh.systems.editing.motion_ops import PasteLayer, PasteMotion, RecordLayer, TimeShift
+from animesh.systems.editing.name_ops import Rename, RenameTake, SetLoop, SplitTake, TrimTake
 from animesh.systems.editing.part_ops import MirrorPart, Sketch, TransformPart
 from animesh.systems.editing.shape_ops import AddShape
 from animesh.systems.editing.skeleton_ops import CopyPart, Cut, DeletePart, InsertNode, Merge, PoseBone, RemoveNode
@@ -19,7 +21,8 @@ from animesh.systems.editing.take_ops import AddTake, RemoveTake, SetTake
 
 OPS = {cls.name: cls for cls in (PoseBone, InsertNode, RemoveNode, Cut, Merge, CopyPart, PasteMotion,
                                  PasteLayer, RecordLayer, TimeShift, DeletePart, AddTake, SetTake, RemoveTake, AddShape,
-                                 Sketch, MirrorPart, TransformPart, CutStroke)}
+                                 Sketch, MirrorPart, TransformPart, CutStroke, Rename, RenameTake, SplitTake,
+                                 TrimTake, SetLoop)}
 # Fields an op may leave out (an op class adds its own in ``optional``).
 OPTIONAL = {"name_", "layer"}
 
