@@ -368,6 +368,18 @@ class Studio(MatchActions, TakeActions):
             return []
         return self.flash[0]
 
+    def rename_joint(self, old: str, new: str) -> dict:
+        """Rename a joint (a part, when it is the part's root); the selection and the hidden
+        parts follow the name."""
+        selected, hidden = self.selected_joint, set(self.hidden)
+        entry = self.edit("rename", **{"from": old, "to": new})
+        if entry["ok"]:
+            if selected == old:
+                self.selected_joint = new
+            if old in hidden:
+                self.hidden = (hidden - {old}) | {new}
+        return entry
+
     def insert_node(self, bone: str, at: float) -> dict:
         return self.edit("insert_node", bone=bone, at=round(float(at), 4))
 

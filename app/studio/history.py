@@ -37,6 +37,13 @@ def op_label(op: dict) -> str:
         "sketch": lambda: f"sketch {g('name', 'a part')}",
         "add_shape": lambda: f"add {g('source')}" + (f" onto {g('part')}" if g("part") else ""),
         "paste_motion": lambda: f"paste motion onto {(g('to') or ['?'])[0]}",
+        "rename": lambda: f"rename {g('from')} to {g('to')}",
+        "rename_take": lambda: f"rename {g('take')} to {g('to')}",
+        "split_take": lambda: f"split {g('take')} at {float(g('at')):.2f} s",
+        "trim_take": lambda: f"trim {g('take')}" + "".join(
+            f" {w} {float(g(k)):.2f} s" for k, w in (("start", "from"), ("end", "to")) if g(k) is not None),
+        "set_loop": lambda: ("loop " + " ".join(f"{k} {float(g(k)):.2f} s" for k in ("in", "out") if g(k) is not None)
+                             if g("in") is not None or g("out") is not None else "loop over every take"),
     }
     make = labels.get(kind)
     if make is None:

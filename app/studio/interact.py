@@ -199,11 +199,13 @@ class Interaction:
                      K.A: lambda: self.open_dialog("add"),
                      K.S: (lambda: self.open_dialog("save")) if shift else self.save,
                      K.E: lambda: self.open_dialog("export"), K.Q: self.request_close, K.B: st.bind_now,
-                     K.C: lambda: st.selected_joint and st.copy_part(st.selected_joint)}
+                     K.C: lambda: st.selected_joint and st.copy_part(st.selected_joint),
+                     K.HOME: lambda: st.set_loop(start=st.playhead), K.END: lambda: st.set_loop(end=st.playhead)}
         elif shift:
             table = {K.DELETE: lambda: st.selected_take and st.delete_take(st.selected_take),
                      K.LEFT: lambda: st.selected_take and st.shift_take(st.selected_take, -STEP_SECONDS),
-                     K.RIGHT: lambda: st.selected_take and st.shift_take(st.selected_take, STEP_SECONDS)}
+                     K.RIGHT: lambda: st.selected_take and st.shift_take(st.selected_take, STEP_SECONDS),
+                     K.HOME: lambda: st.trim_take(start=st.playhead), K.END: lambda: st.trim_take(end=st.playhead)}
         else:
             table = {K.M: st.match, K.N: lambda: st.cycle(1), K.RIGHT: lambda: st.cycle(1), K.P: lambda: st.cycle(-1),
                      K.LEFT: lambda: st.cycle(-1), K.RETURN: st.select, K.ENTER: st.select, K.X: st.release,
@@ -217,7 +219,7 @@ class Interaction:
                      K.Q: lambda: self.set_tool("select"), K.C: lambda: self.set_tool("cut"),
                      K.I: lambda: self.set_tool("insert"), K.G: lambda: self.set_tool("pose"),
                      K.B: lambda: self.set_tool("bind"), K.T: lambda: self.set_tool("paste"),
-                     K.D: lambda: self.set_tool("sketch"),
+                     K.D: lambda: self.set_tool("sketch"), K.S: st.split_take,
                      K.DELETE: lambda: st.selected_joint and st.delete_part(st.selected_joint),
                      K.BACKSPACE: lambda: st.selected_joint and st.remove_node(st.selected_joint),
                      K.K: self.toggle_skeleton, K.F: st.frame_all, K.TAB: self.toggle_panels,

@@ -2,7 +2,9 @@
 
 - the Outliner: the character's parts as a tree of joints (each shape a root), its takes;
   a click selects (the viewport tints the part), hide/show leaves a part out of the viewport
-  (a view setting, not an edit), a take's hide/show mutes it;
+  (a view setting, not an edit), a take's hide/show mutes it; the field above the tree renames
+  the selected joint (the part, when it is the part's root), the one under the takes the
+  selected take (Enter or Rename: one edit, undone by Ctrl+Z);
 - the History: every edit of the project with its label, the undone ones greyed; a click
   undoes or redoes to just after that edit.
 """
@@ -50,6 +52,22 @@ def _tree(app, sk, kids, j: int, hidden_above: bool, reveal: set) -> None:
         imgui.tree_pop()
 
 
+def rename_field(app, wid: str, current: str, rename) -> None:
+    """A field holding ``current``'s name: Enter or its Rename button calls
+    ``rename(current, typed)``. It is filled again whenever ``current`` changes."""
+    ui = app.ui
+    if app.rename_for.get(wid) != current:
+        app.rename_for[wid] = current
+        app.rename_text[wid] = current
+    imgui.set_next_item_width(max(imgui.get_content_region_avail().x - 70, 60))
+    entered, app.rename_text[wid] = imgui.input_text(f"##{wid}", app.rename_text[wid],
+                                                     imgui.InputTextFlags_.enter_returns_true)
+    ui.note(wid)
+    imgui.same_line()
+    if (ui.button("Rename", wid + "_go") or entered) and app.rename_text[wid] != current:
+        rename(current, app.rename_text[wid])
+
+
 def outliner_body(app) -> None:
     st, ui = app.studio, app.ui
     ch = st.character
@@ -60,7 +78,9 @@ def outliner_body(app) -> None:
     kids = children_lists(sk.parent)
     roots = list(sk.roots())
     imgui.text(f"{len(roots)} shape(s), {sk.joint_count} joints")
-    takes_h = min(30.0 + 24.0 * len(ch.takes), 130.0)
+    if st.selected_joint in sk.names:
+        rename_field(app, "rename_joint", st.selected_joint, st.rename_joint)
+    takes_h = min(30.0 + 24.0 * len(ch.takes), 130.0) + (28.0 if st.selected_take else 0.0)
     if imgui.begin_child("##outliner_tree", (0, max(imgui.get_content_region_avail().y - takes_h, 60))):
         reveal = set()
         if st.selected_joint in sk.names and app.outliner_shown != st.selected_joint:
@@ -72,6 +92,8 @@ def outliner_body(app) -> None:
             _tree(app, sk, kids, int(r), False, reveal)
     imgui.end_child()
     imgui.separator_text(f"takes ({len(ch.takes)})")
+    if st.selected_take in {t.name for t in ch.takes}:
+        rename_field(app, "rename_take", st.selected_take, st.rename_take)
     for k, t in enumerate(ch.takes):
         if ui.small_button("show" if t.muted else "hide", f"outliner_take_vis_{k}", visible_only=True):
             st.mute(t.name)

@@ -1,6 +1,6 @@
 """The studio's takes and timeline (mixed into :class:`app.studio.controller.Studio`): record
-after a count-in, play, pause, seek, loop, and each take's lane: mute, solo, delete, move in
-time, paste onto another chain. A take's lane shows where its motion plays now (a time shift
+after a count-in, play, pause, seek, loop and its in and out points, and each take's lane:
+mute, solo, delete, rename, split at the playhead, trim, move in time, paste onto another chain. A take's lane shows where its motion plays now (a time shift
 moves it), the parts it drives and whether it is muted."""
 from __future__ import annotations
 
@@ -135,4 +135,61 @@ class TakeActions:
             self.message, self.message_ok = f"paste: no take {take!r} to paste", False
             return None
         return self.edit("paste_motion", **{"from": lane.chains[0], "to": list(target_chain)})
+
+    def rename_take(self, take: str, new: str) -> dict:
+        selected = self.selected_take
+        entry = self.edit("rename_take", take=take, to=new)
+        if entry["ok"] and selected == take:
+            self.selected_take = new
+        return entry
+
+    def _take_here(self, take: str | None) -> str | None:
+        """``take``, else the selected take, else the one take under the playhead."""
+        if take is not None:
+            return take
+        if self.selected_take is not None:
+            return self.selected_take
+        head = self.playhead
+        under = [ln.name for ln in self.lanes() if ln.start < head < ln.start + ln.duration]
+        return under[0] if len(under) == 1 else None
+
+    def split_take(self, take: str | None = None) -> dict | None:
+        """Split ``take`` (default: the selected one, or the one under the playhead) at the
+        playhead; the second half is selected."""
+        take = self._take_here(take)
+        if take is None:
+            self.message, self.message_ok = "split: select a take (click its bar) to split at the playhead", False
+            return None
+        before = {t.name for t in self.character.takes} if self.character is not None else set()
+        entry = self.edit("split_take", take=take, at=self.playhead)
+        if entry["ok"]:
+            self.selected_take = next((t.name for t in self.character.takes if t.name not in before), take)
+        return entry
+
+    def trim_take(self, take: str | None = None, start: float | None = None, end: float | None = None) -> dict | None:
+        """Trim ``take`` (default: the selected one) to start or end at the given timeline times."""
+        take = self._take_here(take)
+        if take is None:
+            self.message, self.message_ok = "trim: select a take (click its bar) first", False
+            return None
+        fields = {k: round(max(float(v), 0.0), 6) for k, v in (("start", start), ("end", end)) if v is not None}
+        return self.edit("trim_take", take=take, **fields)
+
+    def loop_points(self) -> tuple[float, float]:
+        """(in, out) of the loop in timeline seconds (out: the end of the last take unless set)."""
+        return self.character.loop_points() if self.character is not None else (0.0, 0.0)
+
+    def set_loop(self, start: float | None = None, end: float | None = None) -> dict | None:
+        """Move the loop's in (``start``) or out (``end``) point, the other one kept; both
+        None clears them (the loop runs over every take)."""
+        ch = self.character
+        if ch is None:
+            self.message, self.message_ok = "loop: open a character first", False
+            return None
+        lp = ch.meta.get("loop") or {}
+        a = lp.get("in") if start is None else round(max(float(start), 0.0), 6)
+        b = lp.get("out") if end is None else round(max(float(end), 0.0), 6)
+        if start is None and end is None:
+            a = b = None
+        return self.edit("set_loop", **{k: v for k, v in (("in", a), ("out", b)) if v is not None})
 

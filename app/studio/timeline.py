@@ -1,7 +1,8 @@
-"""The studio's timeline panel: play, record with a count-in, loop, a time to type; the ruler
+"""The studio's timeline panel: play, record with a count-in, loop, a time to type; the selected
+take's row (split it at the playhead, rename it) and the loop's in and out points; the ruler
 (click or drag to scrub; zoom with the buttons or Ctrl+wheel, scroll with the wheel; its step
-chosen so labels never overlap) and one lane per take (mute, solo, delete; drag the bar to move
-the take in time)."""
+chosen so labels never overlap; the loop shown as a band) and one lane per take (mute, solo,
+delete; drag the bar to move the take in time, drag either end of it to trim the take)."""
 from __future__ import annotations
 
 import math
@@ -11,6 +12,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from animesh.app.demo_matching import branch_label
+from animesh.app.studio.outliner import rename_field
 from animesh.app.studio.panels import (
     LABEL_W,
     LANE_COLOR,
@@ -27,6 +29,9 @@ from animesh.app.studio.panels import (
 # ---------------------------------------------------------------------------- timeline
 RULER_STEPS = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0)
 MAX_ZOOM = 200.0
+EDGE_PX = 6.0     # a press this close to a take bar's end drags that end (trims)
+LOOP_BAND = col32(90, 160, 255, 70)
+LOOP_EDGE = col32(90, 160, 255)
 
 
 def ruler_step(px_per_s: float, label_px: float) -> float:
@@ -78,6 +83,33 @@ def zoom_row(app, end: float) -> None:
     imgui.text(f"x{app.timeline_zoom:.1f}")
 
 
+def take_row(app) -> None:
+    """Split the selected take at the playhead, its name (type to rename), the loop's points."""
+    st, ui = app.studio, app.ui
+    if ui.button("Split at playhead (S)", "split"):
+        st.split_take()
+    imgui.same_line()
+    names = [ln.name for ln in st.lanes()]
+    if st.selected_take in names:
+        imgui.text("take:")
+        imgui.same_line()
+        imgui.begin_group()
+        rename_field(app, "take_name", st.selected_take, st.rename_take)
+        imgui.end_group()
+        imgui.same_line()
+    a, b = st.loop_points()
+    imgui.text(f"loop {a:.2f}-{b:.2f} s")
+    imgui.same_line()
+    if ui.button("In (Ctrl+Home)", "loop_in"):
+        st.set_loop(start=st.playhead)
+    imgui.same_line()
+    if ui.button("Out (Ctrl+End)", "loop_out"):
+        st.set_loop(end=st.playhead)
+    imgui.same_line()
+    if ui.button("Whole loop", "loop_clear"):
+        st.set_loop()
+
+
 def timeline_panel(app, rect) -> None:
     st, ui = app.studio, app.ui
     tl = st.timeline
@@ -121,6 +153,8 @@ def timeline_panel(app, rect) -> None:
     lanes = st.lanes()
     end = max(st.character.timeline_end() if st.character else 0.0, head, 5.0) * 1.15
     zoom_row(app, end)
+    if st.character is not None:
+        take_row(app)
     x0, y0 = imgui.get_cursor_screen_pos()
     avail = imgui.get_content_region_avail()
     track_x0, track_w = x0 + LABEL_W, max(avail.x - LABEL_W - 4, 40)
@@ -146,6 +180,12 @@ def timeline_panel(app, rect) -> None:
         dl.add_text((x + 2, y0 + 1), col32(160, 160, 160), label)
         app.ruler_labels.append([label, round(x + 2, 1), round(x + 2 + imgui.calc_text_size(label).x, 1)])
         k += 1
+    if st.character is not None:
+        la, lb = st.loop_points()
+        xa, xb = origin + la * px_per_s, origin + lb * px_per_s
+        dl.add_rect_filled((xa, y0 + RULER_H - 5), (xb, y0 + RULER_H), LOOP_BAND if not tl.loop else LOOP_EDGE)
+        for x in (xa, xb):
+            dl.add_line((x, y0), (x, y0 + RULER_H), LOOP_EDGE, 2.0)
     dl.pop_clip_rect()
     if imgui.is_item_active() and not rec:
         mx = imgui.get_mouse_pos().x
@@ -180,23 +220,43 @@ def timeline_panel(app, rect) -> None:
         imgui.invisible_button(f"##bar{i}", (cx1 - cx0, LANE_H))
         ui.note(f"lane_bar_{i}")
         shift = 0.0
-        if imgui.is_item_active():
-            shift = imgui.get_mouse_drag_delta(0).x
+        edges = bx1 - bx0 > 3 * EDGE_PX  # a bar this narrow only moves
+        mx = imgui.get_mouse_pos().x
+        if imgui.is_item_hovered() and edges and min(abs(mx - bx0), abs(mx - bx1)) <= EDGE_PX:
+            imgui.set_mouse_cursor(imgui.MouseCursor_.resize_ew)
         if imgui.is_item_activated():
             st.selected_take = ln.name
+            app.bar_edge = None
+            if edges and abs(mx - bx0) <= EDGE_PX:
+                app.bar_edge = "start"
+            elif edges and abs(mx - bx1) <= EDGE_PX:
+                app.bar_edge = "end"
+        if imgui.is_item_active():
+            shift = imgui.get_mouse_drag_delta(0).x
+            app.last_drag_dx = shift
         if imgui.is_item_deactivated():
             dx = app.last_drag_dx
             if abs(dx) >= 3:
-                st.shift_take(ln.name, dx / px_per_s)
-        if imgui.is_item_active():
-            app.last_drag_dx = shift
+                if app.bar_edge == "start":
+                    st.trim_take(ln.name, start=ln.start + dx / px_per_s)
+                elif app.bar_edge == "end":
+                    st.trim_take(ln.name, end=ln.start + ln.duration + dx / px_per_s)
+                else:
+                    st.shift_take(ln.name, dx / px_per_s)
+            app.bar_edge = None
+        # what the drag shows: the whole bar moved, or the end being dragged
+        s0 = s1 = shift
+        if imgui.is_item_active() and app.bar_edge == "start":
+            s0, s1 = min(shift, bx1 - bx0 - 2), 0.0
+        elif imgui.is_item_active() and app.bar_edge == "end":
+            s0, s1 = 0.0, max(shift, bx0 - bx1 + 2)
         color = LANE_MUTED if ln.muted else LANE_COLOR
         dl.push_clip_rect((vis0, y), (vis1, y + LANE_H), True)
-        dl.add_rect_filled((bx0 + shift, y + 2), (bx1 + shift, y + LANE_H - 2), color, 3.0)
+        dl.add_rect_filled((bx0 + s0, y + 2), (bx1 + s1, y + LANE_H - 2), color, 3.0)
         if selected:
-            dl.add_rect((bx0 + shift, y + 1), (bx1 + shift, y + LANE_H - 1), LANE_SELECTED, 3.0, 2.0)
-        dl.push_clip_rect((bx0 + shift, y), (bx1 + shift, y + LANE_H), True)
-        dl.add_text((bx0 + shift + 4, y + 4), col32(20, 20, 20), " + ".join(branch_label([p]) for p in ln.parts))
+            dl.add_rect((bx0 + s0, y + 1), (bx1 + s1, y + LANE_H - 1), LANE_SELECTED, 3.0, 2.0)
+        dl.push_clip_rect((bx0 + s0, y), (bx1 + s1, y + LANE_H), True)
+        dl.add_text((bx0 + s0 + 4, y + 4), col32(20, 20, 20), " + ".join(branch_label([p]) for p in ln.parts))
         dl.pop_clip_rect()
         dl.pop_clip_rect()
         app.lane_rects[ln.name] = [max(bx0, vis0), y + 2, min(bx1, vis1), y + LANE_H - 2]

@@ -104,6 +104,9 @@ class StudioWindow(Interaction):
         self.history_seen = -1
         self.timeline_zoom, self.timeline_from = 1.0, 0.0  # the timeline's zoom and scroll
         self.goto_time = 0.0
+        self.rename_text: dict[str, str] = {}  # what each rename field holds, and for which name
+        self.rename_for: dict[str, str] = {}
+        self.bar_edge: str | None = None  # the take bar's edge being dragged (trim): "start", "end"
         self.outliner_shown: str | None = None  # the selected joint the outliner last scrolled to
         self.shown_candidates: list | None = None
         self.candidates_hovered = False
