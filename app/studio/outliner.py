@@ -52,14 +52,15 @@ def _tree(app, sk, kids, j: int, hidden_above: bool, reveal: set) -> None:
         imgui.tree_pop()
 
 
-def rename_field(app, wid: str, current: str, rename) -> None:
-    """A field holding ``current``'s name: Enter or its Rename button calls
-    ``rename(current, typed)``. It is filled again whenever ``current`` changes."""
+def rename_field(app, wid: str, current: str, rename, width: float | None = None) -> None:
+    """A field holding ``current``'s name (``width`` pixels, default: the row less the button):
+    Enter or its Rename button calls ``rename(current, typed)``. It is filled again whenever
+    ``current`` changes."""
     ui = app.ui
     if app.rename_for.get(wid) != current:
         app.rename_for[wid] = current
         app.rename_text[wid] = current
-    imgui.set_next_item_width(max(imgui.get_content_region_avail().x - 70, 60))
+    imgui.set_next_item_width(width if width is not None else max(imgui.get_content_region_avail().x - 70, 60))
     entered, app.rename_text[wid] = imgui.input_text(f"##{wid}", app.rename_text[wid],
                                                      imgui.InputTextFlags_.enter_returns_true)
     ui.note(wid)

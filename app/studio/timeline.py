@@ -93,9 +93,7 @@ def take_row(app) -> None:
     if st.selected_take in names:
         imgui.text("take:")
         imgui.same_line()
-        imgui.begin_group()
-        rename_field(app, "take_name", st.selected_take, st.rename_take)
-        imgui.end_group()
+        rename_field(app, "take_name", st.selected_take, st.rename_take, width=130)
         imgui.same_line()
     a, b = st.loop_points()
     imgui.text(f"loop {a:.2f}-{b:.2f} s")
@@ -183,7 +181,7 @@ def timeline_panel(app, rect) -> None:
     if st.character is not None:
         la, lb = st.loop_points()
         xa, xb = origin + la * px_per_s, origin + lb * px_per_s
-        dl.add_rect_filled((xa, y0 + RULER_H - 5), (xb, y0 + RULER_H), LOOP_BAND if not tl.loop else LOOP_EDGE)
+        dl.add_rect_filled((xa, y0 + RULER_H - 6), (xb, y0 + RULER_H), LOOP_EDGE if tl.loop else LOOP_BAND)
         for x in (xa, xb):
             dl.add_line((x, y0), (x, y0 + RULER_H), LOOP_EDGE, 2.0)
     dl.pop_clip_rect()
