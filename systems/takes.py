@@ -3,8 +3,8 @@
 :class:`Timeline` (the ``timeline`` resource) holds the playhead. It advances one tick per tick
 while playing; ``seek`` moves it; with ``loop`` on it wraps from the loop's out point (the end
 of the last take unless set) to its in point (never while recording). The playhead is kept as
-an anchor (``anchor_time`` at tick ``anchor_tick``) so its value at a tick is one multiplication away from the tick count, not an
-accumulated sum.
+an anchor (``anchor_time`` at tick ``anchor_tick``) so its value at a tick is one
+multiplication away from the tick count, not an accumulated sum.
 
 Recording: between ``start_recording`` and ``stop_recording`` the ``record`` system appends, at
 every tick, what each recorded live chain shows at that tick — the newest frame's cumulative

@@ -1,7 +1,8 @@
 """The studio's takes and timeline (mixed into :class:`app.studio.controller.Studio`): record
 after a count-in, play, pause, seek, loop and its in and out points, and each take's lane:
-mute, solo, delete, rename, split at the playhead, trim, move in time, paste onto another chain. A take's lane shows where its motion plays now (a time shift
-moves it), the parts it drives and whether it is muted."""
+mute, solo, delete, rename, split at the playhead, trim, move in time, paste onto another
+chain. A take's lane shows where its motion plays now (a time shift moves it), the parts it
+drives and whether it is muted."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field

@@ -43,7 +43,8 @@ def _same(a, b):
     assert a.skeleton.names == b.skeleton.names
     assert np.array_equal(a.skeleton.offset, b.skeleton.offset) and np.array_equal(a.modeling, b.modeling)
     assert [c.target_joints for c in a.chains] == [c.target_joints for c in b.chains]
-    assert [(c.track, c.time_offset, c.layer) for c in a.chains] == [(c.track, c.time_offset, c.layer) for c in b.chains]
+    assert [(c.track, c.time_offset, c.layer) for c in a.chains] == \
+        [(c.track, c.time_offset, c.layer) for c in b.chains]
     assert a.takes == b.takes
     assert a.default_binds == b.default_binds
     assert a.bindings.tobytes() == b.bindings.tobytes()

@@ -68,7 +68,8 @@ def test_rename_split_trim_and_loop_points_undo_each_and_replay_headless(tmp_pat
     assert e["ok"], e
     a, b = st.lanes()
     assert (a.name, b.name) == ("wave", "wave (2)") and st.selected_take == "wave (2)"
-    assert b.start == pytest.approx(1.0, abs=1e-6) and a.duration + b.duration == pytest.approx(before.takes[0].duration)
+    assert b.start == pytest.approx(1.0, abs=1e-6)
+    assert a.duration + b.duration == pytest.approx(before.takes[0].duration)
     times = np.arange(0, 2.0, 1 / 120)
     np.testing.assert_allclose(pose_at(st.character, times)[0], pose_at(before, times)[0], atol=1e-6)
     assert st.trim_take("wave (2)", end=1.5)["ok"]
