@@ -7,7 +7,8 @@
 - ``split_take {take, at}``: split a take at timeline time ``at`` into two takes, the first
   keeping the name, the second named ``{name} (2)`` (``(3)`` … when taken).
 - ``trim_take {take, start?, end?}``: keep only the frames of a take between the timeline times
-  ``start`` and ``end`` (either may be left out: that end stays).
+  ``start`` and ``end`` (either may be left out: that end stays); a half of a split still
+  drives nothing outside its span after it is trimmed.
 - ``set_loop {in?, out?}``: the loop's in and out points (timeline seconds; both left out: the
   loop runs over every take again). Stored in the project (``meta["loop"]``).
 
@@ -31,8 +32,8 @@ from animesh.components.motion import MotionTrack
 from animesh.systems.editing.base import EditError, Op, chain_copy, check_number, clone, next_chain_id
 from animesh.systems.retarget.chains import rebuild_rows
 
-SEAM = 1e-6            # seconds between a split half's last frame and its frame of no motion
-FRAME_TOLERANCE = 1e-6  # a time this close to a frame is that frame (the playhead at a tick)
+SEAM = 1e-5            # seconds between a split half's last frame and its frame of no motion
+FRAME_TOLERANCE = 1e-6  # a time this close to a frame is that frame (the playhead at a tick, rounded)
 
 
 def check_name(x, what: str) -> str:
@@ -102,6 +103,12 @@ def _still(track: MotionTrack, time: float) -> tuple[np.ndarray, np.ndarray]:
     q = np.zeros((1,) + track.rotations.shape[1:])
     q[..., 3] = 1.0
     return np.array([time]), q
+
+
+def _still_at(track: MotionTrack, f: int) -> bool:
+    """Frame ``f`` of ``track`` is one of no motion (every rotation the identity)."""
+    q = track.rotations[f]
+    return bool(np.all(q[..., :3] == 0.0) and np.all(q[..., 3] == 1.0))
 
 
 def _piece(track: MotionTrack, a: int, b: int, lead: bool, tail: bool) -> MotionTrack:
@@ -190,7 +197,9 @@ class TrimTake(Op):
                 raise EditError(f"trim_take: {a:g} .. {b:g} s keeps less than two frames of {t.name!r} "
                                 f"({begin:g} .. {begin + t.duration:g} s)")
             span[k] = (fa, fb)
-            tracks[k] = _piece(ch.tracks[k], fa, fb, lead=False, tail=False)
+            # a split half drives nothing past its cut end: trimmed, it still does not
+            tr, last = ch.tracks[k], len(rel) - 1
+            tracks[k] = _piece(tr, fa, fb, lead=fa > 0 and _still_at(tr, 0), tail=fb < last and _still_at(tr, last))
         k0 = t.tracks[0]
         t0 = ch.tracks[k0].times
         cut = float(t0[span[k0][0]] - t0[0])

@@ -137,9 +137,10 @@ def test_split_keeps_the_motion_and_each_half_drives_nothing_outside_its_span(se
     p1, r1 = pose_at(split, times)
     np.testing.assert_allclose(p1, p0, atol=1e-9)
     np.testing.assert_allclose(np.abs(np.einsum("tjk,tjk->tj", r0, r1)), 1.0, atol=1e-9)
-    # within the cut frame's interval, only SEAM's blend
+    # within the cut frame's interval the second half runs at most SEAM late
     mid = at + 0.5 / FPS
-    np.testing.assert_allclose(pose_at(split, mid)[0], pose_at(ch, mid)[0], atol=1e-3)
+    late = np.abs(pose_at(split, mid)[0] - pose_at(ch, mid)[0]).max()
+    assert late <= 1.5 * np.abs(pose_at(ch, mid)[0] - pose_at(ch, mid - SEAM)[0]).max() + 1e-9
     # the first half's track samples the original's frames up to the cut; the second's after it
     a, b = split.tracks[first.tracks[0]], split.tracks[second.tracks[0]]
     orig = ch.tracks[ch.takes[0].tracks[0]]
@@ -160,6 +161,21 @@ def test_split_first_half_drives_nothing_after_the_cut():
     for t in (0.5, 0.7, 2.0):
         np.testing.assert_allclose(pose_at(second_muted, t)[0], pose_at(both_muted, t)[0], atol=1e-12)
     assert np.abs(pose_at(second_muted, 0.2)[0] - pose_at(both_muted, 0.2)[0]).max() > 1e-3
+
+
+def test_a_trimmed_half_of_a_split_still_drives_nothing_outside_its_span():
+    ch = with_take(np.random.default_rng(8), start=0.0)
+    log = EditLog(ch)
+    log.apply({"op": "split_take", "take": "take 1", "at": 0.4})
+    log.apply({"op": "trim_take", "take": "take 1", "end": 0.3})
+    trimmed = log.apply({"op": "trim_take", "take": "take 1 (2)", "start": 0.5})
+    neither = log.apply({"op": "set_take", "take": "take 1", "muted": True})
+    neither = log.apply({"op": "set_take", "take": "take 1 (2)", "muted": True})
+    # between the trimmed ends (0.3 .. 0.5 s) neither half moves the part; inside each, the original
+    for t in (0.32, 0.4, 0.48):
+        np.testing.assert_allclose(pose_at(trimmed, t)[0], pose_at(neither, t)[0], atol=1e-12)
+    for t in (0.1, 0.25, 0.6, 0.75):
+        np.testing.assert_allclose(pose_at(trimmed, t)[0], pose_at(ch, t)[0], atol=1e-6)
 
 
 def test_split_refuses_a_time_outside_the_take():
