@@ -61,8 +61,10 @@ def rename_field(app, wid: str, current: str, rename, width: float | None = None
         app.rename_for[wid] = current
         app.rename_text[wid] = current
     imgui.set_next_item_width(width if width is not None else max(imgui.get_content_region_avail().x - 70, 60))
-    entered, app.rename_text[wid] = imgui.input_text(f"##{wid}", app.rename_text[wid],
-                                                     imgui.InputTextFlags_.enter_returns_true)
+    # A click selects the whole name, so what is typed replaces it.
+    entered, app.rename_text[wid] = imgui.input_text(
+        f"##{wid}", app.rename_text[wid],
+        imgui.InputTextFlags_.enter_returns_true | imgui.InputTextFlags_.auto_select_all)
     ui.note(wid)
     imgui.same_line()
     if (ui.button("Rename", wid + "_go") or entered) and app.rename_text[wid] != current:

@@ -41,7 +41,7 @@ def window_status(win) -> dict:
                    "full_vertices": int(ch.skin.vertex_count) if ch is not None and ch.skin is not None else 0},
            "timeline_view": {"zoom": round(win.timeline_zoom, 4), "from": round(win.timeline_from, 4),
                              "origin": round(win.timeline_map[0], 2), "px_per_s": round(win.timeline_map[1], 4),
-                             "ruler_labels": getattr(win, "ruler_labels", [])},
+                             "ruler_labels": getattr(win, "ruler_labels", []), "loop_marks": win.loop_marks},
            "count_in_box": [round(v, 1) for v in win.count_in_box] if st.count_in_left is not None
            and getattr(win, "count_in_box", None) else None,
            "history": [[label, done] for label, done in st.history()], "hidden": sorted(st.hidden),

@@ -1,8 +1,9 @@
 """The studio's timeline panel: play, record with a count-in, loop, a time to type; the selected
 take's row (split it at the playhead, rename it) and the loop's in and out points; the ruler
 (click or drag to scrub; zoom with the buttons or Ctrl+wheel, scroll with the wheel; its step
-chosen so labels never overlap; the loop shown as a band) and one lane per take (mute, solo,
-delete; drag the bar to move the take in time, drag either end of it to trim the take)."""
+chosen so labels never overlap; the loop shown as a band, whose ends on the ruler's lower edge
+drag the loop's points) and one lane per take (mute, solo, delete; drag the bar to move the
+take in time, drag either end of it to trim the take)."""
 from __future__ import annotations
 
 import math
@@ -29,7 +30,8 @@ from animesh.app.studio.panels import (
 # ---------------------------------------------------------------------------- timeline
 RULER_STEPS = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0)
 MAX_ZOOM = 200.0
-EDGE_PX = 6.0     # a press this close to a take bar's end drags that end (trims)
+EDGE_PX = 6.0     # a press this close to a take bar's end drags that end (trims), or a loop point
+LOOP_GRAB_PX = 8.0  # the ruler's lower edge, where the loop band is: a press there grabs its ends
 LOOP_BAND = col32(90, 160, 255, 70)
 LOOP_EDGE = col32(90, 160, 255)
 
@@ -142,8 +144,9 @@ def timeline_panel(app, rect) -> None:
         imgui.text_colored((1, 0.8, 0.2, 1), f"recording in {st.count_in_left:.1f} s")
     imgui.same_line()
     imgui.set_next_item_width(70)
-    entered, app.goto_time = imgui.input_float("##goto", app.goto_time, 0.0, 0.0, "%.2f",
-                                               imgui.InputTextFlags_.enter_returns_true)
+    entered, app.goto_time = imgui.input_float(
+        "##goto", app.goto_time, 0.0, 0.0, "%.2f",
+        imgui.InputTextFlags_.enter_returns_true | imgui.InputTextFlags_.auto_select_all)
     ui.note("goto")
     imgui.same_line()
     if ui.button("Go", "goto_go") or entered:
@@ -184,12 +187,23 @@ def timeline_panel(app, rect) -> None:
         dl.add_rect_filled((xa, y0 + RULER_H - 6), (xb, y0 + RULER_H), LOOP_EDGE if tl.loop else LOOP_BAND)
         for x in (xa, xb):
             dl.add_line((x, y0), (x, y0 + RULER_H), LOOP_EDGE, 2.0)
+        app.loop_marks = {"in": round(xa, 1), "out": round(xb, 1), "y": round(y0 + RULER_H - 3, 1)}
     dl.pop_clip_rect()
-    if imgui.is_item_active() and not rec:
-        mx = imgui.get_mouse_pos().x
-        want = round(max((mx - origin) / px_per_s, 0.0), 3)
-        if abs(want - head) > 0.5 / px_per_s:
-            st.seek(want)
+    mx, my = imgui.get_mouse_pos()
+    if imgui.is_item_activated():
+        # a press on the band's ends (the ruler's lower edge) drags a loop point, elsewhere scrubs
+        marks = app.loop_marks if st.character is not None else {}
+        app.loop_drag = next((k for k in ("out", "in") if k in marks and abs(mx - marks[k]) <= EDGE_PX
+                              and my >= y0 + RULER_H - LOOP_GRAB_PX), None)
+    mx_time = round(max((mx - origin) / px_per_s, 0.0), 3)
+    if imgui.is_item_active() and app.loop_drag is not None:
+        dl.add_line((mx, y0), (mx, y0 + RULER_H), LOOP_EDGE, 2.0)
+    elif imgui.is_item_active() and not rec:
+        if abs(mx_time - head) > 0.5 / px_per_s:
+            st.seek(mx_time)
+    if imgui.is_item_deactivated() and app.loop_drag is not None:
+        st.set_loop(**{"start" if app.loop_drag == "in" else "end": mx_time})
+        app.loop_drag = None
     vis0, vis1 = track_x0, track_x0 + track_w  # what the track shows, in window pixels
     track_x0 = origin  # the lanes below place bars by timeline time
     rows_y = y0 + RULER_H + 2

@@ -107,6 +107,8 @@ class StudioWindow(Interaction):
         self.rename_text: dict[str, str] = {}  # what each rename field holds, and for which name
         self.rename_for: dict[str, str] = {}
         self.bar_edge: str | None = None  # the take bar's edge being dragged (trim): "start", "end"
+        self.loop_marks: dict = {}  # where the loop's points are on the ruler (window pixels)
+        self.loop_drag: str | None = None  # the loop point being dragged: "in", "out"
         self.outliner_shown: str | None = None  # the selected joint the outliner last scrolled to
         self.shown_candidates: list | None = None
         self.candidates_hovered = False

@@ -135,3 +135,12 @@ def test_rename_split_trim_and_loop_points_with_real_input_and_the_project_keeps
     r.key("ctrl+z")
     s = r.wait(lambda s: s["loop_points"][0] == 0.25 and s["loop_points"][1] != 1.25, 30, "the out point undone")
     assert s["message"] == "undid loop in 0.25 s out 1.25 s"
+    # the loop's out point dragged on the ruler's lower edge to about 0.75 s
+    tv = s["timeline_view"]
+    marks, px, origin = tv["loop_marks"], tv["px_per_s"], tv["origin"]
+    n = len(r.entries())
+    r.drag(marks["out"], marks["y"], origin + 0.75 * px, marks["y"])
+    e = r.wait_entry("edit", lambda e: e.get("op") == "set_loop", after=n)
+    assert e["ok"] and e["in"] == 0.25 and abs(e["out"] - 0.75) < 3 / px, e
+    s = r.wait(lambda s: abs(s["loop_points"][1] - 0.75) < 3 / px, 30, "the out point dragged")
+    assert not any(x["do"] == "seek" for x in r.entries()[n:]), "the drag scrubbed instead"
