@@ -10,7 +10,8 @@ software rasterizer), each with the full mesh (``--no-lod``) and then with the l
 4× MSAA for comparison. The load average is printed beside the figures (a shared machine). While it runs, real key
 presses (xdotool: Space, play/pause) are sent; the studio notes when each arrived and when the
 frame that handled it was flipped, and input → frame is flip time − send time (one monotonic
-clock). The tick rate is ticks simulated ÷ seconds (120 whatever the frame rate).
+clock). ``window_up_s`` is launch to the window found with its first three frames drawn (every
+run but the first is warm: numba's and the scene's caches filled). The tick rate is ticks simulated ÷ seconds (120 whatever the frame rate).
 
     python -m animesh.benchmarks.bench_studio            # or: animesh bench --only studio
 """
@@ -33,8 +34,10 @@ SIZES = ("1280x720", "960x540")
 def _one(display: str, size: str, msaa: str, seconds: float, presses: int, lod: bool = True) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         report = os.path.join(tmp, "bench.json")
+        launched = time.monotonic()
         r = StudioRun(display, tmp, "squid", "--stream", "walk", "--msaa", msaa, "--no-autosave",
                       "--bench", "600", "--bench-out", report, *([] if lod else ["--no-lod"]), size=size, fps=0)
+        window_up = time.monotonic() - launched  # launch → the window found, its first frames drawn
         try:
             r.key("m")
             s0 = r.wait(lambda s: s["matching"]["active"] and s["frame"] >= 30, 60, "matching")
@@ -65,7 +68,8 @@ def _one(display: str, size: str, msaa: str, seconds: float, presses: int, lod: 
            "parts_p50_ms": {k: v.get("p50_ms") for k, v in rep["parts"].items()},
            "tick_rate_hz": round((s1["tick"] - tick0) / wall, 1) if s1 else None,
            "frames": (s1["frame"] - f0) if s1 else None, "viewport": rep["viewport"], "msaa": rep["msaa"],
-           "renderer": rep["gl"].get("renderer"), "drawn_vertices": rep.get("drawn_vertices")}
+           "renderer": rep["gl"].get("renderer"), "drawn_vertices": rep.get("drawn_vertices"),
+           "window_up_s": round(window_up, 2)}
     if lat:
         out["input_to_frame_p50_ms"] = round(float(np.percentile(lat, 50)), 2)
         out["input_to_frame_p99_ms"] = round(float(np.percentile(lat, 99)), 2)
