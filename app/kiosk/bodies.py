@@ -24,9 +24,9 @@ GESTURE_REFRACTORY = 0.8  # seconds between two gestures
 SKIP_HOLD = 0.6          # hands joined above the head this long: the skip gesture
 JOINED_METRES = 0.25     # hands closer than this are joined (a Leap's palms: LEAP_JOINED)
 LEAP_JOINED = 0.12
-SMOOTH_SECONDS = 0.12    # stillness looks at joints smoothed over about this long
+SMOOTH_SECONDS = 0.05    # stillness looks at joints smoothed over about this long (the jitter)
 ROOT_RADIUS = 0.12       # a pelvis this far from where it stood is a child walking, not holding still
-ANCHOR_SECONDS = 1.0     # where a joint is held follows it this slowly (a sway stays near it)
+ROOT_SECONDS = 0.3       # where the pelvis stood follows it this slowly (a sway stays near it)
 
 # (near, far) metres from the sensor where each device's body tracking works (its makers'
 # figures, a little inside the far end where tracking turns to guessing): Kinect v1 through
@@ -242,27 +242,34 @@ class Stillness:
 
     A child never stands like a statue: the whole body sways, held-out arms wobble by a few
     centimetres, the sensor jitters. So the joints are taken relative to ``root`` (the pelvis:
-    a sway of the whole body is no move of a part) and smoothed over about SMOOTH_SECONDS;
-    where each joint is held follows it over about ANCHOR_SECONDS, so a sway about a pose stays
-    within ``radius`` of it while a move (faster than about ``radius`` per ANCHOR_SECONDS) does
-    not. Each joint of ``joints`` is still since it last left that radius; the answer is how long all of ``which`` (a subset of ``joints``: the
-    ones the highlighted part binds; None: all) have been still, so a joint the part does not
+    a sway of the whole body is no move of a part), lightly smoothed (SMOOTH_SECONDS), and kept
+    for the last ``horizon`` seconds. A joint is still since the oldest of its samples from
+    which on every sample lies within ``radius`` of the middle of those samples (half the
+    diagonal of their bounding box): a sway about a pose stays inside, a move of the part does
+    not, and the count starts at the frame the joint came to rest, not a few tenths later.
+    The answer is how long all of ``which`` (a subset of ``joints``: the ones the highlighted
+    part binds; None: all) have been still, at most ``horizon``, so a joint the part does not
     bind may move, and highlighting another part on joints that held still goes on counting.
-    A pelvis that walks ROOT_RADIUS away starts every joint again."""
+    A pelvis that walks (ROOT_RADIUS from where it stood, which follows it over about
+    ROOT_SECONDS: faster than about ROOT_RADIUS / ROOT_SECONDS) starts every joint again;
+    ``root_still`` is how long it has stood."""
 
-    def __init__(self, joints: list[int], radius: float, root: int | None = None) -> None:
+    def __init__(self, joints: list[int], radius: float, root: int | None = None, horizon: float = 4.0) -> None:
         self.joints = list(joints)
         self.radius = float(radius)
         self.root = root
+        self.horizon = float(horizon)
         self._slot = {j: k for k, j in enumerate(self.joints)}
         self.reset()
 
     def reset(self) -> None:
-        self._since: np.ndarray | None = None   # (J,) when each joint became still
-        self._pose: np.ndarray | None = None    # (J, 3) where it was then
+        self._times: list[float] = []            # the kept samples' times ...
+        self._samples: list[np.ndarray] = []     # ... and their (J, 3) joints, smoothed, from the pelvis
         self._smooth: np.ndarray | None = None
         self._t: float | None = None
-        self._where: np.ndarray | None = None   # the pelvis when the body stopped walking
+        self._where: np.ndarray | None = None   # where the pelvis stands (follows it)
+        self._root_since: float | None = None   # when it stopped walking
+        self.root_still = 0.0
 
     def update(self, t: float, pos: np.ndarray, which=None) -> float:
         p = pos[self.joints]
@@ -272,27 +279,31 @@ class Stillness:
         if not np.all(np.isfinite(p)) or (here is not None and not np.all(np.isfinite(here))):
             self.reset()
             return 0.0
-        if self._smooth is None or self._t is None:
-            self._smooth = p.copy()
-        else:
-            a = 1.0 - np.exp(-max(t - self._t, 0.0) / SMOOTH_SECONDS)
-            self._smooth = self._smooth + a * (p - self._smooth)
         dt = 0.0 if self._t is None else max(t - self._t, 0.0)
-        self._t = t
-        if self._pose is None:
-            self._pose, self._since = self._smooth.copy(), np.full(len(self.joints), t)
+        if self._smooth is None:
+            self._smooth = p.copy()
+            self._root_since = t
             self._where = None if here is None else here.copy()
         else:
-            # Where each joint (and the pelvis) is held follows slowly: a sway about a pose
-            # stays near it, a walk or a move of the part runs away from it.
-            b = 1.0 - np.exp(-dt / ANCHOR_SECONDS)
-            self._pose += b * (self._smooth - self._pose)
-            moved = np.linalg.norm(self._smooth - self._pose, axis=1) > self.radius
+            self._smooth = self._smooth + (1.0 - np.exp(-dt / SMOOTH_SECONDS)) * (p - self._smooth)
             if here is not None:
-                self._where += (1.0 - np.exp(-dt / (0.3 * ANCHOR_SECONDS))) * (here - self._where)
+                self._where += (1.0 - np.exp(-dt / ROOT_SECONDS)) * (here - self._where)
                 if float(np.linalg.norm(here - self._where)) > ROOT_RADIUS:
-                    moved[:] = True
-            self._pose[moved], self._since[moved] = self._smooth[moved], t
+                    self._root_since = t  # walking: nothing the body did until now counts
+        self._t = t
+        self._times.append(t)
+        self._samples.append(self._smooth.copy())
+        while self._times[0] < t - self.horizon or self._times[0] < self._root_since:
+            del self._times[0], self._samples[0]
+        self.root_still = t - self._root_since
+        # Newest first: the bounding box of the newest k samples of each joint, for every k.
+        back = np.stack(self._samples[::-1])                       # (K, J, 3)
+        spread = np.maximum.accumulate(back, axis=0) - np.minimum.accumulate(back, axis=0)
+        out = 0.5 * np.linalg.norm(spread, axis=2) > self.radius   # (K, J): sample k is outside
         idx = [self._slot[j] for j in which if j in self._slot] if which is not None else None
-        since = self._since[idx] if idx else self._since
-        return float(t - since.max())
+        if idx:
+            out = out[:, idx]
+        # The newest sample outside any joint's box: stillness began at the sample after it.
+        bad = np.nonzero(out.any(axis=1))[0]
+        first = bad[0] - 1 if len(bad) else len(back) - 1
+        return float(t - self._times[::-1][first])

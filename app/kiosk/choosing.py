@@ -1,7 +1,8 @@
 """Pose to choose, without a button: a performer's body parts are matched against their
 creature (systems.match_system, one LiveMatch per allowed body part), the best option the
 config allows and no other performer holds is highlighted, holding still for the dwell time
-selects it, and the cycle gesture skips it.
+selects it (or, for a child who cannot keep still, keeping the same part highlighted for the
+steady time), and the cycle gesture skips it.
 
 An :class:`Option` is one ranked match of one body part: its key (stable while the pose keeps
 matching it), score, the target joints it would move and the chain pairs a selection binds.
@@ -25,7 +26,7 @@ TOP = 64  # matches materialised per body part (filtered by the config and the o
 HYSTERESIS = 0.05  # the highlighted option stays while its score is this close to the best
 SMOOTHING = 0.15   # each frame's score moves the smoothed score this share of the way
 FRESH = 0.3       # seconds without a new frame after which the dwell stops counting
-DWELLED = 0.3     # a part held still for this share of the dwell is what a cycle gesture skips ...
+DWELLED = 0.5     # a part the ring filled this far for is what a cycle gesture skips ...
 RECENT = 3.0      # ... for this many seconds
 
 
@@ -48,16 +49,18 @@ class Option:
 class Chooser:
     """Choosing for ``performer`` on ``stage`` (a KioskSession): ``drive`` maps each body part
     to the joint name patterns it may drive; ``person`` is their Person (its BodyMap);
-    ``dwell``, ``still``, ``gesture``, ``step`` as in the config; ``extend`` binds to a leaf."""
+    ``dwell``, ``still``, ``gesture``, ``step``, ``steady`` as in the config (``steady`` 0: only
+    holding still selects); ``extend`` binds to a leaf."""
 
     def __init__(self, stage, performer: str, person, drive: dict, dwell: float, still: float, gesture: str,
-                 step: float, extend: bool = False) -> None:
+                 step: float, extend: bool = False, steady: float = 0.0) -> None:
         self.stage, self.performer, self.person = stage, performer, person
         self.drive = {b: pats for b, pats in drive.items() if b in person.bmap.parts}
         if not self.drive:
             raise UserError(f"{stage.name}: none of the body parts {', '.join(drive)} can be seen by "
                             f"{person.key} (it offers {', '.join(person.bmap.parts)})")
         self.dwell = float(dwell)
+        self.steady = float(steady)
         self.strategy = "extend" if extend else "stop"
         slot = stage.slot(performer, "choose")
         self.se = slot.se
@@ -72,7 +75,7 @@ class Chooser:
         joints = sorted({j for b in self.drive for j in person.bmap.part_joints(b)})
         # Stillness is judged on the joints the highlighted part would bind (see update),
         # relative to the pelvis, so a swaying child still holds still.
-        self.still = Stillness(joints, still, root=person.bmap.root)
+        self.still = Stillness(joints, still, root=person.bmap.root, horizon=self.dwell + 0.5)
         self._source_index = {n: i for i, n in enumerate(person.bmap.names)}
         self.gesture = Gesture(person.bmap, gesture, step)
         self.tap = ensure_capture(stage.world, slot.se)  # the newest frame ingest captured
@@ -82,6 +85,7 @@ class Chooser:
         self._ranked_frames = -1
         self._fresh_at = -1e9
         self._dwelled: tuple | None = None
+        self._steady: tuple | None = None  # (key of the highlighted option, since when it is)
         self._patterns: dict[tuple, bool] = {}
         self._known: dict[str, Option | None] = {}   # every option seen: key → Option (None: not allowed)
         self._smooth: dict[str, float] = {}          # key → smoothed score
@@ -166,19 +170,15 @@ class Chooser:
             self._rank()
         if now - self._fresh_at > FRESH:
             # No new frame: the child is hidden or gone; an old frame is not a child holding still.
-            self.still.reset()
-            self.progress = 0.0
+            self._restart()
             return None
         best = self._keep_or_best()
-        if best is None:
-            self.still.reset()
         # Another part highlighted goes on counting where its joints held still (the left arm
         # for the right): the child held still all along.
         self.current = best
         pos, conf = metres(self.person.bmap, frame)
         if self.gesture.update(now, pos, conf):
-            self.still.reset()
-            self.progress = 0.0
+            self._restart()
             # Skip what the child was looking at: the part they last held still for a while
             # (the gesture itself moves them away from it), else the one shown now.
             seen = self._dwelled if self._dwelled is not None and now - self._dwelled[1] <= RECENT else None
@@ -188,20 +188,31 @@ class Chooser:
         if best is None or self.person.quality:
             # Nothing to pick, or the child is seen badly: the device feed holds their last
             # good pose through a dropout, and a held pose is not a child holding still.
-            self.still.reset()
-            self.progress = 0.0
+            self._restart()
             return None
-        self.progress = min(self.still.update(now, pos, best.sources or None) / self.dwell, 1.0)
+        held = self.still.update(now, pos, best.sources or None)
         if self.gesture.busy:
             # Hands joined above the head: the skip gesture may be under way; it is no part to pick.
-            self.progress = 0.0
+            self.progress, self._steady = 0.0, None
             return None
+        # A child who cannot keep still but keeps showing the same part (arms swinging about
+        # one pose) is choosing it too, more slowly; walking is not.
+        if self._steady is None or self._steady[0] != best.key:
+            self._steady = (best.key, now)
+        steady = min(now - self._steady[1], self.still.root_still) / self.steady if self.steady > 0 else 0.0
+        self.progress = min(max(held / self.dwell, steady), 1.0)
         if self.progress >= DWELLED:
             self._dwelled = (best, now)
         if self.progress >= 1.0:
-            self.still.reset()
+            self._restart()
             return "select", best
         return None
+
+    def _restart(self) -> None:
+        """Nothing held so far counts (the ring empties)."""
+        self.still.reset()
+        self.progress = 0.0
+        self._steady = None
 
     def _keep_or_best(self) -> Option | None:
         """The option to highlight: the one shown before while it stays within HYSTERESIS of

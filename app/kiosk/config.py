@@ -173,11 +173,14 @@ _CHECKS: dict[str, Callable] = {
 SECTIONS: dict[str, list[Key]] = {
     "kiosk": [
         Key("performers", "performers", 2, "at most this many children perform at once (1 to 6)"),
-        Key("dwell_seconds", "seconds", 1.5,
+        Key("dwell_seconds", "seconds", 1.0,
             "holding still this long selects the highlighted part (a ring counts down)"),
         Key("still_metres", "metres", 0.12,
-            "still means no joint the highlighted part binds moves further than this during the dwell "
-            "(measured from the pelvis and smoothed, so a child's sway is still)"),
+            "still means every joint the highlighted part binds stays within this of the middle of where "
+            "it rests (measured from the pelvis, so a child's sway is still)"),
+        Key("steady_seconds", "seconds0", 1.75,
+            "a child who cannot keep still but keeps the same part highlighted this long is given it "
+            "(0: only holding still selects)"),
         Key("cycle_gesture", "gesture", "raise_both_hands",
             "the gesture that skips to the next part: raise_both_hands, step_sideways or none"),
         Key("step_metres", "metres", 0.35, "how far a sideways step goes (cycle_gesture = step_sideways)"),

@@ -187,7 +187,7 @@ class Director:
             return
         try:
             chooser = Chooser(stage.session, pid, person, stage.cfg.drive, self.k.dwell_seconds, self.k.still_metres,
-                              self.k.cycle_gesture, self.k.step_metres, stage.cfg.extend)
+                              self.k.cycle_gesture, self.k.step_metres, stage.cfg.extend, self.k.steady_seconds)
         except UserError as e:
             log.warning("%s: %s cannot play: %s", stage.name, person.key, e)
             self._run(stage, "leave", {"performer": pid})

@@ -267,9 +267,9 @@ def child_moves(rng, pose: str, cycle: bool, gesture: str, play: float, dropout:
     briefly, then the cycle gesture skips that part and the same pose held still picks the
     next), play, maybe an occlusion or a NaN flood, walk out."""
     moves = [Move("enter", 1.5), Move("hold", 0.6, pose="down")]
-    if cycle:  # shown a part they do not want: the gesture, then the same pose again
+    if cycle:  # shown a part they do not want (held less than the dwell): the gesture, the same pose again
         gest = Move("raise", 1.0) if gesture == "raise_both_hands" else Move("step", 0.8, dx=0.45)
-        moves += [Move("hold", 1.35, pose=pose), Move("hold", 0.4, pose="down"), gest, Move("hold", 0.4, pose="down")]
+        moves += [Move("hold", 0.7, pose=pose), Move("hold", 0.4, pose="down"), gest, Move("hold", 0.4, pose="down")]
     moves.append(Move("hold", 2.6, pose=pose))
     first = play * rng.uniform(0.3, 0.7)
     moves.append(Move("play", first, pose=pose))

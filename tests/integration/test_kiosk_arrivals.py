@@ -2,8 +2,10 @@
 poses held with a sway of 5 cm, steps, quick pumps of the arms over the head) cut at random
 rows, as if the child walked in at that moment, sent through the OSCeleton decoder to the
 kiosk headless. Each arrival is chosen within the dwell (plus the ranking's few tenths) of
-the first pose they hold long enough, never while walking in, and no pump is read as the
-skip gesture. The times are printed (``-s``) for the record."""
+the first pose they hold long enough (or sooner: keeping the same part glowing while the arms
+swing chooses it too), never while walking in, no pump is read as the skip gesture, and at
+least 8 of the 10 are chosen within 5 s of walking in. The times are printed (``-s``) for
+the record."""
 from __future__ import annotations
 
 import numpy as np
@@ -29,6 +31,8 @@ def first_hold(v, dwell: float) -> float | None:
 
 
 def test_ten_arrivals_at_random_rows_are_chosen_soon_after_they_hold_still(tmp_path):
+    # The issue's measure: a child in the stream is chosen within 5 s of arriving in at least
+    # 8 of 10 arrivals at random rows.
     moves = restless_child(7)
     rows = np.random.default_rng(1).integers(0, 500 * 30, 10)
     times = []
@@ -45,4 +49,6 @@ def test_ten_arrivals_at_random_rows_are_chosen_soon_after_they_hold_still(tmp_p
         assert ENTER < sel[0] <= hold + cfg.kiosk.dwell_seconds + 0.7, (row, sel[0], hold)
         assert not events(d, "cycle"), f"row {row}: a pump was read as the skip gesture"
         times.append(round(sel[0], 2))
-    print("arrival to chosen (s):", times, "within 5 s:", sum(t <= 5.0 for t in times), "of", len(times))
+    soon = sum(t <= 5.0 for t in times)
+    print("arrival to chosen (s):", times, "within 5 s:", soon, "of", len(times))
+    assert soon >= 8, times

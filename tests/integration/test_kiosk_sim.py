@@ -10,7 +10,7 @@ import pytest
 
 from animesh.app.kiosk.kiosk import Kiosk
 from animesh.app.kiosk.replay import read_session_log
-from animesh.app.kiosk.visitors import Move, VisitPlan, plan_visits
+from animesh.app.kiosk.visitors import Move, Visitor, VisitPlan, plan_visits
 from animesh.app.session.core import pose_rows
 from animesh.benchmarks.bench_kiosk import soak
 from animesh.scenes.project import open_project
@@ -69,6 +69,25 @@ def test_the_cycle_gesture_skips_the_highlighted_part(tmp_path):
     cyc, sel = events(tmp_path, "cycle"), events(tmp_path, "select")
     assert len(cyc) == 1 and set(cyc[0]["skipped"]) == {"fin_l", "fin_r"}   # arms up: the fins, skipped
     assert len(sel) == 1 and set(sel[0]["part"]) != {"fin_l", "fin_r"} and sel[0]["t"] > cyc[0]["t"]
+
+
+@pytest.mark.parametrize("steady", [None, 0.0])
+def test_a_child_who_never_keeps_still_gets_the_part_they_keep_showing(tmp_path, steady):
+    # Arms swinging about a T from the moment they stop walking, never held still: the part the
+    # pose keeps highlighted (the tentacles) is theirs after steady_seconds; with
+    # steady_seconds = 0 only holding still selects, and nothing is chosen while they swing.
+    cfg = kiosk_config(tmp_path, kiosk={} if steady is None else {"steady_seconds": steady})
+    v = Visitor(1, 6.0, [Move("enter", 1.5), Move("play", 5.0, pose="wide"), Move("leave", 1.5)], z=2.2,
+                height=1.25, seed=31, sway=0.05)
+    k = run_plan(cfg, [v], seconds=14.0)
+    k.close()
+    sel = events(tmp_path, "select")
+    if steady == 0.0:
+        assert not sel and events(tmp_path, "join")
+        return
+    assert len(sel) == 1 and set(sel[0]["part"]) == TENTACLES
+    stopped = v.arrive + 1.5
+    assert cfg.kiosk.steady_seconds <= sel[0]["t"] - stopped <= cfg.kiosk.steady_seconds + 0.8
 
 
 def test_two_children_get_parts_of_their_own_in_their_own_colours(tmp_path):

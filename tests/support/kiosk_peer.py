@@ -21,8 +21,8 @@ from animesh.app.kiosk.visitors import FRAME_RATE, Move, Visitor
 # Seconds from the start of the scenario. "screens": attract, one child (choosing, then
 # performing, half hidden for a second, then a step back past the sensor's range for 3 s: a
 # hint at the edge, the creature stays), a second (together), both leave (attract again), a
-# third child whose frames go NaN for a while (come closer) and who stays in the middle of the
-# view (for the bridge to be killed under them: nap).
+# third child whose frames go NaN for a while before they are chosen (come closer) and who
+# stays in the middle of the view (for the bridge to be killed under them: nap).
 SCENARIOS = {
     "screens": [
         Visitor(1, 3.0, [Move("enter", 1.5), Move("play", 4.0, pose="wide"), Move("hold", 3.0, pose="wide"),
@@ -33,7 +33,7 @@ SCENARIOS = {
                 x=-0.5, seed=1),
         Visitor(2, 13.0, [Move("enter", 1.5), Move("play", 2.0, pose="down"), Move("hold", 3.0, pose="down"),
                           Move("play", 6.5, pose="down"), Move("leave", 1.5)], x=0.5, side=1.0, seed=2),
-        Visitor(3, 35.0, [Move("enter", 1.5), Move("play", 3.0, pose="wide"), Move("nan", 4.0),
+        Visitor(3, 35.0, [Move("enter", 1.5), Move("play", 1.0, pose="wide"), Move("nan", 4.0),
                           Move("hold", 300.0, pose="wide")], x=0.0, seed=3),
     ],
 }

@@ -27,8 +27,8 @@ def child(user: int, arrive: float, pose: str, play: float = 4.0, x: float = 0.0
     """A child who walks in, holds ``pose`` (2.6 s), plays ``play`` seconds (``extra`` moves
     after), and walks out; ``cycle``: first the pose briefly, the raise gesture, the pose again."""
     moves = [Move("enter", 1.5), Move("hold", 0.6, pose="down")]
-    if cycle:
-        moves += [Move("hold", 1.35, pose=pose), Move("hold", 0.4, pose="down"), Move("raise", 1.0),
+    if cycle:  # the pose held less than the dwell, then the gesture
+        moves += [Move("hold", 0.7, pose=pose), Move("hold", 0.4, pose="down"), Move("raise", 1.0),
                   Move("hold", 0.4, pose="down")]
     moves += [Move("hold", 2.6, pose=pose), Move("play", play, pose=pose), *extra, Move("leave", 1.5)]
     return Visitor(user, arrive, moves, x=x, z=2.2, height=1.25, side=1.0 if x >= 0 else -1.0, goodbye=goodbye,

@@ -133,6 +133,24 @@ def test_a_swaying_child_holds_still_and_a_walking_one_does_not():
     assert max(h for t, h in held.items() if t > 5.2) < 0.6
 
 
+def test_holding_still_counts_from_the_frame_the_arms_came_to_rest():
+    # Arms swinging about a pose, then frozen in it (swaying by 5 cm): the count starts when
+    # the swing stopped, not a few tenths later; stepping aside (the pelvis walks) starts it
+    # again, and the pelvis has stood still since the step ended.
+    bm = body_map(topology("kinect-v1"))
+    v = Visitor(1, 0.0, [Move("hold", 0.5, pose="down"), Move("play", 1.5, pose="wide"), Move("hold", 2.0, pose="wide"),
+                         Move("step", 0.4, dx=0.4, pose="wide"), Move("hold", 1.5, pose="wide")], seed=9, sway=0.05)
+    s = Stillness(bm.part_joints("arms"), 0.12, root=bm.root)
+    held, stood = {}, {}
+    for k in range(int(v.leave * 30)):
+        t = k / 30
+        held[k], stood[k] = s.update(t, *child_pose(v, t, bm)[:1]), s.root_still
+    assert held[119] == pytest.approx(119 / 30 - 2.0, abs=0.1)      # frozen at 2.0 s, asked at 3.97 s
+    assert max(held[k] for k in range(15, 60)) < 0.6                  # swinging: never still for long
+    assert max(held[k] for k in range(126, 133)) < 0.2                # the step
+    assert held[176] == pytest.approx(stood[176], abs=0.05) and stood[176] > 1.0
+
+
 def test_each_device_has_its_range_and_the_config_wins():
     assert device_range("osceleton") == (0.8, 4.0) and device_range("kinectv2-osc") == (0.5, 4.5)
     assert device_range("simulated-osceleton") == (0.8, 4.0)

@@ -32,7 +32,7 @@ def test_docs_list_every_key_with_its_default():
 
 def test_an_empty_config_is_every_default(tmp_path):
     cfg = config_from_dict({"kiosk": {"state_dir": str(tmp_path)}})
-    assert cfg.kiosk.dwell_seconds == 1.5 and cfg.kiosk.record is False and cfg.kiosk.performers == 2
+    assert cfg.kiosk.dwell_seconds == 1.0 and cfg.kiosk.record is False and cfg.kiosk.performers == 2
     assert cfg.status.listen == ("127.0.0.1", 8377)  # a listener on loopback unless asked
     assert [d.route for d in cfg.devices] == ["osceleton"]
     assert [c.target for c in cfg.creatures] == ["squid"] and cfg.creatures[0].name == "squid"
