@@ -167,7 +167,7 @@ _CHECKS: dict[str, Callable] = {
     "performers": _integer(1, 6), "fps": _number(1.0, 240.0, open_lo=False), "pixels": _integer(160, 7680),
     "bytes": _integer(10_000, 10**9), "backups": _integer(1, 50), "takes": _integer(1, 1000),
     "port": _integer(1, 65535), "gesture": _choice(GESTURES), "units": _choice(UNITS + (AUTO,)),
-    "stall": _number(0.0, 600.0),
+    "stall": _number(0.0, 600.0), "drawings": _integer(1, 6),
 }
 
 SECTIONS: dict[str, list[Key]] = {
@@ -218,6 +218,13 @@ SECTIONS: dict[str, list[Key]] = {
         Key("max_bytes", "bytes", 1_000_000, "each log file is rotated at this size"),
         Key("backups", "backups", 3,
             "rotated files kept per log: the logs never exceed (backups + 1) x max_bytes each"),
+    ],
+    "draw": [
+        Key("enabled", "bool", False, "the drawing station: attract mode offers a button to draw a creature with a "
+                                      "finger or the mouse (one closed outline per part), which then joins the stage"),
+        Key("timeout_seconds", "seconds", 45.0, "the drawing screen goes back to attract mode after this long untouched"),
+        Key("keep", "drawings", 2, "drawn creatures on the stage at once, kept for the day (the oldest goes)"),
+        Key("drive", "drive", {"arms": ["*"]}, "what a child's body may drive on a drawn creature (as [[creature]] drive)"),
     ],
     "watchdog": [
         Key("stall_seconds", "stall", 2.0,

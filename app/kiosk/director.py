@@ -39,7 +39,7 @@ from animesh.engine.errors import UserError
 
 log = logging.getLogger("animesh.kiosk")
 
-SCREENS = ("attract", "waiting", "choosing", "performing", "together", "come_closer", "nap")
+SCREENS = ("attract", "waiting", "choosing", "performing", "together", "come_closer", "nap", "drawing")
 
 
 def hex_colour(rgb) -> str:
@@ -102,6 +102,8 @@ class Director:
         self.screens: dict[str, int] = {s: 0 for s in SCREENS}
         self._count = 0
         self._skip_people: dict[str, float] = {}
+        self.drawing = None   # the drawing station (app.kiosk.drawing), with [draw] enabled
+        self.prefer: Stage | None = None  # a creature just drawn: the next child to arrive gets it
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -148,7 +150,8 @@ class Director:
                 self._choose(perf, now)
             elif perf.take_started is not None and now - perf.take_started >= self.k.take_seconds:
                 self._stop_take(perf.stage, perf, now)
-        self._arrivals(people, now)
+        if self.drawing is None or not self.drawing.update(now):
+            self._arrivals(people, now)  # nobody is given a creature while one is being drawn
         self._hints(now)
         self._recording(now)
         self._attract(now)
@@ -174,7 +177,10 @@ class Director:
                     if sum(1 for p in self.performers.values() if p.stage is s) < s.cfg.performers]
             if not room:
                 return
-            stage = min(room, key=lambda s: sum(1 for p in self.performers.values() if p.stage is s))
+            stage = min(room, key=lambda s: (s is not self.prefer, sum(1 for p in self.performers.values()
+                                                                        if p.stage is s)))
+            if stage is self.prefer:
+                self.prefer = None
             self._join(stage, person, now)
 
     def _join(self, stage: Stage, person, now: float) -> None:
@@ -288,7 +294,21 @@ class Director:
         self._run(stage, "play")
         self._emit(now, "attract", creature=stage.name)
 
+    # ------------------------------------------------------------------ the drawing station
+    def drawing_opened(self, now: float) -> None:
+        self._emit(now, "drawing")
+
+    def add_stage(self, stage: Stage, now: float, **made) -> None:
+        """A creature drawn at the station joins the stage (already in ``self.stages``): in
+        attract mode like the others, the next child to arrive gets it."""
+        self.prefer = stage
+        stage.empty_since = now
+        self.enter_attract(stage, now)
+        self._emit(now, "drawn", creature=stage.name, **made)
+
     def _pick_screen(self, people: dict, now: float) -> str:
+        if self.drawing is not None and self.drawing.active:
+            return "drawing"
         if self.routes and all(r.down for r in self.routes):
             return "nap"
         there = [p for p in people.values() if p.present(now)]

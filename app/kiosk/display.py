@@ -84,6 +84,22 @@ class Window:
                                on_text=lambda *a: True)
         self._tex = self._fbo = None
         self.size = (renderer.width, renderer.height)
+        self.pointer: list[tuple[str, float, float]] = []  # (press|drag|release, x, y) in frame pixels
+        self._box = (0, 0, 1.0, renderer.width, renderer.height)  # where the frame went: x0, y0, scale, w, h
+        self.win.push_handlers(
+            on_mouse_press=lambda x, y, *a: self._mouse("press", x, y),
+            on_mouse_drag=lambda x, y, *a: self._mouse("drag", x, y),
+            on_mouse_release=lambda x, y, *a: self._mouse("release", x, y))
+
+    def _mouse(self, kind: str, x: float, y: float) -> bool:
+        """A mouse (or touch screen) event, from window points to frame pixels (y down)."""
+        x0, y0, scale, w, h = self._box
+        ww, wh = self.win.get_size()
+        fw, fh = self.size
+        fx, fy = x * fw / max(ww, 1), y * fh / max(wh, 1)
+        if len(self.pointer) < 4096:
+            self.pointer.append((kind, (fx - x0) / scale, h - (fy - y0) / scale))
+        return True
 
     def _key(self, symbol, modifiers):
         if symbol == self.symbol and (modifiers & self.mask) == self.mask:
@@ -129,8 +145,9 @@ class Window:
         gl.glBlitFramebuffer(0, 0, w, h, x0, y0, x0 + dw, y0 + dh, gl.GL_COLOR_BUFFER_BIT, gl.GL_LINEAR)
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
         self.win.flip()
-        self.win.dispatch_events()
         self.size = (fw, fh)
+        self._box = (x0, y0, scale, w, h)
+        self.win.dispatch_events()
 
     def events(self) -> None:
         self.win.dispatch_events()
@@ -157,6 +174,14 @@ class Display:
         self._placements: dict = {}
         self._tris: tuple | None = None
         self.camera: Camera | None = None
+        self.drawing = None  # the drawing station (app.kiosk.drawing), with [draw] enabled
+
+    def pointer_events(self) -> list[tuple[str, float, float]]:
+        """The mouse (touch) events since the last call: (press, drag or release, x, y) in frame pixels."""
+        if self.window is None:
+            return []
+        out, self.window.pointer = self.window.pointer, []
+        return out
 
     @property
     def exit_requested(self) -> bool:
@@ -180,7 +205,9 @@ class Display:
     def draw(self, director, now: float) -> np.ndarray:
         """The frame for the director's screen at kiosk time ``now``."""
         screen = director.screen
-        if screen in FULL_SCREEN:
+        if screen == "drawing" and self.drawing is not None:
+            img = self.drawing.picture(now)
+        elif screen in FULL_SCREEN:
             img = self.pictures.get(screen, now, NAP_TEXT if screen == "nap" else CLOSER_TEXT).copy()
         else:
             img = self._creatures(director, now)
@@ -238,6 +265,8 @@ class Display:
         if director.screen in ("attract", "waiting"):
             inv = self.pictures.get("invitation", now, self.invitation_text)
             img.paste(inv, ((self.w - inv.width) // 2, self.h - inv.height - int(0.03 * self.h)), inv)
+            if self.drawing is not None:
+                self.drawing.invite(img, now)
         return img
 
     def _overlays(self, img, d, director, now: float, centres: dict, n: int) -> None:

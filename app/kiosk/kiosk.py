@@ -26,6 +26,7 @@ from PIL import Image
 from animesh.app.audience.publish import Audience, kiosk_view
 from animesh.app.kiosk.director import Director, Stage
 from animesh.app.kiosk.display import Display
+from animesh.app.kiosk.drawing import DrawingStation, DrawnCreatures
 from animesh.app.kiosk.logs import KioskLogs
 from animesh.app.kiosk.people import BodyRoute
 from animesh.app.kiosk.replay import LogPlayer, replay_stage
@@ -95,6 +96,11 @@ class Kiosk:
         self.replay = replay
         self.stages = [self._stage(c) if replay is None else replay_stage(self, c, replay.get(c.name, []))
                        for c in cfg.creatures]
+        self.drawn = None  # the drawing station and today's drawn creatures ([draw] enabled)
+        if replay is None and draw and cfg.draw.enabled:
+            self.drawn = DrawnCreatures(self, DrawingStation(cfg.screen.width, cfg.screen.height,
+                                                             cfg.draw.timeout_seconds))
+            self.stages += self.drawn.load_today()
         self._align()
         self.now = self.opened = self.stages[0].session.time
         if replay is None:
@@ -103,11 +109,13 @@ class Kiosk:
                 self.director.enter_attract(st, self.now)
         else:
             self.director = LogPlayer(self.stages, self.routes, replay)
-        self.director.update(self.now)
         self.display = None
         if draw:
             sc = cfg.screen
             self.display = Display(sc.width, sc.height, window, sc.fullscreen, sc.exit_keys, sc.invitation)
+        if self.drawn is not None:
+            self.director.drawing = self.display.drawing = self.drawn.station
+        self.director.update(self.now)
         self.status = None
         if status and cfg.status.listen is not None:
             self.status = StatusServer(*cfg.status.listen)
@@ -233,6 +241,8 @@ class Kiosk:
             s.frame(wall_delta, draw=draw and ticks)
         self._align()  # every creature at the same tick, whatever rounding did
         self.now = s0.time
+        if self.drawn is not None:
+            self.drawn.pointer(self.display.pointer_events(), self.now)
         screen = self.director.update(self.now)
         if self.audience is not None:
             self.audience.publish(*kiosk_view(self.director, self.stages))
@@ -268,7 +278,8 @@ class Kiosk:
                 "frame_ms_p50": round(float(np.median(fs)), 2) if fs.size else None,
                 "frame_ms_max": round(float(fs.max()), 2) if fs.size else None,
                 "logs": self.logs.sizes(), "log_bound_bytes": self.logs.bound(),
-                "backend": self.display.renderer.backend if self.display is not None else None}
+                "backend": self.display.renderer.backend if self.display is not None else None,
+                **({"drawing": self.drawn.status()} if self.drawn is not None else {})}
 
     def _publish(self, force: bool = False) -> None:
         if self.status is None:

@@ -1,0 +1,462 @@
+"""The drawing station ("draw it, then be it"): with ``[draw] enabled`` attract mode shows a
+button; a touch (a touch screen gives mouse events) opens the drawing screen, where a child
+draws closed outlines with a finger or the mouse — the first stroke is the body, each next one
+a part that must touch what is drawn already — and presses "done" (the tick) or "again" (the
+round arrow). Untouched for ``timeout_seconds`` it goes back to attract mode.
+
+Every stroke is checked when the finger lifts, and a bad one (too small, not closed, crossing
+itself, apart from the body) is dropped with a picture saying what to do instead, never an
+error. On done :func:`sketch_creature` turns the outlines into a rigged creature with the
+sketch modelling, as the session's own ``sketch`` edits (so its log says how it was made): the
+body on an empty session, each part merged onto the body's nearest joint where it touches.
+
+Strokes are frame pixels ((N, 2) float64, y down); the creature is drawn in the front view,
+the canvas's height one metre (:meth:`DrawingStation.metres`).
+"""
+from __future__ import annotations
+
+import datetime
+import logging
+import math
+import os
+import time
+from types import SimpleNamespace
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from animesh.app.kiosk import pictures as pics
+from animesh.app.kiosk.director import Stage
+from animesh.app.kiosk.stage import KioskSession
+from animesh.systems.modeling.stroke import StrokeError, clean_stroke
+
+log = logging.getLogger("animesh.kiosk")
+
+PAPER = (255, 252, 240)
+DESK = (120, 170, 220)
+PEN = (40, 44, 60)
+PART_COLOURS = [(255, 122, 89), (47, 125, 255), (47, 208, 90), (255, 196, 40), (190, 90, 220), (40, 190, 200)]
+OK_GREEN, NO_RED, AGAIN_BLUE = (60, 190, 90), (230, 70, 60), (70, 130, 230)
+MIN_SIZE = 0.15     # a stroke's bounding box diagonal below this share of the canvas height is too small
+MAX_GAP = 0.25      # ends further apart than this share of the stroke's size: not closed
+TOUCH = 0.025       # a part within this share of the canvas height of the drawing touches it
+MIN_STEP = 2.0      # pixels the pen must move before the next point is kept
+MAX_POINTS = 2000   # a stroke longer than this keeps its first points (a finger left resting)
+MAX_STROKES = 8     # the body and seven parts
+REFUSAL_SECONDS = 2.5
+
+# What the refusal picture says, in one word or two, under a drawing of what to do instead.
+REFUSALS = {"small": "Bigger!", "open": "Close it!", "crossing": "No crossing!", "apart": "Touch the body!",
+            "failed": "Try again!"}
+
+
+class DrawingStation:
+    """The drawing screen's state and picture for a frame ``width`` x ``height``; ``timeout``:
+    seconds untouched before it closes."""
+
+    def __init__(self, width: int, height: int, timeout: float = 45.0) -> None:
+        self.w, self.h = int(width), int(height)
+        self.timeout = float(timeout)
+        self.active = False
+        self.strokes: list[np.ndarray] = []
+        self.pen: list[tuple[float, float]] | None = None
+        self.touched = 0.0
+        self.refusal = ""
+        self.refusal_until = 0.0
+        h = self.h
+        m = int(0.04 * h)
+        side = int(0.2 * h)
+        # The invitation button on attract, bottom right; on the drawing screen a column of two
+        # buttons at the right, the rest is paper.
+        self.invite_box = (self.w - side - m, self.h - side - m, self.w - m, self.h - m)
+        self.canvas = (m, m, self.w - side - 2 * m, self.h - m)
+        x0 = self.w - side - m
+        self.done_box = (x0, m, x0 + side, m + side)
+        self.again_box = (x0, self.h - m - side, x0 + side, self.h - m)
+
+    # ------------------------------------------------------------------ input
+    @staticmethod
+    def _inside(box, x: float, y: float) -> bool:
+        return box[0] <= x <= box[2] and box[1] <= y <= box[3]
+
+    def open(self, now: float) -> None:
+        self.active, self.strokes, self.pen, self.touched, self.refusal = True, [], None, now, ""
+
+    def close(self) -> None:
+        self.active, self.strokes, self.pen, self.refusal = False, [], None, ""
+
+    def pointer(self, kind: str, x: float, y: float, now: float, screen: str) -> str:
+        """One mouse event (``kind`` "press", "drag" or "release"; frame pixels). Returns what
+        happened: "open", "done", "again", "stroke", "refused" or ""."""
+        if not self.active:
+            if kind == "press" and screen in ("attract", "waiting") and self._inside(self.invite_box, x, y):
+                self.open(now)
+                return "open"
+            return ""
+        self.touched = now
+        if kind == "press":
+            if self._inside(self.done_box, x, y):
+                return "done" if self.strokes else ""
+            if self._inside(self.again_box, x, y):
+                self.strokes, self.pen, self.refusal = [], None, ""
+                return "again"
+            if self._inside(self.canvas, x, y):
+                self.pen = [(x, y)]
+            return ""
+        if self.pen is None:
+            return ""
+        x = min(max(x, self.canvas[0]), self.canvas[2])
+        y = min(max(y, self.canvas[1]), self.canvas[3])
+        last = self.pen[-1]
+        if len(self.pen) < MAX_POINTS and math.hypot(x - last[0], y - last[1]) >= MIN_STEP:
+            self.pen.append((x, y))
+        if kind != "release":
+            return ""
+        stroke, self.pen = np.asarray(self.pen, np.float64), None
+        why = self.check(stroke)
+        if why:
+            self.refuse(why, now)
+            return "refused"
+        self.strokes.append(stroke)
+        return "stroke"
+
+    def refuse(self, why: str, now: float) -> None:
+        self.refusal, self.refusal_until = why, now + REFUSAL_SECONDS
+
+    def check(self, stroke: np.ndarray) -> str:
+        """"" for a stroke that can be a part, else why not: "small", "open", "crossing",
+        "apart" (it touches nothing drawn before it)."""
+        if len(stroke) < 8 or len(self.strokes) >= MAX_STROKES:
+            return "small"
+        size = float(np.linalg.norm(np.ptp(stroke, axis=0)))
+        if size < MIN_SIZE * self.h:
+            return "small"
+        if np.linalg.norm(stroke[0] - stroke[-1]) > MAX_GAP * size:
+            return "open"
+        try:
+            clean_stroke(self.metres(stroke))
+        except StrokeError:
+            return "crossing"
+        if self.strokes and not self._touches(stroke):
+            return "apart"
+        return ""
+
+    def _touches(self, stroke: np.ndarray) -> bool:
+        """Whether the stroke's outline meets or overlaps what is drawn (the filled outlines,
+        grown by TOUCH)."""
+        mask = Image.new("L", (self.w, self.h), 0)
+        d = ImageDraw.Draw(mask)
+        grow = max(int(TOUCH * self.h), 1)
+        for s in self.strokes:
+            pts = [tuple(p) for p in s]
+            d.polygon(pts, fill=255)
+            d.line(pts + [pts[0]], fill=255, width=2 * grow)
+        inner = Image.new("L", (self.w, self.h), 0)
+        ImageDraw.Draw(inner).polygon([tuple(p) for p in stroke], fill=255)
+        a, b = np.asarray(mask) > 0, np.asarray(inner) > 0
+        ix = np.clip(stroke.astype(int), 0, [self.w - 1, self.h - 1])
+        return bool((a & b).any() or a[ix[:, 1], ix[:, 0]].any())
+
+    def update(self, now: float) -> bool:
+        """Close the screen after ``timeout`` untouched; returns whether it is still open."""
+        if self.active and self.pen is None and now - self.touched > self.timeout:
+            self.close()
+        if self.refusal and now > self.refusal_until:
+            self.refusal = ""
+        return self.active
+
+    def metres(self, stroke: np.ndarray) -> np.ndarray:
+        """(N, 2) float64: frame pixels to the front view's plane, metres, y up, the canvas's
+        middle at (0, 0.5) and its height 1 m."""
+        c = self.canvas
+        cx, cy, span = 0.5 * (c[0] + c[2]), 0.5 * (c[1] + c[3]), float(c[3] - c[1])
+        s = np.asarray(stroke, np.float64)
+        return np.stack([(s[:, 0] - cx) / span, 0.5 - (s[:, 1] - cy) / span], axis=1)
+
+    # ------------------------------------------------------------------ pictures
+    def invite(self, img: Image.Image, now: float) -> None:
+        """The attract screen's button: a pencil drawing a wiggly creature, pulsing."""
+        d = ImageDraw.Draw(img)
+        x0, y0, x1, y1 = self.invite_box
+        grow = 0.04 * (x1 - x0) * math.sin(2 * math.pi * now / 1.5)
+        d.rounded_rectangle((x0 - grow, y0 - grow, x1 + grow, y1 + grow), radius=0.18 * (x1 - x0), fill=PAPER,
+                            outline=PART_COLOURS[0], width=max(int(0.03 * (x1 - x0)), 2))
+        _blob(d, (0.5 * (x0 + x1), 0.55 * (y0 + y1) + 0.45 * y1 - 0.5 * y1), 0.3 * (x1 - x0), PEN,
+              max(int(0.035 * (x1 - x0)), 2), now)
+        _pencil(d, x0 + 0.72 * (x1 - x0), y0 + 0.3 * (y1 - y0), 0.35 * (x1 - x0))
+
+    def picture(self, now: float) -> Image.Image:
+        """The drawing screen: paper, the strokes (the body dark, each part in a colour), the pen
+        stroke in progress, the tick and the round arrow, a refusal picture when one is due."""
+        img = pics.gradient(self.w, self.h, DESK, (90, 140, 200))
+        d = ImageDraw.Draw(img)
+        c = self.canvas
+        d.rounded_rectangle(c, radius=int(0.03 * self.h), fill=PAPER)
+        width = max(int(0.012 * self.h), 2)
+        for i, s in enumerate(self.strokes):
+            pts = [tuple(p) for p in s]
+            colour = PEN if i == 0 else PART_COLOURS[(i - 1) % len(PART_COLOURS)]
+            fill = tuple(int(0.25 * v + 0.75 * 255) for v in colour)
+            d.polygon(pts, fill=fill)
+            d.line(pts + [pts[0]], fill=colour, width=width, joint="curve")
+        if self.pen is not None and len(self.pen) > 1:
+            d.line(self.pen, fill=PEN, width=width, joint="curve")
+        if not self.strokes and self.pen is None:
+            # Nothing drawn yet: a finger tracing a dotted round body shows what to do.
+            t = (now / 3.0) % 1.0
+            cx, cy, r = 0.5 * (c[0] + c[2]), 0.5 * (c[1] + c[3]), 0.25 * (c[3] - c[1])
+            for k in range(24):
+                a = 2 * math.pi * k / 24
+                if k / 24 <= t:
+                    p = (cx + r * math.cos(a), cy + 0.7 * r * math.sin(a))
+                    d.ellipse((p[0] - width, p[1] - width, p[0] + width, p[1] + width), fill=(150, 150, 160))
+            a = 2 * math.pi * t
+            _finger(d, cx + r * math.cos(a), cy + 0.7 * r * math.sin(a), 0.12 * self.h)
+        _button(d, self.done_box, OK_GREEN if self.strokes else (170, 190, 175), "tick")
+        _button(d, self.again_box, AGAIN_BLUE, "again")
+        if self.refusal:
+            self._refusal(img, d)
+        return img
+
+    def _refusal(self, img: Image.Image, d: ImageDraw.ImageDraw) -> None:
+        c = self.canvas
+        cw, ch = c[2] - c[0], c[3] - c[1]
+        bw, bh = 0.7 * cw, 0.55 * ch
+        x0, y0 = c[0] + (cw - bw) / 2, c[1] + (ch - bh) / 2
+        d.rounded_rectangle((x0, y0, x0 + bw, y0 + bh), radius=0.08 * bh, fill=(255, 255, 255),
+                            outline=NO_RED, width=max(int(0.02 * bh), 2))
+        s = 0.22 * bh
+        left, right, mid = (x0 + 0.27 * bw, y0 + 0.4 * bh), (x0 + 0.73 * bw, y0 + 0.4 * bh), y0 + 0.4 * bh
+        w = max(int(0.04 * s), 2)
+        why = self.refusal
+        if why == "small":
+            d.ellipse((left[0] - 0.25 * s, mid - 0.25 * s, left[0] + 0.25 * s, mid + 0.25 * s), outline=PEN, width=w)
+            d.ellipse((right[0] - s, mid - s, right[0] + s, mid + s), outline=PEN, width=w)
+        elif why == "open":
+            d.arc((left[0] - s, mid - s, left[0] + s, mid + s), 40, 320, fill=PEN, width=w)
+            d.ellipse((right[0] - s, mid - s, right[0] + s, mid + s), outline=PEN, width=w)
+        elif why == "crossing":
+            d.ellipse((left[0] - 0.5 * s, mid - s, left[0] + 0.5 * s, mid), outline=PEN, width=w)
+            d.ellipse((left[0] - 0.5 * s, mid, left[0] + 0.5 * s, mid + s), outline=PEN, width=w)
+            d.ellipse((right[0] - s, mid - 0.7 * s, right[0] + s, mid + 0.7 * s), outline=PEN, width=w)
+        elif why == "apart":
+            for x, gap in ((left[0], 0.45 * s), (right[0], 0.0)):
+                d.ellipse((x - 0.9 * s, mid - 0.5 * s, x + 0.1 * s, mid + 0.5 * s), outline=PEN, width=w)
+                d.ellipse((x + gap, mid - 0.2 * s, x + gap + 0.8 * s, mid + 0.2 * s), outline=PART_COLOURS[0], width=w)
+        else:
+            _blob(d, right, 0.9 * s, PEN, w, 0.0)
+        _cross(d, left, 1.15 * s, NO_RED, w)
+        _tick(d, (right[0] + 0.9 * s, mid + 0.7 * s), 0.5 * s, OK_GREEN, w)
+        f = pics.font(int(0.16 * bh))
+        text = REFUSALS.get(why, REFUSALS["failed"])
+        tw = d.textlength(text, font=f)
+        d.text((x0 + (bw - tw) / 2, y0 + 0.74 * bh), text, fill=pics.INK, font=f)
+
+
+def _button(d: ImageDraw.ImageDraw, box, colour, icon: str) -> None:
+    x0, y0, x1, y1 = box
+    s = x1 - x0
+    d.rounded_rectangle(box, radius=0.2 * s, fill=colour)
+    c = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+    w = max(int(0.08 * s), 3)
+    if icon == "tick":
+        _tick(d, (c[0] - 0.05 * s, c[1] + 0.12 * s), 0.3 * s, (255, 255, 255), w)
+    else:  # a round arrow: start again
+        r = 0.27 * s
+        d.arc((c[0] - r, c[1] - r, c[0] + r, c[1] + r), 60, 360, fill=(255, 255, 255), width=w)
+        tip = (c[0] + r, c[1])
+        d.polygon([(tip[0] - 0.16 * s, tip[1] - 0.02 * s), (tip[0] + 0.16 * s, tip[1] - 0.02 * s),
+                   (tip[0], tip[1] + 0.16 * s)], fill=(255, 255, 255))
+
+
+def _tick(d: ImageDraw.ImageDraw, corner, s: float, colour, w: int) -> None:
+    x, y = corner
+    d.line([(x - 0.6 * s, y - 0.5 * s), (x, y), (x + s, y - 1.2 * s)], fill=colour, width=w, joint="curve")
+
+
+def _cross(d: ImageDraw.ImageDraw, centre, s: float, colour, w: int) -> None:
+    x, y = centre
+    d.line([(x - 0.5 * s, y - 0.5 * s), (x + 0.5 * s, y + 0.5 * s)], fill=colour, width=w)
+    d.line([(x - 0.5 * s, y + 0.5 * s), (x + 0.5 * s, y - 0.5 * s)], fill=colour, width=w)
+
+
+def _blob(d: ImageDraw.ImageDraw, centre, r: float, colour, w: int, now: float) -> None:
+    """A round creature with two arms and an eye: what a drawing may look like."""
+    x, y = centre
+    d.ellipse((x - r, y - 0.7 * r, x + r, y + 0.7 * r), outline=colour, width=w)
+    wave = 0.2 * r * math.sin(2 * math.pi * now / 1.5)
+    for sx in (-1, 1):
+        d.ellipse((x + sx * 1.0 * r - 0.35 * r, y - 0.2 * r + sx * wave - 0.15 * r,
+                   x + sx * 1.0 * r + 0.35 * r, y - 0.2 * r + sx * wave + 0.15 * r), outline=colour, width=w)
+    d.ellipse((x + 0.2 * r, y - 0.35 * r, x + 0.4 * r, y - 0.15 * r), fill=colour)
+
+
+def _pencil(d: ImageDraw.ImageDraw, x: float, y: float, s: float) -> None:
+    """A pencil whose tip is at the bottom left, (x - 0.5 s, y + 0.5 s)."""
+    a = np.array([x + 0.35 * s, y - 0.35 * s])
+    b = np.array([x - 0.35 * s, y + 0.35 * s])
+    n = np.array([0.1 * s, 0.1 * s])
+    d.polygon([tuple(a - n), tuple(a + n), tuple(b + n), tuple(b - n)], fill=(255, 196, 40))
+    tip = b + np.array([-0.15 * s, 0.15 * s])
+    d.polygon([tuple(b - n), tuple(b + n), tuple(tip)], fill=(240, 210, 170))
+
+
+def _finger(d: ImageDraw.ImageDraw, x: float, y: float, s: float) -> None:
+    """A hand pointing down at (x, y) with one finger."""
+    d.rounded_rectangle((x - 0.08 * s, y, x + 0.08 * s, y + 0.5 * s), radius=0.08 * s, fill=pics.SKIN,
+                        outline=pics.INK, width=1)
+    d.rounded_rectangle((x - 0.2 * s, y + 0.35 * s, x + 0.25 * s, y + 0.85 * s), radius=0.12 * s,
+                        fill=pics.SKIN, outline=pics.INK, width=1)
+
+
+def sketch_creature(session, outlines: list[np.ndarray]) -> str:
+    """Make the creature on an empty ``session`` from ``outlines`` (each (N, 2) metres in the
+    front view, the body first) by its ``sketch`` edits: the body, then each part merged onto
+    the nearest joint. Returns "" when it is made, else the error of the edit that refused."""
+    for i, pts in enumerate(outlines):
+        args = {"op": "sketch", "view": "front", "name": "body" if i == 0 else f"part{i}",
+                "points": [[round(float(x), 4), round(float(y), 4)] for x, y in pts],
+                "color": [round(v / 255.0, 3) for v in (PART_COLOURS[i % len(PART_COLOURS)])]}
+        if i:
+            args["onto"] = "nearest"
+        entry = session.execute("edit", args)
+        if not entry["ok"]:
+            return str(entry["error"])
+    return ""
+
+
+def fast_forward(session, tick: int) -> None:
+    """Start a fresh session at ``tick`` (the other creatures' tick) instead of simulating
+    every tick from 0 to there (an empty creature has nothing to simulate; a day's kiosk time
+    is millions of ticks): tick 0 runs, then the session's counter and the engine's clock move
+    on together, before any command."""
+    session.step()
+    if tick > session.next_tick:
+        clock = session.loop.clock
+        clock.tick = tick - 1
+        clock.time = clock.tick * clock.dt
+        session._ticks = tick
+
+
+class DrawnCreatures:
+    """The drawn creatures of today on ``kiosk``'s stage: made from a finished drawing
+    (:meth:`add`), saved as ``state_dir/drawn/DATE-N.animesh`` and, after a restart on the same
+    day, loaded again (:meth:`load_today`); at most ``[draw] keep`` at once, the oldest (without
+    a child on it) goes."""
+
+    def __init__(self, kiosk, station: DrawingStation) -> None:
+        self.kiosk = kiosk
+        self.cfg = kiosk.cfg.draw
+        self.station = station
+        self.folder = os.path.join(kiosk.cfg.state_dir, "drawn")
+        self.made = 0
+        self.refused = 0
+
+    @staticmethod
+    def _today() -> str:
+        return datetime.date.fromtimestamp(time.time()).isoformat()
+
+    def _creature_cfg(self, name: str, path: str):
+        return SimpleNamespace(name=name, target=path, performers=self.kiosk.cfg.kiosk.performers,
+                               drive=self.cfg.drive, extend=False, attract_stream="", attract_bind=[], drawn=True)
+
+    def _session(self, name: str) -> KioskSession:
+        return KioskSession(self.kiosk.people, name=name, on_entry=lambda s, e: self.kiosk.logs.session(s.name, e))
+
+    def saved_today(self) -> list[str]:
+        """Today's saved drawings, oldest first."""
+        if not os.path.isdir(self.folder):
+            return []
+        day = self._today()
+        found = []
+        for f in os.listdir(self.folder):
+            stem, ext = os.path.splitext(f)
+            head, _, n = stem.rpartition("-")
+            if ext == ".animesh" and head == day and n.isdigit():
+                found.append((int(n), os.path.join(self.folder, f)))
+        return [p for _, p in sorted(found)]
+
+    def load_today(self) -> list[Stage]:
+        """Stages for today's saved drawings (the newest ``keep``), at the configured creatures'
+        tick; an unreadable one is logged and left out."""
+        top = max(s.session.next_tick for s in self.kiosk.stages)
+        stages = []
+        for path in self.saved_today()[-self.cfg.keep:]:
+            name = "drawn-" + os.path.splitext(os.path.basename(path))[0].rpartition("-")[2]
+            session = self._session(name)
+            entry = session.execute("load", {"target": path})
+            if not entry["ok"]:
+                log.warning("drawn creature %s: %s: left out", path, entry["error"])
+                session.close()
+                continue
+            session.own_takes = len(session.character.takes)
+            fast_forward(session, top)
+            stages.append(Stage(name, session, self._creature_cfg(name, path)))
+        if stages:
+            log.info("drawn creatures of today back on the stage: %s", ", ".join(s.name for s in stages))
+        return stages
+
+    def pointer(self, events: list[tuple[str, float, float]], now: float) -> None:
+        """The mouse (or touch) events of a frame, in frame pixels."""
+        st = self.station
+        for kind, x, y in events:
+            what = st.pointer(kind, x, y, now, self.kiosk.director.screen)
+            if what == "open":
+                self.kiosk.director.drawing_opened(now)
+            elif what == "refused":
+                self.refused += 1
+                self.kiosk.director.events({"t": round(now, 3), "event": "drawing_refused", "why": st.refusal})
+            elif what == "done":
+                why = self.add([st.metres(s) for s in st.strokes], now)
+                if why:
+                    st.refuse("failed", now)
+                else:
+                    st.close()
+
+    def add(self, outlines: list[np.ndarray], now: float) -> str:
+        """Make a creature of ``outlines`` (metres, the body first) and put it on the stage;
+        returns "" or why it could not be made (logged, nothing on the stage changes)."""
+        used = {int(p.rpartition("-")[2].split(".")[0]) for p in self.saved_today()}
+        used |= {int(s.name[6:]) for s in self.kiosk.stages if s.name[6:].isdigit() and s.name.startswith("drawn-")}
+        n = max(used, default=0) + 1
+        name = f"drawn-{n}"
+        session = self._session(name)
+        fast_forward(session, max(s.session.next_tick for s in self.kiosk.stages))
+        why = sketch_creature(session, outlines)
+        path = os.path.join(self.folder, f"{self._today()}-{n}.animesh")
+        if not why:
+            os.makedirs(self.folder, exist_ok=True)
+            saved = session.execute("save", {"path": path})
+            if not saved["ok"]:
+                log.warning("drawn creature %s: not saved: %s", name, saved["error"])
+        if why:
+            self.refused += 1
+            log.warning("a drawing could not become a creature: %s", why)
+            self.kiosk.director.events({"t": round(now, 3), "event": "drawing_refused", "why": why})
+            session.close()
+            return why
+        session.own_takes = 0
+        self.made += 1
+        stage = Stage(name, session, self._creature_cfg(name, path))
+        self._make_room()
+        self.kiosk.stages.append(stage)
+        self.kiosk.director.add_stage(stage, now, parts=len(outlines),
+                                      joints=session.character.skeleton.joint_count)
+        return ""
+
+    def _make_room(self) -> None:
+        stages = self.kiosk.stages
+        performers = list(self.kiosk.director.performers.values())
+        drawn = [s for s in stages if getattr(s.cfg, "drawn", False)]
+        while len(drawn) >= self.cfg.keep:
+            old = next((s for s in drawn if not any(p.stage is s for p in performers)), None)
+            if old is None:
+                return
+            drawn.remove(old)
+            stages.remove(old)
+            old.session.close()
+
+    def status(self) -> dict:
+        st = self.station
+        return {"open": st.active, "strokes": len(st.strokes), "refusal": st.refusal, "made": self.made,
+                "refused": self.refused}

@@ -1,0 +1,130 @@
+"""The drawing station: strokes a child draws are checked as the finger lifts (too small, not
+closed, crossing itself, apart from the body: refused with a picture), a finished drawing
+becomes a rigged creature by the sessions' sketch edits, joins the stage, is chosen by the next
+child, and comes back after a restart the same day."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from animesh.app.kiosk.drawing import DrawingStation
+from support.kiosk_runs import child, kiosk_config, run_plan
+
+W, H = 480, 270
+
+
+def ellipse(cx, cy, rx, ry, n=48, turns=1.0):
+    a = np.linspace(0.0, 2 * np.pi * turns, n, endpoint=turns < 1.0)
+    return np.stack([cx + rx * np.cos(a), cy + ry * np.sin(a)], axis=1)
+
+
+def drag(points):
+    """Mouse events drawing ``points``: press, drags, release."""
+    return [("press", *points[0])] + [("drag", *p) for p in points[1:]] + [("release", *points[-1])]
+
+
+def body_and_arms(st: DrawingStation):
+    c = st.canvas
+    cx, cy = 0.5 * (c[0] + c[2]), 0.5 * (c[1] + c[3])
+    body = ellipse(cx, cy, 0.17 * H, 0.13 * H)
+    arms = [ellipse(cx + sx * 0.31 * H, cy - 0.03 * H, 0.16 * H, 0.04 * H) for sx in (-1, 1)]
+    return body, arms
+
+
+def centre(box):
+    return 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+
+
+def test_strokes_are_checked_as_the_finger_lifts():
+    st = DrawingStation(W, H)
+    assert st.pointer("press", *centre(st.canvas), 0.0, "attract") == ""   # not on the button
+    assert st.pointer("press", *centre(st.invite_box), 0.0, "choosing") == ""  # only on attract
+    assert st.pointer("press", *centre(st.invite_box), 0.0, "attract") == "open" and st.active
+    body, arms = body_and_arms(st)
+    cx, cy = centre(st.canvas)
+
+    def draw(points, t=1.0):
+        out = [st.pointer(k, x, y, t, "drawing") for k, x, y in drag(points)]
+        return out[-1]
+    assert draw(ellipse(cx, cy, 0.03 * H, 0.03 * H)) == "refused" and st.refusal == "small"
+    assert draw(ellipse(cx, cy, 0.2 * H, 0.15 * H, turns=0.7)) == "refused" and st.refusal == "open"
+    eight = np.concatenate([ellipse(cx - 0.1 * H, cy, 0.1 * H, 0.08 * H), ellipse(cx + 0.1 * H, cy, 0.1 * H, 0.08 * H)[::-1]])
+    eight = np.concatenate([eight, eight[:1]])
+    assert draw(eight) == "refused" and st.refusal == "crossing"
+    assert not st.strokes
+    assert st.pointer("press", *centre(st.done_box), 1.0, "drawing") == ""  # nothing drawn: done does nothing
+    assert draw(body) == "stroke"
+    far_away = ellipse(st.canvas[0] + 0.12 * H, st.canvas[1] + 0.1 * H, 0.07 * H, 0.05 * H)
+    assert draw(far_away) == "refused" and st.refusal == "apart"
+    assert draw(arms[0]) == "stroke" and draw(arms[1]) == "stroke" and len(st.strokes) == 3
+    img = np.asarray(st.picture(1.5))
+    assert img.shape == (H, W, 3)
+    # The refusal picture is up (its red frame), then goes.
+    assert (np.abs(img.astype(int) - (230, 70, 60)).max(axis=2) < 30).sum() > 200
+    st.update(1.0 + 3.0)
+    assert st.refusal == ""
+    assert st.pointer("press", *centre(st.again_box), 5.0, "drawing") == "again" and not st.strokes
+    # Untouched for the timeout: back to attract.
+    st.update(5.0 + st.timeout + 0.1)
+    assert not st.active
+
+
+def test_outlines_in_metres_keep_the_drawing_upright_and_the_canvas_a_metre_tall():
+    st = DrawingStation(W, H)
+    c = st.canvas
+    m = st.metres(np.array([[c[0], c[1]], [c[2], c[3]], [0.5 * (c[0] + c[2]), 0.5 * (c[1] + c[3])]]))
+    assert m[0, 1] == pytest.approx(1.0) and m[1, 1] == pytest.approx(0.0)  # the top is up
+    assert m[0, 0] < 0 < m[1, 0]
+    assert m[2] == pytest.approx([0.0, 0.5])
+
+
+@pytest.mark.slow
+def test_a_drawn_creature_joins_the_stage_is_chosen_and_comes_back_after_a_restart(tmp_path):
+    cfg = kiosk_config(tmp_path / "state", screen={"width": W, "height": H},
+                       draw={"enabled": True},
+                       creature=[{"target": "squid", "attract_stream": ""}], kiosk={"attract_after_seconds": 2.0})
+    made = {}
+
+    def on_frame(k):
+        if k.now > 1.0 and "drawn" not in made:
+            st = k.drawn.station
+            k.drawn.pointer([("press", *centre(st.invite_box))], k.now)
+            assert st.active and k.director.update(k.now) == "drawing"
+            body, arms = body_and_arms(st)
+            for s in (body, *arms):
+                k.drawn.pointer(drag(s), k.now)
+            k.drawn.pointer([("press", *centre(st.done_box))], k.now)
+            made["drawn"] = k.now
+            assert not st.active
+    # A child arrives after the drawing, arms out: the creature just drawn is theirs.
+    k = run_plan(cfg, [child(1, 4.0, "wide", play=3.0)], seconds=16.0, on_frame=on_frame, draw=True, lazy=True)
+    try:
+        names = [s.name for s in k.stages]
+        assert names == ["squid", "drawn-1"]
+        drawn = k.stages[1].session
+        assert drawn.next_tick == k.stages[0].session.next_tick  # in step with the others
+        assert len(drawn.character.shapes()) == 1                 # the arms merged onto the body
+        assert sum(n.startswith("part") for n in drawn.character.skeleton.names) >= 6
+        assert k.snapshot()["drawing"]["made"] == 1
+    finally:
+        k.close()
+    state = tmp_path / "state"
+    events = [json.loads(line) for line in (state / "kiosk-state.jsonl").read_text().splitlines()]
+    assert any(e["event"] == "drawn" and e["creature"] == "drawn-1" and e["parts"] == 3 for e in events)
+    sel = [e for e in events if e["event"] == "select"]
+    # Arms out: the two arms drawn, from the body between them.
+    assert sel and sel[0]["creature"] == "drawn-1" and {n.split("_")[0] for n in sel[0]["part"]} == {"part1", "part2"}
+    # The session log says how it was made: three sketch edits, body first.
+    entries = [json.loads(line) for line in (state / "kiosk-sessions.jsonl").read_text().splitlines()]
+    sketches = [e for e in entries if e["creature"] == "drawn-1" and e["do"] == "edit" and e.get("op") == "sketch"]
+    assert [e["name"] for e in sketches] == ["body", "part1", "part2"]
+    assert all(e["ok"] for e in sketches)
+    # A restart the same day: the drawn creature is on the stage again.
+    k2 = run_plan(cfg, [], seconds=1.0, draw=True, lazy=True)
+    try:
+        assert [s.name for s in k2.stages] == ["squid", "drawn-1"]
+        assert k2.stages[1].session.character.skeleton.joint_count == drawn.character.skeleton.joint_count
+    finally:
+        k2.close()
