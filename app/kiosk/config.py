@@ -224,7 +224,8 @@ SECTIONS: dict[str, list[Key]] = {
                                       "finger or the mouse (one closed outline per part), which then joins the stage"),
         Key("timeout_seconds", "seconds", 45.0, "the drawing screen goes back to attract mode after this long untouched"),
         Key("keep", "drawings", 2, "drawn creatures on the stage at once, kept for the day (the oldest goes)"),
-        Key("drive", "drive", {"arms": ["*"]}, "what a child's body may drive on a drawn creature (as [[creature]] drive)"),
+        Key("drive", "drive", {"arms": ["part*"]}, "what a child's body may drive on a drawn creature (as [[creature]] "
+                                                   "drive): the parts drawn after the body, part1_*, part2_*..."),
     ],
     "watchdog": [
         Key("stall_seconds", "stall", 2.0,

@@ -8,7 +8,8 @@ Every stroke is checked when the finger lifts, and a bad one (too small, not clo
 itself, apart from the body) is dropped with a picture saying what to do instead, never an
 error. On done :func:`sketch_creature` turns the outlines into a rigged creature with the
 sketch modelling, as the session's own ``sketch`` edits (so its log says how it was made): the
-body on an empty session, each part merged onto the body's nearest joint where it touches.
+body on an empty session, each part merged onto the body where it touches, hung from the body's
+root joint.
 
 Strokes are frame pixels ((N, 2) float64, y down); the creature is drawn in the front view,
 the canvas's height one metre (:meth:`DrawingStation.metres`).
@@ -186,8 +187,9 @@ class DrawingStation:
         _pencil(d, x0 + 0.72 * (x1 - x0), y0 + 0.3 * (y1 - y0), 0.35 * (x1 - x0))
 
     def picture(self, now: float) -> Image.Image:
-        """The drawing screen: paper, the strokes (the body dark, each part in a colour), the pen
-        stroke in progress, the tick and the round arrow, a refusal picture when one is due."""
+        """The drawing screen: paper, the strokes (each in the colour its part of the creature will
+        have: what the child draws is what comes to life), the pen stroke in progress, the tick
+        and the round arrow, a refusal picture when one is due."""
         img = pics.gradient(self.w, self.h, DESK, (90, 140, 200))
         d = ImageDraw.Draw(img)
         c = self.canvas
@@ -195,8 +197,8 @@ class DrawingStation:
         width = max(int(0.012 * self.h), 2)
         for i, s in enumerate(self.strokes):
             pts = [tuple(p) for p in s]
-            colour = PEN if i == 0 else PART_COLOURS[(i - 1) % len(PART_COLOURS)]
-            fill = tuple(int(0.25 * v + 0.75 * 255) for v in colour)
+            colour = PART_COLOURS[i % len(PART_COLOURS)]
+            fill = tuple(int(0.55 * v + 0.45 * 255) for v in colour)
             d.polygon(pts, fill=fill)
             d.line(pts + [pts[0]], fill=colour, width=width, joint="curve")
         if self.pen is not None and len(self.pen) > 1:
@@ -312,13 +314,19 @@ def _finger(d: ImageDraw.ImageDraw, x: float, y: float, s: float) -> None:
 def sketch_creature(session, outlines: list[np.ndarray]) -> str:
     """Make the creature on an empty ``session`` from ``outlines`` (each (N, 2) metres in the
     front view, the body first) by its ``sketch`` edits: the body, then each part merged onto
-    the nearest joint. Returns "" when it is made, else the error of the edit that refused."""
+    it, hung from the body's root joint. Returns "" when it is made, else the error of the edit
+    that refused."""
     for i, pts in enumerate(outlines):
         args = {"op": "sketch", "view": "front", "name": "body" if i == 0 else f"part{i}",
                 "points": [[round(float(x), 4), round(float(y), 4)] for x, y in pts],
                 "color": [round(v / 255.0, 3) for v in (PART_COLOURS[i % len(PART_COLOURS)])]}
         if i:
-            args["onto"] = "nearest"
+            # The root, not the nearest joint: a round body is two joints either side of its
+            # middle, and matching roots a creature at whichever is nearer the middle — by a
+            # hair of the child's drawing. Arms hung from the other one would turn at the
+            # body's root on the way there, and no child's pose could pick them.
+            sk = session.character.skeleton
+            args["onto"] = sk.names[sk.roots()[0]]
         entry = session.execute("edit", args)
         if not entry["ok"]:
             return str(entry["error"])

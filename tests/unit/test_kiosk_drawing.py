@@ -25,12 +25,39 @@ def drag(points):
     return [("press", *points[0])] + [("drag", *p) for p in points[1:]] + [("release", *points[-1])]
 
 
-def body_and_arms(st: DrawingStation):
+def body_and_arms(st: DrawingStation, longer: int = 0):
+    """A round body, an arm either side; ``longer`` -1 or 1: that arm a little longer (no
+    child draws both the same)."""
     c = st.canvas
     cx, cy = 0.5 * (c[0] + c[2]), 0.5 * (c[1] + c[3])
     body = ellipse(cx, cy, 0.17 * H, 0.13 * H)
-    arms = [ellipse(cx + sx * 0.31 * H, cy - 0.03 * H, 0.16 * H, 0.04 * H) for sx in (-1, 1)]
+    more = [0.03 * H if sx == longer else 0.0 for sx in (-1, 1)]
+    arms = [ellipse(cx + sx * (0.31 * H + m), cy - 0.03 * H, 0.16 * H + m, 0.04 * H) for sx, m in zip((-1, 1), more)]
     return body, arms
+
+
+def draw_then_play(tmp_path, longer: int = 0, seconds: float = 16.0):
+    """A kiosk on the squid whose drawing station gets a body and two arms at 1 s; a child
+    arrives at 4 s, arms out. Returns the kiosk (not closed) and its config."""
+    cfg = kiosk_config(tmp_path / "state", screen={"width": W, "height": H},
+                       draw={"enabled": True},
+                       creature=[{"target": "squid", "attract_stream": ""}], kiosk={"attract_after_seconds": 2.0})
+    made = {}
+
+    def on_frame(k):
+        if k.now > 1.0 and "drawn" not in made:
+            st = k.drawn.station
+            k.drawn.pointer([("press", *centre(st.invite_box))], k.now)
+            assert st.active and k.director.update(k.now) == "drawing"
+            body, arms = body_and_arms(st, longer)
+            for s in (body, *arms):
+                k.drawn.pointer(drag(s), k.now)
+            k.drawn.pointer([("press", *centre(st.done_box))], k.now)
+            made["drawn"] = k.now
+            assert not st.active
+    # A child arrives after the drawing, arms out: the creature just drawn is theirs.
+    return run_plan(cfg, [child(1, 4.0, "wide", play=3.0)], seconds=seconds, on_frame=on_frame, draw=True,
+                    lazy=True), cfg
 
 
 def centre(box):
@@ -82,24 +109,7 @@ def test_outlines_in_metres_keep_the_drawing_upright_and_the_canvas_a_metre_tall
 
 @pytest.mark.slow
 def test_a_drawn_creature_joins_the_stage_is_chosen_and_comes_back_after_a_restart(tmp_path):
-    cfg = kiosk_config(tmp_path / "state", screen={"width": W, "height": H},
-                       draw={"enabled": True},
-                       creature=[{"target": "squid", "attract_stream": ""}], kiosk={"attract_after_seconds": 2.0})
-    made = {}
-
-    def on_frame(k):
-        if k.now > 1.0 and "drawn" not in made:
-            st = k.drawn.station
-            k.drawn.pointer([("press", *centre(st.invite_box))], k.now)
-            assert st.active and k.director.update(k.now) == "drawing"
-            body, arms = body_and_arms(st)
-            for s in (body, *arms):
-                k.drawn.pointer(drag(s), k.now)
-            k.drawn.pointer([("press", *centre(st.done_box))], k.now)
-            made["drawn"] = k.now
-            assert not st.active
-    # A child arrives after the drawing, arms out: the creature just drawn is theirs.
-    k = run_plan(cfg, [child(1, 4.0, "wide", play=3.0)], seconds=16.0, on_frame=on_frame, draw=True, lazy=True)
+    k, cfg = draw_then_play(tmp_path)
     try:
         names = [s.name for s in k.stages]
         assert names == ["squid", "drawn-1"]
@@ -128,3 +138,17 @@ def test_a_drawn_creature_joins_the_stage_is_chosen_and_comes_back_after_a_resta
         assert k2.stages[1].session.character.skeleton.joint_count == drawn.character.skeleton.joint_count
     finally:
         k2.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("longer", [-1, 1], ids=["left_arm_longer", "right_arm_longer"])
+def test_arms_out_pick_the_two_arms_drawn_whichever_is_longer(tmp_path, longer):
+    # Matching roots a creature at its joint nearest the middle: a drawing a little lopsided
+    # one way or the other moves that joint from one side of the body to the other; the arms
+    # must be there to pick either way, and the body is not a part to drive.
+    k, _ = draw_then_play(tmp_path, longer, seconds=12.0)
+    k.close()
+    sel = [json.loads(line) for line in (tmp_path / "state" / "kiosk-state.jsonl").read_text().splitlines()]
+    sel = [e for e in sel if e["event"] == "select"]
+    assert sel and sel[0]["creature"] == "drawn-1"
+    assert {n.split("_")[0] for n in sel[0]["part"]} == {"part1", "part2"}, sel[0]
