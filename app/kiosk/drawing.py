@@ -346,11 +346,22 @@ def fast_forward(session, tick: int) -> None:
         session._ticks = tick
 
 
+def _forget(path: str) -> None:
+    """Remove a drawn creature's file; one that will not go is logged, never an error."""
+    try:
+        os.remove(path)
+    except FileNotFoundError:
+        pass
+    except OSError as e:
+        log.warning("drawn creature %s: cannot remove it: %s", path, e.strerror or e)
+
+
 class DrawnCreatures:
     """The drawn creatures of today on ``kiosk``'s stage: made from a finished drawing
     (:meth:`add`), saved as ``state_dir/drawn/DATE-N.animesh`` and, after a restart on the same
     day, loaded again (:meth:`load_today`); at most ``[draw] keep`` at once, the oldest (without
-    a child on it) goes."""
+    a child on it) goes, and its file with it. Files of other days go at the start: the folder
+    never holds more than the creatures on the stage (a kiosk runs for months)."""
 
     def __init__(self, kiosk, station: DrawingStation) -> None:
         self.kiosk = kiosk
@@ -389,7 +400,13 @@ class DrawnCreatures:
         tick; an unreadable one is logged and left out."""
         top = max(s.session.next_tick for s in self.kiosk.stages)
         stages = []
-        for path in self.saved_today()[-self.cfg.keep:]:
+        wanted = self.saved_today()[-self.cfg.keep:]
+        if os.path.isdir(self.folder):
+            for f in os.listdir(self.folder):
+                path = os.path.join(self.folder, f)
+                if f.endswith(".animesh") and path not in wanted:
+                    _forget(path)
+        for path in wanted:
             name = "drawn-" + os.path.splitext(os.path.basename(path))[0].rpartition("-")[2]
             session = self._session(name)
             entry = session.execute("load", {"target": path})
@@ -463,6 +480,7 @@ class DrawnCreatures:
             drawn.remove(old)
             stages.remove(old)
             old.session.close()
+            _forget(old.cfg.target)
 
     def status(self) -> dict:
         st = self.station

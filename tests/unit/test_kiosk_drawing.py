@@ -152,3 +152,24 @@ def test_arms_out_pick_the_two_arms_drawn_whichever_is_longer(tmp_path, longer):
     sel = [e for e in sel if e["event"] == "select"]
     assert sel and sel[0]["creature"] == "drawn-1"
     assert {n.split("_")[0] for n in sel[0]["part"]} == {"part1", "part2"}, sel[0]
+
+
+@pytest.mark.slow
+def test_the_drawn_folder_holds_only_the_creatures_on_the_stage(tmp_path):
+    drawn = tmp_path / "state" / "drawn"
+    drawn.mkdir(parents=True)
+    (drawn / "2020-01-01-1.animesh").write_text("{}")  # a drawing of another day
+    cfg = kiosk_config(tmp_path / "state", screen={"width": W, "height": H}, draw={"enabled": True, "keep": 1},
+                       creature=[{"target": "squid", "attract_stream": ""}])
+    k = run_plan(cfg, [], seconds=0.5, draw=True, lazy=True)
+    try:
+        assert not list(drawn.iterdir())
+        st = k.drawn.station
+        body, arms = body_and_arms(st)
+        outlines = [st.metres(s) for s in (body, *arms)]
+        assert k.drawn.add(outlines, k.now) == "" and k.drawn.add(outlines[:2], k.now) == ""
+        # keep = 1: the second drawing took the first one's place, on the stage and on disk.
+        assert [s.name for s in k.stages] == ["squid", "drawn-2"]
+        assert [f.name.rpartition("-")[2] for f in drawn.iterdir()] == ["2.animesh"]
+    finally:
+        k.close()
