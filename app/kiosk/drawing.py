@@ -159,8 +159,10 @@ class DrawingStation:
         return bool((a & b).any() or a[ix[:, 1], ix[:, 0]].any())
 
     def update(self, now: float) -> bool:
-        """Close the screen after ``timeout`` untouched; returns whether it is still open."""
-        if self.active and self.pen is None and now - self.touched > self.timeout:
+        """Close the screen after ``timeout`` without a pointer event; returns whether it is
+        still open. A finger down that stopped moving counts as untouched: a touch screen that
+        lost a release (or a hand left resting on it) must not hold the kiosk on this screen."""
+        if self.active and now - self.touched > self.timeout:
             self.close()
         if self.refusal and now > self.refusal_until:
             self.refusal = ""

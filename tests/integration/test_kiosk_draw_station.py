@@ -73,6 +73,37 @@ def draw_stroke(display: str, points: np.ndarray) -> None:
     xdotool(display, *args, "sleep", "0.05", "mouseup", "1")
 
 
+def region(img: np.ndarray, box) -> np.ndarray:
+    """The part of a screenshot a frame-pixel box (x0, y0, x1, y1) is shown on."""
+    x0, y0 = on_screen(*box[:2])
+    x1, y1 = on_screen(*box[2:])
+    return img[y0:y1, x0:x1]
+
+
+def button_wrong(img: np.ndarray, st: DrawingStation) -> str:
+    """"" when the attract screen shows the drawing button (paper in an orange frame), else what
+    is missing."""
+    button = region(img, st.invite_box)
+    paper, frame = near(button, (255, 252, 240), 12).mean(), near(button, PART_COLOURS[0], 40).sum()
+    return "" if paper > 0.3 and frame > 50 else f"no drawing button: paper {paper:.2f}, frame {frame} px"
+
+
+def drawing_wrong(img: np.ndarray, st: DrawingStation) -> str:
+    """"" when the paper shows the body in the middle and an arm either side, each in the colour
+    the creature will have, else what is missing."""
+    paper = region(img, st.canvas)
+    third, half = paper.shape[1] // 3, paper.shape[1] // 2
+    if near(paper, (255, 252, 240), 12).mean() <= 0.4:
+        return "no paper"
+    for what, colour, where in (("body", PART_COLOURS[0], slice(third, 2 * third)),
+                                ("left arm", PART_COLOURS[1], slice(0, half)),
+                                ("right arm", PART_COLOURS[2], slice(half, None))):
+        here = near(paper[:, where], colour, 40).sum()
+        if here <= 150 or here <= 4 * (near(paper, colour, 40).sum() - here):
+            return f"the {what}: {here} px where it was drawn, {near(paper, colour, 40).sum() - here} elsewhere"
+    return ""
+
+
 def drawing(http: int) -> dict:
     return (status(http) or {}).get("drawing") or {}
 
@@ -120,8 +151,12 @@ port = {udp}
                           timeout=180, step=0.3), "the kiosk did not come up"
         alive()
         assert status(http)["backend"] == "window"
-        time.sleep(0.5)  # a frame or two of attract on the screen: the picture is what is tested
-        shots["attract"] = screenshot(xvfb)
+
+        def shows(name: str, wrong) -> bool:
+            shots[name] = screenshot(xvfb)
+            return not wrong(shots[name], st)
+        assert wait_until(lambda: shows("attract", button_wrong), timeout=30, step=0.2), \
+            button_wrong(shots["attract"], st)
         # The child touches the button in the corner: the drawing screen.
         press(xvfb, st.invite_box)
         assert wait_until(lambda: (status(http) or {}).get("screen") == "drawing" or kiosk.poll() is not None,
@@ -134,8 +169,8 @@ port = {udp}
                               timeout=30, step=0.2), f"stroke {i + 1} not taken: {drawing(http)}"
             alive()
         assert drawing(http)["refused"] == 0
-        time.sleep(0.5)
-        shots["drawing"] = screenshot(xvfb)
+        assert wait_until(lambda: shows("drawing", drawing_wrong), timeout=30, step=0.2), \
+            drawing_wrong(shots["drawing"], st)
         press(xvfb, st.done_box)
         assert wait_until(lambda: drawing(http).get("made") == 1 or kiosk.poll() is not None, timeout=60,
                           step=0.3), f"the drawing did not become a creature: {drawing(http)}"
@@ -171,24 +206,7 @@ port = {udp}
         for name, img in shots.items():
             Image.fromarray(img).save(tmp_path / f"screen-{name}.png")
 
-    pic = {name: img[TOP:TOP + 450] for name, img in shots.items()}
-    # Attract: the button in the corner, paper with an orange frame.
-    x0, y0 = on_screen(*st.invite_box[:2])
-    x1, y1 = on_screen(*st.invite_box[2:])
-    button = shots["attract"][y0:y1, x0:x1]
-    assert near(button, (255, 252, 240), 12).mean() > 0.3 and near(button, PART_COLOURS[0], 40).sum() > 50
-    # The drawing as the child sees it: paper, the body in the middle, an arm either side, each
-    # in the colour the creature will have.
-    x0, y0 = on_screen(*st.canvas[:2])
-    x1, y1 = on_screen(*st.canvas[2:])
-    paper = shots["drawing"][y0:y1, x0:x1]
-    third, half = paper.shape[1] // 3, paper.shape[1] // 2
-    assert near(paper, (255, 252, 240), 12).mean() > 0.4
-    for colour, where in ((PART_COLOURS[0], slice(third, 2 * third)), (PART_COLOURS[1], slice(0, half)),
-                          (PART_COLOURS[2], slice(half, None))):
-        here = near(paper[:, where], colour, 40).sum()
-        assert here > 150 and here > 4 * (near(paper, colour, 40).sum() - here), (colour, here)
-    assert near(pic["performing"], (255, 252, 240), 12).mean() < 0.2           # back to the creatures
+    assert near(shots["performing"][TOP:TOP + 450], (255, 252, 240), 12).mean() < 0.2  # back to the creatures
 
     state = tmp_path / "state"
     events = [json.loads(line) for line in (state / "kiosk-state.jsonl").read_text().splitlines()]

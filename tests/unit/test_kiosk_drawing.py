@@ -96,6 +96,12 @@ def test_strokes_are_checked_as_the_finger_lifts():
     # Untouched for the timeout: back to attract.
     st.update(5.0 + st.timeout + 0.1)
     assert not st.active
+    # A finger down that never lifts (a touch screen that lost the release) closes it too.
+    st.pointer("press", *centre(st.invite_box), 100.0, "attract")
+    st.pointer("press", *centre(st.canvas), 101.0, "drawing")
+    st.pointer("drag", centre(st.canvas)[0] + 20, centre(st.canvas)[1], 102.0, "drawing")
+    assert st.update(102.0 + st.timeout - 1.0) and st.pen is not None
+    assert not st.update(102.0 + st.timeout + 0.1)
 
 
 def test_outlines_in_metres_keep_the_drawing_upright_and_the_canvas_a_metre_tall():
