@@ -372,6 +372,7 @@ class DrawnCreatures:
         self.folder = os.path.join(kiosk.cfg.state_dir, "drawn")
         self.made = 0
         self.refused = 0
+        self.day = self._today()
 
     @staticmethod
     def _today() -> str:
@@ -423,8 +424,28 @@ class DrawnCreatures:
             log.info("drawn creatures of today back on the stage: %s", ", ".join(s.name for s in stages))
         return stages
 
+    def new_day(self) -> None:
+        """After midnight, yesterday's drawn creatures leave the stage (each as soon as no child
+        is on it) and their files go: a drawing stays for the day it was drawn."""
+        today = self._today()
+        if today == self.day:
+            return
+        performers = list(self.kiosk.director.performers.values())
+        old = [s for s in self.kiosk.stages if getattr(s.cfg, "drawn", False)
+               and not any(p.stage is s for p in performers)
+               and not os.path.basename(s.cfg.target).startswith(today + "-")]
+        for s in old:
+            self.kiosk.stages.remove(s)
+            s.session.close()
+            _forget(s.cfg.target)
+            log.info("drawn creature %s: a drawing of yesterday leaves the stage", s.name)
+        if not any(getattr(s.cfg, "drawn", False) and not os.path.basename(s.cfg.target).startswith(today + "-")
+                   for s in self.kiosk.stages):
+            self.day = today
+
     def pointer(self, events: list[tuple[str, float, float]], now: float) -> None:
         """The mouse (or touch) events of a frame, in frame pixels."""
+        self.new_day()
         st = self.station
         for kind, x, y in events:
             what = st.pointer(kind, x, y, now, self.kiosk.director.screen)

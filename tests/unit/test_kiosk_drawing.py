@@ -161,7 +161,7 @@ def test_arms_out_pick_the_two_arms_drawn_whichever_is_longer(tmp_path, longer):
 
 
 @pytest.mark.slow
-def test_the_drawn_folder_holds_only_the_creatures_on_the_stage(tmp_path):
+def test_the_drawn_folder_holds_only_the_creatures_on_the_stage_of_the_day(tmp_path, monkeypatch):
     drawn = tmp_path / "state" / "drawn"
     drawn.mkdir(parents=True)
     (drawn / "2020-01-01-1.animesh").write_text("{}")  # a drawing of another day
@@ -177,5 +177,11 @@ def test_the_drawn_folder_holds_only_the_creatures_on_the_stage(tmp_path):
         # keep = 1: the second drawing took the first one's place, on the stage and on disk.
         assert [s.name for s in k.stages] == ["squid", "drawn-2"]
         assert [f.name.rpartition("-")[2] for f in drawn.iterdir()] == ["2.animesh"]
+        # Midnight: yesterday's drawing leaves the stage, and its file goes.
+        monkeypatch.setattr(type(k.drawn), "_today", staticmethod(lambda: "2099-01-01"))
+        k.drawn.pointer([], k.now)
+        assert [s.name for s in k.stages] == ["squid"] and not list(drawn.iterdir())
+        k.draw_next()
+        assert k.frame(1.0 / 30) == "attract" and k.display.frame is not None  # the squid alone
     finally:
         k.close()
