@@ -417,7 +417,7 @@ class DrawnCreatures:
                 log.warning("drawn creature %s: %s: left out", path, entry["error"])
                 session.close()
                 continue
-            session.own_takes = len(session.character.takes)
+            session.own_takes = 0  # a drawing comes with no takes: any it has are children's
             fast_forward(session, top)
             stages.append(Stage(name, session, self._creature_cfg(name, path)))
         if stages:

@@ -213,6 +213,10 @@ class Kiosk:
         st = next((s for s in self.stages if s.name == name), None)
         if st is None:
             return
+        if getattr(st.cfg, "drawn", False):
+            # A drawn creature keeps its takes in its own file: they go with it.
+            st.session.execute("save", {"path": st.cfg.target})
+            return
         os.makedirs(self.takes_dir, exist_ok=True)
         project, meta = self._saved_takes(name)
         st.session.execute("save", {"path": project})

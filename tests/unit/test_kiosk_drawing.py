@@ -36,12 +36,13 @@ def body_and_arms(st: DrawingStation, longer: int = 0):
     return body, arms
 
 
-def draw_then_play(tmp_path, longer: int = 0, seconds: float = 16.0):
+def draw_then_play(tmp_path, longer: int = 0, seconds: float = 16.0, **kiosk):
     """A kiosk on the squid whose drawing station gets a body and two arms at 1 s; a child
-    arrives at 4 s, arms out. Returns the kiosk (not closed) and its config."""
+    arrives at 4 s, arms out (``kiosk``: more [kiosk] keys). Returns the kiosk (not closed) and
+    its config."""
     cfg = kiosk_config(tmp_path / "state", screen={"width": W, "height": H},
-                       draw={"enabled": True},
-                       creature=[{"target": "squid", "attract_stream": ""}], kiosk={"attract_after_seconds": 2.0})
+                       draw={"enabled": True}, creature=[{"target": "squid", "attract_stream": ""}],
+                       kiosk={"attract_after_seconds": 2.0, **kiosk})
     made = {}
 
     def on_frame(k):
@@ -185,3 +186,22 @@ def test_the_drawn_folder_holds_only_the_creatures_on_the_stage_of_the_day(tmp_p
         assert k.frame(1.0 / 30) == "attract" and k.display.frame is not None  # the squid alone
     finally:
         k.close()
+
+
+@pytest.mark.slow
+def test_with_recording_a_drawn_creature_plays_its_makers_take_for_the_day(tmp_path):
+    k, cfg = draw_then_play(tmp_path, seconds=18.0, record=True, grace_seconds=1.0)
+    try:
+        drawn = k.stages[1]
+        assert drawn.name == "drawn-1" and len(drawn.session.character.takes) == 1
+        assert drawn.attract and drawn.session.timeline.playing  # back in attract mode, playing it
+    finally:
+        k.close()
+    state = tmp_path / "state"
+    assert not (state / "takes" / "drawn-1.animesh").exists()  # the take is in the drawing's own file
+    k2 = run_plan(cfg, [], seconds=1.0, draw=True, lazy=True)
+    try:
+        again = k2.stages[1].session
+        assert len(again.character.takes) == 1 and again.own_takes == 0
+    finally:
+        k2.close()
