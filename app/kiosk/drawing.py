@@ -6,32 +6,21 @@ round arrow). Untouched for ``timeout_seconds`` it goes back to attract mode.
 
 Every stroke is checked when the finger lifts, and a bad one (too small, not closed, crossing
 itself, apart from the body) is dropped with a picture saying what to do instead, never an
-error. On done :func:`sketch_creature` turns the outlines into a rigged creature with the
-sketch modelling, as the session's own ``sketch`` edits (so its log says how it was made): the
-body on an empty session, each part merged onto the body where it touches, hung from the body's
-root joint.
+error. On done app.kiosk.drawn makes the creature; until it is ready (about a second) the
+paper shows sparkles going round the drawing and takes no input (:attr:`making`).
 
 Strokes are frame pixels ((N, 2) float64, y down); the creature is drawn in the front view,
 the canvas's height one metre (:meth:`DrawingStation.metres`).
 """
 from __future__ import annotations
 
-import datetime
-import logging
 import math
-import os
-import time
-from types import SimpleNamespace
 
 import numpy as np
 from PIL import Image, ImageDraw
 
 from animesh.app.kiosk import pictures as pics
-from animesh.app.kiosk.director import Stage
-from animesh.app.kiosk.stage import KioskSession
 from animesh.systems.modeling.stroke import StrokeError, clean_stroke
-
-log = logging.getLogger("animesh.kiosk")
 
 PAPER = (255, 252, 240)
 DESK = (120, 170, 220)
@@ -64,6 +53,7 @@ class DrawingStation:
         self.touched = 0.0
         self.refusal = ""
         self.refusal_until = 0.0
+        self.making = False  # the drawing is being made into a creature: no input, no timeout
         h = self.h
         m = int(0.04 * h)
         side = int(0.2 * h)
@@ -82,9 +72,10 @@ class DrawingStation:
 
     def open(self, now: float) -> None:
         self.active, self.strokes, self.pen, self.touched, self.refusal = True, [], None, now, ""
+        self.making = False
 
     def close(self) -> None:
-        self.active, self.strokes, self.pen, self.refusal = False, [], None, ""
+        self.active, self.strokes, self.pen, self.refusal, self.making = False, [], None, "", False
 
     def pointer(self, kind: str, x: float, y: float, now: float, screen: str) -> str:
         """One mouse event (``kind`` "press", "drag" or "release"; frame pixels). Returns what
@@ -93,6 +84,8 @@ class DrawingStation:
             if kind == "press" and screen in ("attract", "waiting") and self._inside(self.invite_box, x, y):
                 self.open(now)
                 return "open"
+            return ""
+        if self.making:
             return ""
         self.touched = now
         if kind == "press":
@@ -162,7 +155,7 @@ class DrawingStation:
         """Close the screen after ``timeout`` without a pointer event; returns whether it is
         still open. A finger down that stopped moving counts as untouched: a touch screen that
         lost a release (or a hand left resting on it) must not hold the kiosk on this screen."""
-        if self.active and now - self.touched > self.timeout:
+        if self.active and not self.making and now - self.touched > self.timeout:
             self.close()
         if self.refusal and now > self.refusal_until:
             self.refusal = ""
@@ -216,11 +209,27 @@ class DrawingStation:
                     d.ellipse((p[0] - width, p[1] - width, p[0] + width, p[1] + width), fill=(150, 150, 160))
             a = 2 * math.pi * t
             _finger(d, cx + r * math.cos(a), cy + 0.7 * r * math.sin(a), 0.12 * self.h)
+        if self.making:
+            self._sparkles(d, now)
         _button(d, self.done_box, OK_GREEN if self.strokes else (170, 190, 175), "tick")
         _button(d, self.again_box, AGAIN_BLUE, "again")
         if self.refusal:
             self._refusal(img, d)
         return img
+
+    def _sparkles(self, d: ImageDraw.ImageDraw, now: float) -> None:
+        """Stars in the parts' colours going round the drawing: it is coming to life."""
+        pts = np.concatenate(self.strokes)
+        (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+        cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+        rx, ry = 0.5 * (x1 - x0) + 0.06 * self.h, 0.5 * (y1 - y0) + 0.06 * self.h
+        for k in range(10):
+            a = 2 * math.pi * (k / 10 + now / 2.5)
+            r = (0.018 + 0.01 * math.sin(2 * math.pi * (now * 1.5 + k / 3))) * self.h
+            x, y = cx + rx * math.cos(a), cy + ry * math.sin(a)
+            star = [(x + (r if j % 2 == 0 else 0.4 * r) * math.cos(math.pi * j / 4),
+                     y + (r if j % 2 == 0 else 0.4 * r) * math.sin(math.pi * j / 4)) for j in range(8)]
+            d.polygon(star, fill=PART_COLOURS[k % len(PART_COLOURS)])
 
     def _refusal(self, img: Image.Image, d: ImageDraw.ImageDraw) -> None:
         c = self.canvas
@@ -311,201 +320,3 @@ def _finger(d: ImageDraw.ImageDraw, x: float, y: float, s: float) -> None:
                         outline=pics.INK, width=1)
     d.rounded_rectangle((x - 0.2 * s, y + 0.35 * s, x + 0.25 * s, y + 0.85 * s), radius=0.12 * s,
                         fill=pics.SKIN, outline=pics.INK, width=1)
-
-
-def sketch_creature(session, outlines: list[np.ndarray]) -> str:
-    """Make the creature on an empty ``session`` from ``outlines`` (each (N, 2) metres in the
-    front view, the body first) by its ``sketch`` edits: the body, then each part merged onto
-    it, hung from the body's root joint. Returns "" when it is made, else the error of the edit
-    that refused."""
-    for i, pts in enumerate(outlines):
-        args = {"op": "sketch", "view": "front", "name": "body" if i == 0 else f"part{i}",
-                "points": [[round(float(x), 4), round(float(y), 4)] for x, y in pts],
-                "color": [round(v / 255.0, 3) for v in (PART_COLOURS[i % len(PART_COLOURS)])]}
-        if i:
-            # The root, not the nearest joint: a round body is two joints either side of its
-            # middle, and matching roots a creature at whichever is nearer the middle — by a
-            # hair of the child's drawing. Arms hung from the other one would turn at the
-            # body's root on the way there, and no child's pose could pick them.
-            sk = session.character.skeleton
-            args["onto"] = sk.names[sk.roots()[0]]
-        entry = session.execute("edit", args)
-        if not entry["ok"]:
-            return str(entry["error"])
-    return ""
-
-
-def fast_forward(session, tick: int) -> None:
-    """Start a fresh session at ``tick`` (the other creatures' tick) instead of simulating
-    every tick from 0 to there (an empty creature has nothing to simulate; a day's kiosk time
-    is millions of ticks): tick 0 runs, then the session's counter and the engine's clock move
-    on together, before any command."""
-    session.step()
-    if tick > session.next_tick:
-        clock = session.loop.clock
-        clock.tick = tick - 1
-        clock.time = clock.tick * clock.dt
-        session._ticks = tick
-
-
-def _forget(path: str) -> None:
-    """Remove a drawn creature's file; one that will not go is logged, never an error."""
-    try:
-        os.remove(path)
-    except FileNotFoundError:
-        pass
-    except OSError as e:
-        log.warning("drawn creature %s: cannot remove it: %s", path, e.strerror or e)
-
-
-class DrawnCreatures:
-    """The drawn creatures of today on ``kiosk``'s stage: made from a finished drawing
-    (:meth:`add`), saved as ``state_dir/drawn/DATE-N.animesh`` and, after a restart on the same
-    day, loaded again (:meth:`load_today`); at most ``[draw] keep`` at once, the oldest (without
-    a child on it) goes, and its file with it. Files of other days go at the start: the folder
-    never holds more than the creatures on the stage (a kiosk runs for months)."""
-
-    def __init__(self, kiosk, station: DrawingStation) -> None:
-        self.kiosk = kiosk
-        self.cfg = kiosk.cfg.draw
-        self.station = station
-        self.folder = os.path.join(kiosk.cfg.state_dir, "drawn")
-        self.made = 0
-        self.refused = 0
-        self.day = self._today()
-
-    @staticmethod
-    def _today() -> str:
-        return datetime.date.fromtimestamp(time.time()).isoformat()
-
-    def _creature_cfg(self, name: str, path: str):
-        return SimpleNamespace(name=name, target=path, performers=self.kiosk.cfg.kiosk.performers,
-                               drive=self.cfg.drive, extend=False, attract_stream="", attract_bind=[], drawn=True)
-
-    def _session(self, name: str) -> KioskSession:
-        return KioskSession(self.kiosk.people, name=name, on_entry=lambda s, e: self.kiosk.logs.session(s.name, e))
-
-    def saved_today(self) -> list[str]:
-        """Today's saved drawings, oldest first."""
-        if not os.path.isdir(self.folder):
-            return []
-        day = self._today()
-        found = []
-        for f in os.listdir(self.folder):
-            stem, ext = os.path.splitext(f)
-            head, _, n = stem.rpartition("-")
-            if ext == ".animesh" and head == day and n.isdigit():
-                found.append((int(n), os.path.join(self.folder, f)))
-        return [p for _, p in sorted(found)]
-
-    def load_today(self) -> list[Stage]:
-        """Stages for today's saved drawings (the newest ``keep``), at the configured creatures'
-        tick; an unreadable one is logged and left out."""
-        top = max(s.session.next_tick for s in self.kiosk.stages)
-        stages = []
-        wanted = self.saved_today()[-self.cfg.keep:]
-        if os.path.isdir(self.folder):
-            for f in os.listdir(self.folder):
-                path = os.path.join(self.folder, f)
-                if f.endswith(".animesh") and path not in wanted:
-                    _forget(path)
-        for path in wanted:
-            name = "drawn-" + os.path.splitext(os.path.basename(path))[0].rpartition("-")[2]
-            session = self._session(name)
-            entry = session.execute("load", {"target": path})
-            if not entry["ok"]:
-                log.warning("drawn creature %s: %s: left out", path, entry["error"])
-                session.close()
-                continue
-            session.own_takes = 0  # a drawing comes with no takes: any it has are children's
-            fast_forward(session, top)
-            stages.append(Stage(name, session, self._creature_cfg(name, path)))
-        if stages:
-            log.info("drawn creatures of today back on the stage: %s", ", ".join(s.name for s in stages))
-        return stages
-
-    def new_day(self) -> None:
-        """After midnight, yesterday's drawn creatures leave the stage (each as soon as no child
-        is on it) and their files go: a drawing stays for the day it was drawn."""
-        today = self._today()
-        if today == self.day:
-            return
-        performers = list(self.kiosk.director.performers.values())
-        old = [s for s in self.kiosk.stages if getattr(s.cfg, "drawn", False)
-               and not any(p.stage is s for p in performers)
-               and not os.path.basename(s.cfg.target).startswith(today + "-")]
-        for s in old:
-            self.kiosk.stages.remove(s)
-            s.session.close()
-            _forget(s.cfg.target)
-            log.info("drawn creature %s: a drawing of yesterday leaves the stage", s.name)
-        if not any(getattr(s.cfg, "drawn", False) and not os.path.basename(s.cfg.target).startswith(today + "-")
-                   for s in self.kiosk.stages):
-            self.day = today
-
-    def pointer(self, events: list[tuple[str, float, float]], now: float) -> None:
-        """The mouse (or touch) events of a frame, in frame pixels."""
-        self.new_day()
-        st = self.station
-        for kind, x, y in events:
-            what = st.pointer(kind, x, y, now, self.kiosk.director.screen)
-            if what == "open":
-                self.kiosk.director.drawing_opened(now)
-            elif what == "refused":
-                self.refused += 1
-                self.kiosk.director.events({"t": round(now, 3), "event": "drawing_refused", "why": st.refusal})
-            elif what == "done":
-                why = self.add([st.metres(s) for s in st.strokes], now)
-                if why:
-                    st.refuse("failed", now)
-                else:
-                    st.close()
-
-    def add(self, outlines: list[np.ndarray], now: float) -> str:
-        """Make a creature of ``outlines`` (metres, the body first) and put it on the stage;
-        returns "" or why it could not be made (logged, nothing on the stage changes)."""
-        used = {int(p.rpartition("-")[2].split(".")[0]) for p in self.saved_today()}
-        used |= {int(s.name[6:]) for s in self.kiosk.stages if s.name[6:].isdigit() and s.name.startswith("drawn-")}
-        n = max(used, default=0) + 1
-        name = f"drawn-{n}"
-        session = self._session(name)
-        fast_forward(session, max(s.session.next_tick for s in self.kiosk.stages))
-        why = sketch_creature(session, outlines)
-        path = os.path.join(self.folder, f"{self._today()}-{n}.animesh")
-        if not why:
-            os.makedirs(self.folder, exist_ok=True)
-            saved = session.execute("save", {"path": path})
-            if not saved["ok"]:
-                log.warning("drawn creature %s: not saved: %s", name, saved["error"])
-        if why:
-            self.refused += 1
-            log.warning("a drawing could not become a creature: %s", why)
-            self.kiosk.director.events({"t": round(now, 3), "event": "drawing_refused", "why": why})
-            session.close()
-            return why
-        session.own_takes = 0
-        self.made += 1
-        stage = Stage(name, session, self._creature_cfg(name, path))
-        self._make_room()
-        self.kiosk.stages.append(stage)
-        self.kiosk.director.add_stage(stage, now, parts=len(outlines),
-                                      joints=session.character.skeleton.joint_count)
-        return ""
-
-    def _make_room(self) -> None:
-        stages = self.kiosk.stages
-        performers = list(self.kiosk.director.performers.values())
-        drawn = [s for s in stages if getattr(s.cfg, "drawn", False)]
-        while len(drawn) >= self.cfg.keep:
-            old = next((s for s in drawn if not any(p.stage is s for p in performers)), None)
-            if old is None:
-                return
-            drawn.remove(old)
-            stages.remove(old)
-            old.session.close()
-            _forget(old.cfg.target)
-
-    def status(self) -> dict:
-        st = self.station
-        return {"open": st.active, "strokes": len(st.strokes), "refusal": st.refusal, "made": self.made,
-                "refused": self.refused}

@@ -26,7 +26,8 @@ from PIL import Image
 from animesh.app.audience.publish import Audience, kiosk_view
 from animesh.app.kiosk.director import Director, Stage
 from animesh.app.kiosk.display import Display
-from animesh.app.kiosk.drawing import DrawingStation, DrawnCreatures
+from animesh.app.kiosk.drawing import DrawingStation
+from animesh.app.kiosk.drawn import DrawnCreatures
 from animesh.app.kiosk.logs import KioskLogs
 from animesh.app.kiosk.people import BodyRoute
 from animesh.app.kiosk.replay import LogPlayer, replay_stage
@@ -247,6 +248,7 @@ class Kiosk:
         self.now = s0.time
         if self.drawn is not None:
             self.drawn.pointer(self.display.pointer_events(), self.now)
+            self.drawn.update(self.now)
         screen = self.director.update(self.now)
         if self.audience is not None:
             self.audience.publish(*kiosk_view(self.director, self.stages))

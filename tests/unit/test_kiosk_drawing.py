@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from animesh.app.kiosk.drawing import DrawingStation
+from support.devtools import wait_until
 from support.kiosk_runs import child, kiosk_config, run_plan
 
 W, H = 480, 270
@@ -180,7 +181,7 @@ def test_the_drawn_folder_holds_only_the_creatures_on_the_stage_of_the_day(tmp_p
         assert [f.name.rpartition("-")[2] for f in drawn.iterdir()] == ["2.animesh"]
         # Midnight: yesterday's drawing leaves the stage, and its file goes.
         monkeypatch.setattr(type(k.drawn), "_today", staticmethod(lambda: "2099-01-01"))
-        k.drawn.pointer([], k.now)
+        k.drawn.update(k.now)
         assert [s.name for s in k.stages] == ["squid"] and not list(drawn.iterdir())
         k.draw_next()
         assert k.frame(1.0 / 30) == "attract" and k.display.frame is not None  # the squid alone
@@ -205,3 +206,30 @@ def test_with_recording_a_drawn_creature_plays_its_makers_take_for_the_day(tmp_p
         assert len(again.character.takes) == 1 and again.own_takes == 0
     finally:
         k2.close()
+
+
+@pytest.mark.slow
+def test_a_real_time_kiosk_makes_the_creature_off_the_frame_loop(tmp_path):
+    cfg = kiosk_config(tmp_path / "state", screen={"width": W, "height": H}, draw={"enabled": True},
+                       creature=[{"target": "squid", "attract_stream": ""}])
+    k = run_plan(cfg, [], seconds=0.5, draw=True, lazy=True)
+    try:
+        st = k.drawn.station
+        st.pointer("press", *centre(st.invite_box), k.now, "attract")
+        body, arms = body_and_arms(st)
+        for s in (body, *arms):
+            for kind, x, y in drag(s):
+                st.pointer(kind, x, y, k.now, "drawing")
+        assert k.drawn.add([st.metres(s) for s in st.strokes], k.now, wait=False) == ""
+        # While it is made: the drawing screen, sparkles on it, no input taken.
+        assert st.making and k.director.update(k.now) == "drawing" and k.snapshot()["drawing"]["making"]
+        assert st.pointer("press", *centre(st.again_box), k.now, "drawing") == "" and len(st.strokes) == 3
+        assert np.asarray(st.picture(k.now)).shape == (H, W, 3)
+
+        def placed():
+            k.drawn.update(k.now)
+            return len(k.stages) == 2
+        assert wait_until(placed, timeout=120, step=0.05)
+        assert k.stages[1].name == "drawn-1" and not st.active and k.director.update(k.now) == "attract"
+    finally:
+        k.close()
