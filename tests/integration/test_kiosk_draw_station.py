@@ -187,8 +187,9 @@ port = {udp}
         chosen = time.monotonic()
         performer = status(http)["performers"][0]
         assert performer["creature"] == "drawn-1"
-        # Four seconds of kiosk time of the drawn creature driven, however long the machine takes.
-        assert wait_until(lambda: len(a := watcher.since(chosen)) > 1 and a[-1][1] - a[0][1] > 4.0
+        # Nine seconds of kiosk time after the choice (the rest of the hold, then the arms
+        # swinging for at least five), however long the machine takes.
+        assert wait_until(lambda: len(a := watcher.since(chosen)) > 1 and a[-1][1] - a[0][1] > 9.0
                           or watcher.error is not None or kiosk.poll() is not None, timeout=120, step=0.2), \
             watcher.error
         assert watcher.error is None, watcher.error

@@ -23,7 +23,7 @@ from animesh.app.kiosk.visitors import FRAME_RATE, Move, Visitor
 # hint at the edge, the creature stays), a second (together), both leave (attract again), a
 # third child whose frames go NaN for a while (come closer) and who stays in the middle of the
 # view (for the bridge to be killed under them: nap). "drawn": the child who has just drawn a
-# creature steps up, holds arms out (the two arms drawn) for a good while, then swings them.
+# creature steps up, holds arms out (the two arms drawn) for 5 s, then swings them.
 SCENARIOS = {
     "screens": [
         Visitor(1, 3.0, [Move("enter", 1.5), Move("play", 4.0, pose="wide"), Move("hold", 3.0, pose="wide"),
@@ -38,7 +38,7 @@ SCENARIOS = {
                           Move("hold", 300.0, pose="wide")], x=0.0, seed=3),
     ],
     "drawn": [
-        Visitor(1, 0.5, [Move("enter", 1.5), Move("hold", 6.0, pose="wide"), Move("play", 300.0, pose="wide")],
+        Visitor(1, 0.5, [Move("enter", 1.5), Move("hold", 5.0, pose="wide"), Move("play", 300.0, pose="wide")],
                 x=0.0, seed=4, sway=0.02),
     ],
 }
