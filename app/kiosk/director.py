@@ -8,7 +8,8 @@ Once per frame, after the sessions ticked, :meth:`Director.update`:
 2. lets a performer not seen for ``grace_seconds`` go (their take, if recording is allowed,
    is kept; their part is free);
 3. runs each choosing performer's :class:`app.kiosk.choosing.Chooser`: the cycle gesture skips
-   the highlighted option, holding still for the dwell selects it (``take_part``);
+   the highlighted option, holding still for the dwell selects it (``take_part``), and so does
+   keeping the same option highlighted for ``steady_seconds`` while moving;
 4. gives each new body that is tracked well a creature (the one with the fewest performers
    that has room) and a colour of its own, up to ``performers`` at once;
 5. sends a creature that had nobody for ``attract_after_seconds`` back to attract mode (its
