@@ -26,6 +26,7 @@ from animesh.scenes.project import inspect_project, open_project
 from animesh.scenes.static_mesh import STATIC_SUFFIXES
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.retarget.chains import pose_at
+from animesh.systems.retarget.root_motion import shift_positions
 
 
 def add_arguments(p) -> None:
@@ -118,6 +119,7 @@ def _write_project_poses(path, out: str, character) -> None:
         raise UserError(f"{path}: has no takes or bound motion to write poses of")
     times = np.arange(int(np.floor(end / DEFAULT_DT + 1e-9)) + 1, dtype=np.float64) * DEFAULT_DT
     wp, wr = pose_at(character, times)
+    wp = shift_positions(character, times, wp)  # the root travel of its takes (and its retarget)
     save_poses(out, times, character.skeleton.names, wp, wr, option="--poses")
 
 

@@ -101,7 +101,9 @@ class Take:
     character's library (one per chain recorded together); part : the root joint of the first
     target chain when it was recorded; start : timeline seconds where it begins (its chains'
     time offset is ``-start``); duration : seconds; layer : composition order (later takes
-    compose on top); muted : a muted take drives nothing until unmuted."""
+    compose on top); muted : a muted take drives nothing until unmuted; root : (F, 4) float64
+    or None, the root travel it recorded — per row the take time and the world translation
+    (x, y, z) added to the skeleton roots then (systems.retarget.root_motion)."""
 
     name: str
     tracks: list[int]
@@ -110,3 +112,4 @@ class Take:
     duration: float
     layer: int = 0
     muted: bool = False
+    root: np.ndarray | None = None

@@ -99,6 +99,9 @@ def _pack_character(ch: Character, prefix: str, arrays: _Members) -> dict:
         "takes": [{"name": t.name, "tracks": [int(k) for k in t.tracks], "part": t.part, "start": float(t.start),
                    "duration": float(t.duration), "layer": int(t.layer), "muted": bool(t.muted)} for t in ch.takes],
     }
+    for i, t in enumerate(ch.takes):
+        if t.root is not None:  # the root travel the take recorded
+            m["takes"][i]["root"] = arr(f"takes/{i}/root", t.root)
     for i, c in enumerate(ch.chains):
         m["chains"].append({"chain_id": int(c.chain_id), "track": int(c.track), "target_joints": list(c.target_joints),
                             "time_offset": float(c.time_offset), "layer": int(c.layer),
@@ -318,6 +321,7 @@ def _check_values(ch: Character, path, where: str) -> None:
     for i, t in enumerate(ch.tracks):
         quats.append((f"tracks[{i}] rotations", t.rotations))
         plain += [(f"tracks[{i}] times", t.times), (f"tracks[{i}] params", t.params), (f"tracks[{i}] basis", t.basis)]
+    plain += [(f"takes[{i}] root", t.root) for i, t in enumerate(ch.takes) if t.root is not None]
     if ch.skin is not None:
         s = ch.skin
         plain += [("skin " + k, getattr(s, k)) for k in ("rest_vertices", "rest_normals", "weights", "inverse_bind")]
@@ -333,6 +337,9 @@ def _check_values(ch: Character, path, where: str) -> None:
     for i, t in enumerate(ch.tracks):
         if np.any(np.diff(t.times) <= 0) or np.any(np.diff(t.params) < 0):
             fail(f"tracks[{i}]: times must rise and chain parameters must not fall")
+    for i, t in enumerate(ch.takes):
+        if t.root is not None and np.any(np.diff(t.root[:, 0]) < 0):
+            fail(f"takes[{i}]: root travel times must not fall")
     for i, c in enumerate(ch.chains):
         if np.any(np.diff(c.params) < 0):
             fail(f"chains[{i}]: chain parameters must not fall")
@@ -376,7 +383,8 @@ def _unpack_character(r: _Reader, m: dict, where: str) -> Character:
             if skin.vertex_count and int(skin.joints.max()) >= j:
                 raise ValueError("skin joint index outside the skeleton")
         takes = [Take(str(t["name"]), [int(k) for k in t["tracks"]], str(t["part"]), float(t["start"]),
-                      float(t["duration"]), int(t.get("layer", 0)), bool(t.get("muted", False)))
+                      float(t["duration"]), int(t.get("layer", 0)), bool(t.get("muted", False)),
+                      root=r.array(t["root"], where, np.float64, (None, 4)) if t.get("root") else None)
                  for t in m.get("takes", [])]
         for t in takes:
             if any(not 0 <= k < len(tracks) for k in t.tracks):

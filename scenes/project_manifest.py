@@ -63,7 +63,8 @@ CHARACTER = {
     "skin": Opt({"name": Opt(STR, null=False), "rest_vertices": MEMBER, "rest_normals": MEMBER, "triangles": MEMBER,
                  "joints": MEMBER, "weights": MEMBER, "inverse_bind": MEMBER, "colors": Opt(MEMBER)}),
     "takes": Opt(ListOf({"name": STR, "tracks": ListOf(INT), "part": STR, "start": NUMBER, "duration": NUMBER,
-                         "layer": Opt(INT, null=False), "muted": Opt(BOOL, null=False)}), null=False),
+                         "layer": Opt(INT, null=False), "muted": Opt(BOOL, null=False),
+                         "root": Opt(MEMBER, null=False)}), null=False),
 }
 MANIFEST = {
     "format": STR,

@@ -35,7 +35,7 @@ from animesh.systems.layout import define_tables
 from animesh.systems.retarget.chains import DEFAULT_UP, DEFAULT_VIEW, chain_basis, chain_params
 from animesh.systems.retarget.joints import is_joint_pair
 from animesh.systems.retarget.live import LiveChain, LiveLibrary, LiveRows, source_world_pose
-from animesh.systems.retarget.root_motion import LiveRootMotion, source_mover
+from animesh.systems.retarget.root_motion import LiveRootMotion, source_mover, take_travel_at
 from animesh.systems.retarget.symmetry import symmetric_copies
 from animesh.systems.skinning import RUNS_PARALLEL_THRESHOLD, compact_layout, skin_compact
 from animesh.systems.takes import Timeline, record, timeline
@@ -64,6 +64,7 @@ class Link:
     # Symmetric copies (systems.retarget.symmetry): (live chain k, target joints, basis rotation
     # (3, 3), time offset) — each follows chain k's motion in its own frame.
     copies: list = field(default_factory=list)
+    copy_bound: list = field(default_factory=list)  # per copy its ChainBinding (None: not bound)
     root_motion: LiveRootMotion | None = None  # the source root's travel moves the target
     consumed: int = 0   # frames that reached the live tracks
     rejected: int = 0   # frames of the source refused by ingest (systems.capture.Capture.rejected)
@@ -147,6 +148,7 @@ def bind_link_targets(link: Link, character) -> list[str]:
     pos, rot = forward_kinematics(sk, character.modeling)
     rows, bound, dropped = [], [], []
     keep = []
+    copy_bound = [None] * len(link.copies)
     for k, tgt in enumerate(link.targets):
         if not tgt:  # released or dropped before
             continue
@@ -167,7 +169,7 @@ def bind_link_targets(link: Link, character) -> list[str]:
         rows.append(r)
         bound.append(ChainBinding(chain_id=k, track=k, target_joints=list(tgt), params=u, basis=basis,
                                   frames=frames, source_joints=list(link.chains[k].names)))
-        for track, joints, turn, offset in link.copies:
+        for n, (track, joints, turn, offset) in enumerate(link.copies):
             if track != k:
                 continue
             try:
@@ -181,11 +183,15 @@ def bind_link_targets(link: Link, character) -> list[str]:
             c["u0"], c["u1"], c["time_offset"] = u[:-1], u[1:], offset
             c["frame"] = quat.multiply(quat.conjugate(cb)[None], rot[ci[:-1]])
             rows.append(c)
+            copy_bound[n] = ChainBinding(chain_id=int(c["chain_id"][0]), track=k, target_joints=list(joints),
+                                         params=u, basis=np.asarray(turn) @ basis, frames=c["frame"].copy(),
+                                         source_joints=list(link.chains[k].names))
     if dropped:
         # Keep the surviving chains' tracks where they are: rows refer to tracks by index.
         link.targets = [link.targets[k] if k in keep else [] for k in range(len(link.targets))]
     link.rows = LiveRows(np.concatenate(rows) if rows else empty_bindings(0))
     link.bound = bound
+    link.copy_bound = copy_bound
     return dropped
 
 
@@ -267,6 +273,9 @@ def ingest(world) -> None:
             tel.count("frames_ingested", len(frames))
 
 
+TRAVELLED = "travelled"  # resource: the characters whose roots carried travel last tick
+
+
 def retarget(world) -> None:
     """Every character's own bindings (takes, retargeted clips) sampled at the playhead, then
     every live link's rows at the engine time composed on top, into ``joints.animation``.
@@ -276,7 +285,11 @@ def retarget(world) -> None:
     anim = joints.columns["animation"]
     b = world.table("bindings").columns
     bind_table = world.table("bindings")
-    for e, _ in world.each("character"):
+    offsets = joints.columns["offset"]
+    travel = {}  # character entity -> (3,) world travel its skeleton roots carry this tick
+    for e, ch in world.each("character"):
+        if any(t.root is not None and not t.muted for t in ch.takes):
+            travel[e] = take_travel_at(ch, tl.playhead_array)[0]  # the takes' recorded travel
         rows = joints.rows(e)
         out = anim[rows]
         out[:, :3] = 0.0
@@ -289,13 +302,26 @@ def retarget(world) -> None:
                                 b["frame"][br], b["time_offset"][br], times, t_start, t_end, pack.node_start,
                                 pack.node_q, out[None])
     for se, link in world.each("link"):
-        if len(link.rows) and link.library.count.max() > 0:
+        if not len(link.rows):
+            continue  # nothing bound live: neither rotations nor travel
+        if link.library.count.max() > 0:
             rows = joints.rows(link.character)
             link.library.sample_into(link.rows, tl.engine_array, anim[rows][None])
-        rm = link.root_motion
-        if rm is not None:
-            # The skeleton roots carry the travel: the whole character moves, rotations untouched.
-            joints.columns["offset"][joints.rows(link.character).start + rm.roots] = rm.rest_offsets + rm.travel
+        if link.root_motion is not None:
+            # Live travel adds to the takes' as live rotations compose on top of theirs.
+            travel[link.character] = travel.get(link.character, 0.0) + link.root_motion.travel
+    # The skeleton roots carry the travel: the whole character moves, rotations untouched. A
+    # character that travelled last tick and does not now goes back to rest (a released link's
+    # travel or a muted take's does not linger); one that never travels is not written.
+    moved = world.resource(TRAVELLED) or set()
+    for e in moved | set(travel):
+        ch = world.get("character", e)
+        if ch is None:
+            continue
+        start = joints.rows(e).start
+        roots = np.nonzero(ch.skeleton.parent < 0)[0]
+        offsets[start + roots] = ch.skeleton.offset[roots] + travel[e] if e in travel else ch.skeleton.offset[roots]
+    world.insert_resource(TRAVELLED, set(travel))
 
 
 def _global_parents(table) -> np.ndarray:
@@ -380,7 +406,7 @@ def puppet_schedule(with_skin: bool = True) -> Schedule:
     # record keeps what the live tracks showed at this tick; retarget then poses from them.
     s.add(retarget, "fixed", after=("ingest", "timeline", "record"),
           reads=(TIMELINE, "character", "motion", "bindings", "joints", "link"),
-          writes=("joints.animation", "joints.offset"))
+          writes=("joints.animation", "joints.offset", TRAVELLED))
     s.add(fk, "fixed", after=("retarget",), reads=("joints",),
           writes=("joints.world_pos", "joints.world_rot", "joints.prev_pos", "joints.prev_rot", "joints.fresh"))
     s.add(interpolate, "interpolate", reads=("joints", "clock"), writes=("joints.display_pos", "joints.display_rot"))

@@ -12,6 +12,11 @@ rotations (live sampling holds the newest frame) — at the playhead time relati
 take began. So a take replays exactly what the performer saw while recording it: sampling the
 take at the playhead gives the live sample of that tick. Frames live in chunks while
 recording (no buffer that doubles); the finished take is one MotionTrack per chain.
+
+A symmetric copy of a live chain (systems.retarget.symmetry) is recorded as a chain of its own:
+what it shows at the tick (the live track at its phase offset). With root motion on, each row
+also keeps the travel the link's skeleton roots carry at the tick, so the take moves the
+character as live did (``Take.root``), in playback, in a saved project and in an export.
 """
 from __future__ import annotations
 
@@ -30,15 +35,18 @@ CHUNK = 1024  # ticks per recording chunk (8.5 s at 120 Hz)
 @dataclass
 class Recording:
     """A take in progress: the link it records, where it started (tick, playhead), and per
-    chain a list of (CHUNK, K+1, 4) chunks and the times of the rows written so far."""
+    recorded chain (``chains``: live chain k, or for a symmetric copy ``("copy", i)``, index i
+    of ``link.copies``) a list of (CHUNK, K+1, 4) chunks and the times of the rows written so
+    far; ``travel``: (CHUNK, 3) chunks of the root travel, when root motion is on."""
 
     link_source: int
-    chains: list[int]
+    chains: list
     start_tick: int
     start_time: float
     chunks: list[list[np.ndarray]] = field(default_factory=list)
     times: list[list[np.ndarray]] = field(default_factory=list)
     rows: int = 0
+    travel: list[np.ndarray] | None = None
 
     def append(self, k_index: int, t: float, q: np.ndarray) -> None:
         c, r = divmod(self.rows, CHUNK)
@@ -47,6 +55,12 @@ class Recording:
             self.times[k_index].append(np.empty(CHUNK))
         self.chunks[k_index][c][r] = q
         self.times[k_index][c][r] = t
+
+    def append_travel(self, d: np.ndarray) -> None:
+        c, r = divmod(self.rows, CHUNK)
+        if c == len(self.travel):
+            self.travel.append(np.empty((CHUNK, 3)))
+        self.travel[c][r] = d
 
     def arrays(self, k_index: int) -> tuple[np.ndarray, np.ndarray]:
         """(times (F,), rotations (F, K+1, 4)) recorded so far for the k_index-th chain (F ≥ 1)."""
@@ -127,10 +141,15 @@ def record(world) -> None:
     t = tl.playhead - rec.start_time
     now = float(tl.engine_array[0])
     for i, k in enumerate(rec.chains):
-        q = link.library.sample(k, now)
+        offset = 0.0
+        if isinstance(k, tuple):  # a symmetric copy: its chain's track at its phase offset
+            k, offset = link.copies[k[1]][0], float(link.copies[k[1]][3])
+        q = link.library.sample(k, now + offset)
         if q is None:
             q = quat.identity(int(link.library.nk[k]))
         rec.append(i, t, q)
+    if rec.travel is not None:
+        rec.append_travel(link.root_motion.travel if link.root_motion is not None else np.zeros(3))
     rec.rows += 1
 
 
@@ -143,8 +162,10 @@ def start_recording(world, source_entity: int, tick: int) -> Recording:
     if link is None or not len(link.rows):
         raise UserError("record_start: nothing is bound live (select a match or bind chains first)")
     chains = [k for k, t in enumerate(link.targets) if t]
+    chains += [("copy", i) for i, c in enumerate(link.copies) if link.targets[c[0]]]
     rec = Recording(source_entity, chains, int(tick), tl.at_tick(tick),
-                    chunks=[[] for _ in chains], times=[[] for _ in chains])
+                    chunks=[[] for _ in chains], times=[[] for _ in chains],
+                    travel=[] if link.root_motion is not None else None)
     if not tl.playing:
         tl.play(tick)
     tl.recording = rec
@@ -155,12 +176,13 @@ def start_recording(world, source_entity: int, tick: int) -> Recording:
 class TakeData:
     """A finished (or, for an autosave, partial) take: per chain its MotionTrack and the
     ChainBinding of its target (track index left to the op that adds it), and its timeline
-    span."""
+    span; ``root`` (F, 4) rows of take time and root travel, or None (root motion off)."""
 
     tracks: list[MotionTrack]
     chains: list[ChainBinding]
     start: float
     duration: float
+    root: np.ndarray | None = None
 
 
 def take_data(world, rec: Recording) -> TakeData | None:
@@ -171,7 +193,14 @@ def take_data(world, rec: Recording) -> TakeData | None:
     tracks, chains = [], []
     by_chain = {c.chain_id: c for c in link.bound}
     for i, k in enumerate(rec.chains):
-        if k not in by_chain:
+        copy = ""
+        if isinstance(k, tuple):
+            chain = link.copy_bound[k[1]] if k[1] < len(link.copy_bound) else None
+            k = link.copies[k[1]][0]
+            copy = f" on {chain.target_joints[0]}..{chain.target_joints[-1]}" if chain is not None else ""
+        else:
+            chain = by_chain.get(k)
+        if chain is None or k not in by_chain:
             continue
         times, rots = rec.arrays(i)
         lib = link.library
@@ -179,12 +208,15 @@ def take_data(world, rec: Recording) -> TakeData | None:
         live = link.chains[k]
         basis = live.basis if live.rest_pos is not None else np.eye(3)
         tracks.append(MotionTrack(times=times, params=params, basis=basis, rotations=rots,
-                                  source_joints=list(live.names), name=f"take:{live.names[0]}..{live.names[-1]}"))
-        chains.append(by_chain[k])
+                                  source_joints=list(live.names), name=f"take:{live.names[0]}..{live.names[-1]}{copy}"))
+        chains.append(chain)
     if not tracks:
         return None
     duration = float(max(t.times[-1] for t in tracks))
-    return TakeData(tracks, chains, rec.start_time, duration)
+    root = None
+    if rec.travel is not None:
+        root = np.concatenate([tracks[0].times[:, None], np.concatenate(rec.travel)[: rec.rows]], axis=1)
+    return TakeData(tracks, chains, rec.start_time, duration, root)
 
 
 def stop_recording(world) -> TakeData | None:

@@ -171,7 +171,7 @@ class Kiosk:
             clip = load_stream(c.attract_stream)
         except UserError as e:
             raise UserError(f"creature {c.name}: attract_stream {c.attract_stream!r}: {e}") from None
-        run("source", {"stream": c.attract_stream})
+        run("source", {"stream": c.attract_stream, "root_motion": "off"})
         pairs = list(c.attract_bind) or [",".join(s) + "=" + ",".join(t) for s, t in session.character.default_binds]
         if pairs:
             run("bind", {"pairs": pairs})

@@ -220,7 +220,7 @@ class KioskSession(Session):
                 continue
             if i in visits:
                 op = AddTake(name_=op.name_, part=op.part, start=at, duration=op.duration, layer=None,
-                             tracks=op.tracks, chains=op.chains)
+                             tracks=op.tracks, chains=op.chains, root=op.root)
                 at += float(op.duration) + TAKE_GAP
             kept.append(op)
         self.open_log(EditLog(self.log.base, kept))

@@ -45,7 +45,7 @@ def _chain_text(names) -> str:
 def take_op(data, name: str | None = None) -> AddTake:
     """The op that adds a recorded take (systems.takes.TakeData) to the character."""
     return AddTake(name_=name, part=data.chains[0].target_joints[0], start=data.start, duration=data.duration,
-                   layer=None, tracks=data.tracks, chains=data.chains)
+                   layer=None, tracks=data.tracks, chains=data.chains, root=data.root)
 
 
 class Session:
@@ -66,9 +66,9 @@ class Session:
         self.entries: list[dict] = []
         self.changes = 0          # counts every change worth an autosave
         self.extend = False
-        # The source's root motion: off (default: a take does not record the travel yet, so a
-        # saved session would replay otherwise than it showed), scale or copy.
-        self.root_motion: str = "off"
+        # The source's root motion: None is the default for a live link's chains (scale, as
+        # replay's), else off, scale or copy; a take records the travel it shows.
+        self.root_motion: str | None = None
         self._ticks = 0           # ticks simulated so far
         self._digest = hashlib.sha256()
         self.tick_seconds = 0.0   # wall time spent simulating ticks (commands not included)
@@ -259,7 +259,7 @@ class Session:
         self._not_recording("source")
         if root_motion is not None and root_motion not in ROOT_MOTION_MODES:
             raise UserError(f"source: root_motion {root_motion!r}: use off, scale or copy")
-        self.root_motion = root_motion or "off"
+        self.root_motion = root_motion
         if stream is not None:
             clip = load_stream(stream)
             src = ClipSource(clip, loop=loop, start=self.time, lookahead=True)
@@ -384,7 +384,8 @@ class Session:
         self._need_link("record_start")
         rec = start_recording(self.world, self.se, self.next_tick)
         self.changes += 1
-        return {"at": round(rec.start_time, 9), "chains": [_chain_text(self.link.targets[k]) for k in rec.chains]}
+        live = [k for k in rec.chains if not isinstance(k, tuple)]  # symmetric copies are recorded too
+        return {"at": round(rec.start_time, 9), "chains": [_chain_text(self.link.targets[k]) for k in live]}
 
     def _do_record_stop(self) -> dict:
         data = stop_recording(self.world)

@@ -5,7 +5,8 @@ like any edit.
 
 JSON form: ``{"op": "add_take", "name", "part", "start", "duration", "layer"?, "tracks":
 [{"times", "params", "basis", "rotations", "source_joints", "name"}], "chains":
-[{"target_joints", "params", "basis", "frames"}]}``; array fields are nested lists in a JSON
+[{"target_joints", "params", "basis", "frames"}], "root"?}`` (``root``: (F, 4) rows of take time
+and root travel x, y, z, when the take recorded root motion); array fields are nested lists in a JSON
 file and numpy arrays in memory (the project file stores them as .npy members).
 """
 from __future__ import annotations
@@ -79,8 +80,8 @@ class AddTake(Op):
     (time offset ``-start``, so timeline time ``start`` plays the take's time 0), on a layer
     above every existing one, and its Take record. Refused when a target chain is not a chain
     of the character."""
-    name, keys = "add_take", ("name_", "part", "start", "duration", "layer", "tracks", "chains")
-    optional = ("part",)
+    name, keys = "add_take", ("name_", "part", "start", "duration", "layer", "tracks", "chains", "root")
+    optional = ("part", "root")
 
     def _apply(self, ch):
         name = self.name_ if isinstance(self.name_, str) and self.name_ else f"take {len(ch.takes) + 1}"
@@ -99,18 +100,24 @@ class AddTake(Op):
                 raise EditError(f"chain {c.target_joints[0]}..{c.target_joints[-1]}: {e.args[0] if e.args else e}") from None
             if len(c.params) != len(c.target_joints) or len(c.frames) != len(c.target_joints) - 1:
                 raise EditError(f"chain {c.target_joints[0]}..{c.target_joints[-1]}: params or frames do not fit it")
+        root = None
+        if self.root is not None:
+            root = _array(self.root, "root", (4,))
+            if root.ndim != 2 or not len(root) or np.any(np.diff(root[:, 0]) < 0):
+                raise EditError("root must be rows of (time, x, y, z) with times that do not fall")
         layer = int(self.layer) if self.layer is not None else max([c.layer for c in ch.chains], default=-1) + 1
         first = len(ch.tracks)
         nid = max([c.chain_id for c in ch.chains], default=-1) + 1
         new_chains = [dataclasses.replace(c, chain_id=nid + i, track=first + i, time_offset=-start, layer=layer)
                       for i, c in enumerate(chains)]
         take = Take(name, list(range(first, first + len(tracks))), str(self.part or chains[0].target_joints[0]),
-                    start, duration, layer)
+                    start, duration, layer, root=root)
         new = clone(ch, tracks=list(ch.tracks) + tracks, chains=list(ch.chains) + new_chains,
                     takes=list(ch.takes) + [take])
         rebuild_rows(new)
         # Keep the parsed form: the log and the project store these objects' arrays.
         self.tracks, self.chains, self.name_, self.start, self.duration = tracks, chains, name, start, duration
+        self.root = root
         return new
 
     def to_json(self) -> dict:
@@ -120,6 +127,8 @@ class AddTake(Op):
                "chains": [_chain_json(c) if isinstance(c, ChainBinding) else c for c in self.chains]}
         if self.layer is not None:
             out["layer"] = self.layer
+        if self.root is not None:
+            out["root"] = self.root
         return out
 
 

@@ -14,7 +14,9 @@ exactly as without root motion). The default picks ``copy`` for joint-by-joint d
 ``scale`` for chains.
 
 The travel is stored as plain lists in ``character.meta["root_motion"]`` so a project keeps
-it and an export writes it (GLB translation channels, BVH root position channels).
+it and an export writes it (GLB translation channels, BVH root position channels). A live link's
+travel (:class:`LiveRootMotion`) is recorded into each take (``Take.root``); the World plays the
+takes' travel at the playhead (:func:`take_travel_at`), and an export adds it to the clip's.
 """
 from __future__ import annotations
 
@@ -102,18 +104,40 @@ def attach_root_motion(character, clip, pairs, mode: str | None = None) -> str |
             f"(up to {reach:.3g} across the floor)")
 
 
-def travel_at(character, times) -> np.ndarray | None:
-    """(T, 3) scaled world travel of the target at ``times`` (linear between the clip's frames,
-    held past its ends), or None when the character has no root motion."""
-    rm = character.meta.get(KEY)
-    if not rm:
-        return None
-    t = np.asarray(rm["times"], np.float64)
-    d = np.asarray(rm["travel"], np.float64).reshape(-1, 3) * float(rm["scale"])
-    q = np.atleast_1d(np.asarray(times, np.float64))
+def _interp_travel(t: np.ndarray, d: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(T, 3) travel ``d`` (F, 3) known at times ``t`` (F,), linear between, held past the ends."""
     if len(t) < 2:
         return np.repeat(d[:1], len(q), axis=0) if len(d) else np.zeros((len(q), 3))
     return np.stack([np.interp(q, t, d[:, k]) for k in range(3)], axis=1)
+
+
+def travel_at(character, times) -> np.ndarray | None:
+    """(T, 3) world travel of the target at timeline ``times``: the bound clip's scaled travel
+    (linear between its frames, held past its ends) plus, for every unmuted take that recorded
+    root motion, its travel at the take's time (held before and after it) — or None when the
+    character has neither."""
+    rm = character.meta.get(KEY)
+    out = take_travel_at(character, times)
+    if not rm:
+        return out
+    q = np.atleast_1d(np.asarray(times, np.float64))
+    clip = _interp_travel(np.asarray(rm["times"], np.float64),
+                          np.asarray(rm["travel"], np.float64).reshape(-1, 3) * float(rm["scale"]), q)
+    return clip if out is None else clip + out
+
+
+def take_travel_at(character, times) -> np.ndarray | None:
+    """(T, 3) sum of the root travel the character's unmuted takes recorded, each at its own
+    take time (held before and after it), or None when no take recorded any. Summed as the
+    live travel a take records adds to what the takes below it played while it was recorded."""
+    takes = [t for t in character.takes if t.root is not None and not t.muted]
+    if not takes:
+        return None
+    q = np.atleast_1d(np.asarray(times, np.float64))
+    out = np.zeros((len(q), 3))
+    for take in takes:
+        out += _interp_travel(take.root[:, 0], take.root[:, 1:], q - take.start)
+    return out
 
 
 def root_translations(character, times) -> np.ndarray | None:

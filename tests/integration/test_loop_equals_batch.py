@@ -75,7 +75,8 @@ def test_a_take_from_a_sparse_stream_is_as_smooth_as_the_stream(small_squid, spa
     s = Session()
     try:
         s.open_log(EditLog(copy.deepcopy(small_squid)))
-        for do, args in (("source", {"stream": sparse_glb}), ("bind", {"pairs": [f"{MIXAMO_ARM}={TENTACLE}"]})):
+        for do, args in (("source", {"stream": sparse_glb, "root_motion": "off"}),
+                         ("bind", {"pairs": [f"{MIXAMO_ARM}={TENTACLE}"]})):
             assert s.execute(do, args)["ok"]
         for _ in range(12):
             s.step()
@@ -91,7 +92,7 @@ def test_a_take_from_a_sparse_stream_is_as_smooth_as_the_stream(small_squid, spa
     names = ch.skeleton.names
     tip = names.index("tentacle0_11")
     b, _ = replay.replay_batch(copy.deepcopy(small_squid), load_stream(sparse_glb),
-                               [parse_bind(f"{MIXAMO_ARM}={TENTACLE}")], root_motion="off")  # a session's default
+                               [parse_bind(f"{MIXAMO_ARM}={TENTACLE}")], root_motion="off")  # as the session's source
     ticks = np.array([k for k, _, _ in seen])
     playheads = np.array([p for _, p, _ in seen])
     take_tip = pose_at(ch, playheads)[0][:, tip]

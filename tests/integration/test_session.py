@@ -17,6 +17,7 @@ from animesh.app.session.script import parse_script
 from animesh.scenes.project import open_project
 from animesh.systems.editing.log import EditLog
 from animesh.systems.retarget.chains import animation_at, pose_at
+from animesh.systems.retarget.root_motion import shift_positions
 
 T0 = [f"tentacle0_{k}" for k in range(12)]
 ARM2 = [f"arm2_{k}" for k in range(9)]
@@ -81,6 +82,7 @@ def test_the_saved_project_replays_both_takes_as_the_session_showed_them(two_tak
     assert [t.name for t in ch.takes] == ["take 1", "take 2"] and log.cursor == 2
     playheads = np.array([p for _, p, _, _ in seen])
     pos, rot = pose_at(ch, playheads)
+    pos = shift_positions(ch, playheads, pos)  # the travel of the root the takes recorded
     # The take keeps each tick's chain rotations sampled in time between the stream's frames;
     # the live path slerps along the chain first, then in time: equal to second order in the
     # step between frames (here 4e-9 m, 1.3e-8 in a quaternion component).
@@ -121,7 +123,7 @@ def test_a_take_recorded_before_a_cut_drives_both_halves_and_a_merged_part_keeps
     s.execute("seek", {"t_timeline": 0.7})
     s.step()
     pos_w, _ = pose_rows(s)
-    np.testing.assert_allclose(pos_w, pose_at(cut, 0.7)[0], atol=1e-9)
+    np.testing.assert_allclose(pos_w, shift_positions(cut, [0.7], pose_at(cut, 0.7)[0][None])[0], atol=1e-9)
     # Merge the cut-off half onto the mantle's tip: it keeps its take.
     assert s.execute("edit", {"op": "merge", "part": "tentacle0_6_root", "onto": "mantle_tip", "time": 1.0})["ok"]
     merged = s.character

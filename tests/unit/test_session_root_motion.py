@@ -37,9 +37,13 @@ def test_a_session_source_with_root_motion_moves_the_squid_as_replay_does(tmp_pa
     assert load_project(str(tmp_path / "s.animesh")).meta["session_root_motion"]["mode"] == "scale"
     bad = s.execute("source", {"stream": "walk", "root_motion": "sideways"})
     assert not bad["ok"] and "use off, scale or copy" in bad["error"]
-    off, wp0, wr0 = _session_walk(None)
+    off, wp0, wr0 = _session_walk("off")
     assert s.character.meta["session_root_motion"]["mode"] == "scale"
     assert off.character.meta["session_root_motion"] == {"mode": "off"}
+    # The session's default for a live link's chains is scale, as replay's.
+    default, wp1, _ = _session_walk(None)
+    assert default.character.meta["session_root_motion"]["mode"] == "scale"
+    np.testing.assert_allclose(wp1, wp, atol=1e-12)
     travel = wp[:, 0] - wp0[:, 0]
     # The walk heads along +z: the squid crosses the floor; rotations are untouched and every
     # joint moves with the root.

@@ -218,7 +218,8 @@ def test_the_session_symmetry_op_makes_every_arm_follow_the_live_bound_one(small
     seen = []
     s = Session()
     s.open_log(EditLog(small_squid))
-    script = [{"t": 0.0, "do": "source", "stream": "walk"},
+    # Rotations alone (the root stays where it rests), so the arms can be compared with rest.
+    script = [{"t": 0.0, "do": "source", "stream": "walk", "root_motion": "off"},
               {"t": 0.0, "do": "bind", "pairs": [",".join(LEG) + "=" + ",".join(ARM)]},
               {"t": 0.0, "do": "symmetry", "part": "arm0_3", "phase": 0.0},
               {"t": 0.5, "do": "symmetry", "part": "mantle_1"},
