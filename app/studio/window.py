@@ -20,6 +20,7 @@ import traceback
 import numpy as np
 from imgui_bundle import imgui
 
+from animesh.app.audience.publish import source_performer
 from animesh.app.camera_control import CameraControl
 from animesh.app.studio import dialogs, display, panels, timeline
 from animesh.app.studio.controller import ERRORS_NAME, Studio
@@ -104,6 +105,11 @@ class StudioWindow(Interaction):
         self.history_seen = -1
         self.timeline_zoom, self.timeline_from = 1.0, 0.0  # the timeline's zoom and scroll
         self.goto_time = 0.0
+        self.rename_text: dict[str, str] = {}  # what each rename field holds, and for which name
+        self.rename_for: dict[str, str] = {}
+        self.bar_edge: str | None = None  # the take bar's edge being dragged (trim): "start", "end"
+        self.loop_marks: dict = {}  # where the loop's points are on the ruler (window pixels)
+        self.loop_drag: str | None = None  # the loop point being dragged: "in", "out"
         self.outliner_shown: str | None = None  # the selected joint the outliner last scrolled to
         self.shown_candidates: list | None = None
         self.candidates_hovered = False
@@ -299,7 +305,8 @@ class StudioWindow(Interaction):
         self._panels()
         self._prepare_view()
         if self.audience is not None:  # the browsers see this frame's pose through this camera
-            self.audience.publish(st.session, camera=self.cam)
+            self.audience.publish(st.session, camera=self.cam,
+                                  performer=source_performer(st.session, panels.PERFORMER_RGB))
         self._guard(self._overlays)
         imgui.render()
         t2 = time.perf_counter()
