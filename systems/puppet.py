@@ -308,8 +308,9 @@ def retarget(world) -> None:
             rows = joints.rows(link.character)
             link.library.sample_into(link.rows, tl.engine_array, anim[rows][None])
         if link.root_motion is not None:
-            # Live travel adds to the takes' as live rotations compose on top of theirs.
-            travel[link.character] = travel.get(link.character, 0.0) + link.root_motion.travel
+            # The performer drives the root: live travel replaces the takes' (a take being
+            # recorded keeps this, so it replays what was shown).
+            travel[link.character] = link.root_motion.travel
     # The skeleton roots carry the travel: the whole character moves, rotations untouched. A
     # character that travelled last tick and does not now goes back to rest (a released link's
     # travel or a muted take's does not linger); one that never travels is not written.

@@ -31,6 +31,7 @@ from animesh.components.character import LOOP
 from animesh.components.motion import MotionTrack
 from animesh.systems.editing.base import EditError, Op, chain_copy, check_number, clone, next_chain_id
 from animesh.systems.retarget.chains import rebuild_rows
+from animesh.systems.retarget.root_motion import slice_travel
 
 SEAM = 1e-5            # seconds between a split half's last frame and its frame of no motion
 FRAME_TOLERANCE = 1e-6  # a time this close to a frame is that frame (the playhead at a tick, rounded)
@@ -167,9 +168,12 @@ class SplitTake(Op):
         while f"{t.name} ({n})" in names:
             n += 1
         takes = list(ch.takes)
-        takes[i] = dataclasses.replace(t, duration=cut_time)
+        at_cut = float(ch.tracks[k0].times[cuts[k0]])  # each half keeps the root travel of its frames
+        end = max(float(t.root[-1, 0]), at_cut) if t.root is not None else 0.0
+        takes[i] = dataclasses.replace(t, duration=cut_time, root=slice_travel(t.root, 0.0, at_cut))
         takes.append(dataclasses.replace(t, name=f"{t.name} ({n})", tracks=[second[k] for k in t.tracks],
-                                         start=float(t.start) + cut_time, duration=float(t.duration) - cut_time))
+                                         start=float(t.start) + cut_time, duration=float(t.duration) - cut_time,
+                                         root=slice_travel(t.root, at_cut, end)))
         new = clone(ch, tracks=tracks, chains=chains, takes=takes)
         rebuild_rows(new)
         return new
@@ -211,7 +215,8 @@ class TrimTake(Op):
             chains.append(c)
         takes = list(ch.takes)
         takes[i] = dataclasses.replace(t, start=float(t.start) + cut,
-                                       duration=float(t0[span[k0][1]] - t0[span[k0][0]]))
+                                       duration=float(t0[span[k0][1]] - t0[span[k0][0]]),
+                                       root=slice_travel(t.root, float(t0[span[k0][0]]), float(t0[span[k0][1]])))
         new = clone(ch, tracks=tracks, chains=chains, takes=takes)
         rebuild_rows(new)
         return new

@@ -16,7 +16,8 @@ exactly as without root motion). The default picks ``copy`` for joint-by-joint d
 The travel is stored as plain lists in ``character.meta["root_motion"]`` so a project keeps
 it and an export writes it (GLB translation channels, BVH root position channels). A live link's
 travel (:class:`LiveRootMotion`) is recorded into each take (``Take.root``); the World plays the
-takes' travel at the playhead (:func:`take_travel_at`), and an export adds it to the clip's.
+takes' travel at the playhead (:func:`take_travel_at`; a bound live link's travel replaces it,
+as it did while the take was recorded), and an export adds it to the clip's.
 """
 from __future__ import annotations
 
@@ -113,9 +114,8 @@ def _interp_travel(t: np.ndarray, d: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def travel_at(character, times) -> np.ndarray | None:
     """(T, 3) world travel of the target at timeline ``times``: the bound clip's scaled travel
-    (linear between its frames, held past its ends) plus, for every unmuted take that recorded
-    root motion, its travel at the take's time (held before and after it) — or None when the
-    character has neither."""
+    (linear between its frames, held past its ends) plus the travel its takes recorded
+    (:func:`take_travel_at`) — or None when the character has neither."""
     rm = character.meta.get(KEY)
     out = take_travel_at(character, times)
     if not rm:
@@ -127,17 +127,42 @@ def travel_at(character, times) -> np.ndarray | None:
 
 
 def take_travel_at(character, times) -> np.ndarray | None:
-    """(T, 3) sum of the root travel the character's unmuted takes recorded, each at its own
-    take time (held before and after it), or None when no take recorded any. Summed as the
-    live travel a take records adds to what the takes below it played while it was recorded."""
-    takes = [t for t in character.takes if t.root is not None and not t.muted]
+    """(T, 3) root travel the character's unmuted takes recorded, at timeline ``times``, or None
+    when no take recorded any. The root follows one take at a time: the topmost (latest layer)
+    take whose span covers the time, at its take time; where none covers it, the take that ended
+    last before it holds its last travel (the character stays where it stopped); before every
+    take, the first one's first."""
+    takes = [t for t in character.takes if t.root is not None and not t.muted and len(t.root)]
     if not takes:
         return None
     q = np.atleast_1d(np.asarray(times, np.float64))
-    out = np.zeros((len(q), 3))
-    for take in takes:
-        out += _interp_travel(take.root[:, 0], take.root[:, 1:], q - take.start)
+    spans = [(character.take_start(t), character.take_start(t) + float(t.duration)) for t in takes]
+    first = min(range(len(takes)), key=lambda i: spans[i][0])
+    out = np.broadcast_to(takes[first].root[0, 1:], (len(q), 3)).copy()
+    for i in sorted(range(len(takes)), key=lambda i: spans[i][1]):  # ended before: the last one wins
+        out[q > spans[i][1]] = takes[i].root[-1, 1:]
+    eps = 1e-9
+    for i in sorted(range(len(takes)), key=lambda i: (takes[i].layer, i)):  # the topmost covering wins
+        s, e = spans[i]
+        inside = (q >= s - eps) & (q <= e + eps)
+        if inside.any():
+            out[inside] = _interp_travel(takes[i].root[:, 0], takes[i].root[:, 1:], q[inside] - s)
     return out
+
+
+def slice_travel(root: np.ndarray | None, a: float, b: float) -> np.ndarray | None:
+    """The rows of a take's root travel (F, 4) between take times ``a`` and ``b``, the ends
+    interpolated, with times from ``a`` (a split or trimmed take keeps the travel of its
+    frames); None stays None."""
+    if root is None:
+        return None
+    t = root[:, 0]
+    keep = (t > a) & (t < b)
+    ends = np.concatenate([[a, b], _interp_travel(t, root[:, 1:], np.array([a, b])).T.ravel()]).reshape(4, 2).T
+    rows = np.concatenate([ends[:1], root[keep], ends[1:]]) if b > a else ends[:1]
+    rows = rows.copy()
+    rows[:, 0] -= a
+    return rows
 
 
 def root_translations(character, times) -> np.ndarray | None:

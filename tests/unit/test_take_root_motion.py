@@ -191,3 +191,26 @@ def test_a_released_source_or_a_muted_take_leaves_no_travel_behind():
     s.step()
     assert np.array_equal(pose_rows(s)[0][mantle], rest)
     s.close()
+
+
+def test_a_split_or_trimmed_take_keeps_the_travel_of_its_frames():
+    s, heads, _ = _record(ticks=120)
+    assert s.execute("release")["ok"]
+    ch = s.character
+    name = ch.takes[-1].name
+    inside = np.linspace(heads[2], heads[-3], 40)
+    before = travel_at(ch, inside)
+    assert s.execute("edit", {"op": "split_take", "take": name, "at": float(heads[60])})["ok"]
+    split = s.character
+    assert len(split.takes) == 2 and all(t.root is not None for t in split.takes)
+    np.testing.assert_allclose(travel_at(split, inside), before, atol=1e-9)  # no double, no jump
+    # A trimmed take plays its frames' travel where they play; past its new end it holds.
+    s.execute("undo")
+    assert s.execute("edit", {"op": "trim_take", "take": name, "start": float(heads[30]),
+                              "end": float(heads[90])})["ok"]
+    trimmed = s.character
+    mid = np.linspace(heads[31], heads[89], 20)
+    np.testing.assert_allclose(travel_at(trimmed, mid), travel_at(ch, mid), atol=1e-9)
+    late = travel_at(trimmed, [float(heads[-1])])
+    np.testing.assert_allclose(late, travel_at(ch, [float(heads[90])]), atol=1e-6)
+    s.close()
