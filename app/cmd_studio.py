@@ -31,6 +31,9 @@ def add_arguments(p) -> None:
                    help="viewport antialiasing samples: auto (none on software GL), 0, 2, 4, 8")
     p.add_argument("--fps", type=argtypes.finite_float(0, 1000), default=60.0,
                    help="frame rate cap (0: none; the simulation ticks at 120 Hz anyway)")
+    p.add_argument("--root-motion", choices=("off", "scale", "copy"), default=None,
+                   help="the performer's travel moves the character: scale (the default, by the ratio of hip heights), "
+                        "copy or off; a project opened keeps its own; the Matching panel changes it")
     p.add_argument("--count-in", type=argtypes.finite_float(0, 10), default=3.0, help="seconds counted in before a take records (default 3)")
     p.add_argument("--camera-device",
                    help="a six-axis controller that orbits and zooms the camera (spacemouse, hid:MAP.json)")
@@ -72,6 +75,8 @@ def run(args) -> int:
     prepare(None, verbose=getattr(args, "verbose", False))  # every kernel a session may use, with progress
     studio = Studio(args.out, autosave=args.autosave)
     studio.count_in_seconds = float(args.count_in)
+    if args.root_motion is not None:
+        studio.root_motion = args.root_motion
     first = None
     if args.recover is not None:
         path = os.path.join(args.recover, AUTOSAVE_NAME)

@@ -259,7 +259,8 @@ class Session:
         self._not_recording("source")
         if root_motion is not None and root_motion not in ROOT_MOTION_MODES:
             raise UserError(f"source: root_motion {root_motion!r}: use off, scale or copy")
-        self.root_motion = root_motion
+        if root_motion is not None:  # else the session's setting stands (root_motion command)
+            self.root_motion = root_motion
         if stream is not None:
             clip = load_stream(stream)
             src = ClipSource(clip, loop=loop, start=self.time, lookahead=True)
@@ -358,6 +359,20 @@ class Session:
         """The source's root-motion setting on a new link, stored in the project."""
         setting = puppet.link_root_motion(self.world, link, self.character, self.source, self.root_motion)
         self.character.meta = dict(self.character.meta, session_root_motion=setting or {"mode": "off"})
+
+    def _do_root_motion(self, mode: str) -> dict:
+        """The source's root motion from now on: the live link (if any) takes it at once, and the
+        next source, bind or select keeps it."""
+        self._not_recording("root_motion")
+        if mode not in ROOT_MOTION_MODES:
+            raise UserError(f"root_motion: mode {mode!r}: use off, scale or copy")
+        self.root_motion = mode
+        link = self.link
+        if link is not None and self.source is not None:
+            self._root_motion(link)
+        elif self.character is not None:
+            self.character.meta = dict(self.character.meta, session_root_motion={"mode": mode})
+        return {"mode": mode, "live": link is not None}
 
     def _do_symmetry(self, part: str, phase: float = 0.0) -> dict:
         self._not_recording("symmetry")

@@ -39,6 +39,7 @@ COMMANDS: dict[str, dict[str, tuple[str, bool]]] = {
     "bind": {"pairs": (_LIST, True), "flip_y": (_BOOL, False)},
     "release": {"part": (_STR, False)},
     "symmetry": {"part": (_STR, True), "phase": (_NUM, False)},
+    "root_motion": {"mode": (_STR, True)},
     "record_start": {},
     "record_stop": {},
     "play": {},

@@ -80,6 +80,8 @@ class Studio(MatchActions, TakeActions):
         self.source_joints: list[str] | None = None
         self.extend = False
         self.flip_y = False
+        self.root_motion = "scale"   # the performer's travel moves the character (off, scale, copy)
+        self.symmetry_phase = 0.0    # seconds each symmetric copy follows behind the one before
         self.top = 8
         self.shown = ShownCandidates()
         self.bind_source: list[str] | None = None
@@ -243,6 +245,9 @@ class Studio(MatchActions, TakeActions):
     def open(self, path: str) -> dict:
         entry = self.command("load", {"target": path})
         if entry["ok"]:
+            kept = (self.character.meta.get("session_root_motion") or {}).get("mode")
+            if kept in ("off", "scale", "copy") and kept != self.root_motion:
+                self.set_root_motion(kept)  # the project's own setting
             self.project_path = path if path.lower().endswith(".animesh") else None
             self._saved_marker = self._marker()
             self._groups.clear()

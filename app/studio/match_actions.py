@@ -31,14 +31,14 @@ class MatchActions:
         return self.session.world.resource(ms.RESOURCE)
 
     def connect_stream(self, spec: str, loop: bool = True) -> dict:
-        args = {"stream": spec, "loop": bool(loop)}
+        args = {"stream": spec, "loop": bool(loop), "root_motion": self.root_motion}
         entry = self.command("source", args)
         if entry["ok"]:
             self.source_args = args
         return entry
 
     def connect_device(self, route: str) -> dict:
-        args = {"device": route}
+        args = {"device": route, "root_motion": self.root_motion}
         entry = self.command("source", args)
         if entry["ok"] or self.source_args is None:
             self.source_args = args
@@ -116,6 +116,24 @@ class MatchActions:
 
     def release(self) -> dict:
         return self.command("release")
+
+    def set_root_motion(self, mode: str) -> dict:
+        """off, scale or copy: the performer's travel moves the character (the live link at once),
+        stored in the project."""
+        entry = self.command("root_motion", {"mode": mode})
+        if entry["ok"]:
+            self.root_motion = mode
+            if self.source_args is not None:
+                self.source_args = dict(self.source_args, root_motion=mode)
+        return entry
+
+    def follow_symmetric(self, part: str | None) -> dict | None:
+        """The chains symmetric to the live chain through ``part`` (the selected joint) follow
+        it, copy k ``k × symmetry_phase`` seconds behind."""
+        if not part:
+            self.message, self.message_ok = "symmetry: select a joint of a live bound chain first", False
+            return None
+        return self.command("symmetry", {"part": part, "phase": float(self.symmetry_phase)})
 
     def set_flip_y(self, on: bool) -> dict | None:
         """Flip y; a live link is bound again with the new basis."""

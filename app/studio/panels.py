@@ -289,6 +289,7 @@ def matching_panel(app, rect) -> None:
         changed, v = ui.checkbox("flip y (Y)", "flip_y", st.flip_y)
         if changed:
             st.set_flip_y(v)
+        _root_motion_row(app)
         if ui.button("Suggested view (V)", "suggest_view"):
             st.suggested_view()
         imgui.same_line()
@@ -343,6 +344,23 @@ def matching_panel(app, rect) -> None:
             st.bind_pairs.clear()
             st.bind_source = st.bind_target = None
     imgui.end()
+
+
+def _root_motion_row(app) -> None:
+    """Root motion off / scale / copy (the live link takes it at once), and the symmetry button:
+    the chains symmetric to the live chain through the selected joint follow it."""
+    st, ui = app.studio, app.ui
+    imgui.text("root motion")
+    for mode in ("off", "scale", "copy"):
+        imgui.same_line()
+        if imgui.radio_button(f"{mode}##rm_{mode}", st.root_motion == mode) and st.root_motion != mode:
+            st.set_root_motion(mode)
+        ui.note(f"rm_{mode}")
+    if ui.button("Symmetry", "symmetry"):
+        st.follow_symmetric(st.selected_joint)
+    imgui.same_line()
+    imgui.set_next_item_width(90)
+    _, st.symmetry_phase = imgui.slider_float("phase s##sym_phase", st.symmetry_phase, 0.0, 1.0, "%.2f")
 
 
 # ---------------------------------------------------------------------------- edit and files

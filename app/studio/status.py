@@ -36,7 +36,7 @@ def window_status(win) -> dict:
            "source": st.source_status(), "entries": len(st.session.entries), "project": st.project_path,
            "internal_errors": st.internal_errors, "frame_ms": frame_stats(win.frame_times),
            "last_input": win.last_input,
-           "bind_pairs": list(st.bind_pairs), "show_skeleton": st.show_skeleton,
+           "bind_pairs": list(st.bind_pairs), "show_skeleton": st.show_skeleton, "root_motion": st.root_motion,
            "lod": {"on": win.lod, "drawn_vertices": win.drawn_vertices,
                    "full_vertices": int(ch.skin.vertex_count) if ch is not None and ch.skin is not None else 0},
            "timeline_view": {"zoom": round(win.timeline_zoom, 4), "from": round(win.timeline_from, 4),

@@ -213,7 +213,8 @@ def no_overlap(labels) -> bool:
 
 @BIG_SCREEN
 def test_count_in_digits_are_large_centred_and_outlined_and_the_timeline_zooms_scrolls_and_seeks(studio, tmp_path):
-    r = studio("squid", "--stream", "walk", "--count-in", "5")
+    # Rotations alone: the squid stays behind the digits while they are read off the screen.
+    r = studio("squid", "--stream", "walk", "--count-in", "5", "--root-motion", "off")
     r.key("m")
     r.wait(lambda s: s["matching"]["candidates"], 60, "candidates")
     r.key("Return")

@@ -255,7 +255,8 @@ def test_a_cut_part_dragged_onto_a_node_is_merged_there_and_moves_on_screen(stud
 @BIG_SCREEN
 @require_validator()
 def test_the_papers_loop_on_the_fox_open_stream_match_record_cut_record_save_export(studio, tmp_path):
-    r = studio("--count-in", "0.5")
+    # Rotations alone: the fox stays in view, where the cut is clicked after the take.
+    r = studio("--count-in", "0.5", "--root-motion", "off")
     e = r.open_file(os.path.abspath(FOX))
     assert e["ok"] and e["result"]["joints"] == 24, e
     r.click_widget("connect_stream")  # the stream field says "walk"
