@@ -167,7 +167,8 @@ _CHECKS: dict[str, Callable] = {
     "performers": _integer(1, 6), "fps": _number(1.0, 240.0, open_lo=False), "pixels": _integer(160, 7680),
     "bytes": _integer(10_000, 10**9), "backups": _integer(1, 50), "takes": _integer(1, 1000),
     "port": _integer(1, 65535), "gesture": _choice(GESTURES), "units": _choice(UNITS + (AUTO,)),
-    "stall": _number(0.0, 600.0),
+    "stall": _number(0.0, 600.0), "root_motion": _choice(("scale", "copy", "off")),
+    "heights": _number(0.0, 20.0, open_lo=False),
 }
 
 SECTIONS: dict[str, list[Key]] = {
@@ -218,6 +219,14 @@ SECTIONS: dict[str, list[Key]] = {
         Key("max_bytes", "bytes", 1_000_000, "each log file is rotated at this size"),
         Key("backups", "backups", 3,
             "rotated files kept per log: the logs never exceed (backups + 1) x max_bytes each"),
+    ],
+    "stage": [
+        Key("root_motion", "root_motion", "scale",
+            "a child's walking moves the creature they drive (the first child on it): scale (by the ratio of "
+            "hip heights), copy, or off; the attract stream plays on the spot"),
+        Key("half_width", "heights", 0.5,
+            "the stage box: the creature travels at most this many of its own heights left, right, toward and "
+            "away from where it rests, and stops at the edge (0: it stays put, at most 20)"),
     ],
     "watchdog": [
         Key("stall_seconds", "stall", 2.0,

@@ -145,6 +145,8 @@ class Kiosk:
             entry = session.execute("load", {"target": c.target})
         if not entry["ok"]:
             raise UserError(f"creature {c.name}: {entry['error']}")
+        st = self.cfg.stage
+        session.execute("stage", {"root_motion": st.root_motion, "half_width": st.half_width})
         if saved:
             try:
                 session.own_takes = int(read_json(meta).get("own_takes", 0))

@@ -16,7 +16,7 @@ from animesh.engine.errors import UserError
 log = logging.getLogger("animesh.kiosk")
 
 # What building a creature does before the kiosk opens (app.kiosk.kiosk.Kiosk._stage).
-BUILD = ("load", "source", "bind", "match", "select", "record_start", "record_stop", "release")
+BUILD = ("load", "stage", "source", "bind", "match", "select", "record_start", "record_stop", "release")
 ENTRY_FIELDS = ("tick", "t", "do", "ok", "result", "error", "creature")
 SKIPPED = ("save", "export")  # a replay writes no files
 

@@ -13,7 +13,10 @@ kiosk does, so every kiosk action is a logged session command that replays headl
 - ``record_part`` (``performer``): start a take of their chains (``record_stop`` ends it);
 - ``leave`` (``performer``): their source entity goes, and with it the live link: the part is free;
 - ``keep_takes`` (``count``): keep the creature's own takes and the newest ``count`` visitor
-  takes, one after another on the timeline; the edit log starts afresh.
+  takes, one after another on the timeline; the edit log starts afresh;
+- ``stage`` (``root_motion``, ``half_width``): the first performer's travel moves the creature
+  (off, scale or copy), kept inside a box ``half_width`` creature heights either way of where it
+  rests on the floor (left and right, toward and away): it stops at the edge.
 
 ``people(key)`` gives the Source of a person (the kiosk's tracked bodies; a replay passes the
 same simulated visitors).
@@ -25,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from animesh.app.session.core import Session
-from animesh.app.session.script import COMMANDS, INTEGER, LIST, STRING
+from animesh.app.session.script import COMMANDS, INTEGER, LIST, NUMBER, STRING
 from animesh.engine.clock import DEFAULT_DT
 from animesh.engine.errors import UserError
 from animesh.scenes.loaders import parse_bind
@@ -33,6 +36,7 @@ from animesh.systems import puppet
 from animesh.systems.editing.log import EditLog
 from animesh.systems.editing.take_ops import AddTake
 from animesh.systems.retarget.chains import DEFAULT_UP, DEFAULT_VIEW
+from animesh.systems.retarget.root_motion import MODES as ROOT_MOTION_MODES
 from animesh.systems.takes import start_recording
 
 KIOSK_COMMANDS = {
@@ -43,9 +47,21 @@ KIOSK_COMMANDS = {
     "record_part": {"performer": (STRING, True)},
     "leave": {"performer": (STRING, True)},
     "keep_takes": {"count": (INTEGER, True)},
+    "stage": {"root_motion": (STRING, True), "half_width": (NUMBER, True)},
 }
 TAKE_GAP = 0.5      # seconds between visitor takes on the timeline
 KEEP_ENTRIES = 4000  # log entries kept in memory (the kiosk writes every one to its session log)
+
+
+def creature_height(character) -> float:
+    """The creature's rest height (its skin's, else its skeleton's; at least its width / 1.25,
+    as the display sizes it): what the stage box is measured in."""
+    sk = character.skin
+    if sk is not None and sk.vertex_count:
+        size = np.ptp(np.asarray(sk.rest_vertices, np.float64), axis=0)
+    else:
+        size = np.ptp(character.skeleton.rest_world()[0], axis=0)
+    return float(max(size[1], size[0] / 1.25))
 
 
 @dataclass
@@ -77,6 +93,8 @@ class KioskSession(Session):
         self.on_entry = on_entry
         self._below: np.ndarray | None = None
         self._below_key = None
+        self.stage_root_motion = "off"  # the performers' travel (the ``stage`` command)
+        self.stage_half_width = 0.0
 
     def execute(self, do: str, args: dict | None = None, t: float | None = None) -> dict:
         entry = super().execute(do, args, t)
@@ -174,12 +192,25 @@ class KioskSession(Session):
         if taken:
             raise UserError(f"take_part: {ch.skeleton.names[min(taken)]} is another performer's")
         link = puppet.link_source(self.world, slot.se, self.ce, src, parsed, view=DEFAULT_VIEW, up=DEFAULT_UP)
+        others = [self.link_of(p) for p in self.performers if p != performer]
+        if self.stage_root_motion != "off" and not any(o is not None and o.root_motion for o in others):
+            # The first performer walks the creature about, inside the stage box.
+            puppet.link_root_motion(self.world, link, ch, src, self.stage_root_motion)
+            link.root_motion.box = np.array([1.0, np.inf, 1.0]) * self.stage_half_width * creature_height(ch)
         slot.chains = [list(t) for t in link.targets]
         slot.claimed = part
         slot.body = body or ""
         slot.skipped = []
         bound = [[f"{c.names[0]}..{c.names[-1]}", f"{t[0]}..{t[-1]}"] for c, t in zip(link.chains, link.targets)]
         return {"bound": bound, "joints": len(part)}
+
+    def _do_stage(self, root_motion: str, half_width: float) -> dict:
+        if root_motion not in ROOT_MOTION_MODES:
+            raise UserError(f"stage: root_motion {root_motion!r}: use off, scale or copy")
+        if not half_width >= 0:
+            raise UserError(f"stage: half_width must be >= 0, got {half_width!r}")
+        self.stage_root_motion, self.stage_half_width = root_motion, float(half_width)
+        return {"root_motion": root_motion, "half_width": float(half_width)}
 
     def _do_record_part(self, performer: str) -> dict:
         slot = self.slot(performer, "record_part")

@@ -206,6 +206,7 @@ class LiveRootMotion:
         self.first: np.ndarray | None = None
         self.scale = 1.0
         self.travel = np.zeros(3)
+        self.box: np.ndarray | None = None  # (3,) half-extents the travel is kept within (a kiosk's stage)
 
     def update(self, world_positions, rotations_source: bool) -> None:
         """Take a source frame's world positions (J, 3); a mover not seen holds the travel."""
@@ -220,6 +221,8 @@ class LiveRootMotion:
                 ok = hs > 0 and self._target_height > 0 and np.isfinite(hs) and np.isfinite(self._target_height)
                 self.scale = self._target_height / hs if ok else 1.0
         self.travel = (p - self.first) * self.scale
+        if self.box is not None:
+            self.travel = np.clip(self.travel, -self.box, self.box)
 
     def setting(self) -> dict:
         """What a project stores of it."""

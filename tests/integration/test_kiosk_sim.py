@@ -23,7 +23,8 @@ TENTACLES = {"tentacle0_11", "tentacle1_11"}
 
 @pytest.mark.parametrize("pose, part", [("wide", TENTACLES), ("up", {"fin_l", "fin_r"}), ("down", "arms")])
 def test_holding_still_selects_the_part_the_pose_matches(tmp_path, pose, part):
-    cfg = kiosk_config(tmp_path)
+    # Rotations alone: nothing outside the part moves (a child's sway would walk the creature).
+    cfg = kiosk_config(tmp_path, stage={"root_motion": "off"})
     v = child(1, 6.0, pose, play=3.0)
     seen, held = [], set()
 
