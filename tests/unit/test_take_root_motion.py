@@ -114,6 +114,25 @@ def test_an_exported_take_carries_the_root_translation_and_passes_the_validator(
     assert np.ptp(got[inside][:, [0, 2]], axis=0).max() > 0.1
 
 
+
+def test_an_exported_bvh_carries_the_root_travel_the_take_recorded(tmp_path):
+    s, heads, live = _record(ticks=90)
+    path = tmp_path / "walk.bvh"
+    r = s.execute("export", {"path": str(path), "fps": 30.0})
+    assert r["ok"], r
+    ch = s.character
+    s.close()
+    clip = load_stream(str(path))
+    times = np.asarray(clip.times)
+    got = np.asarray(clip.local_translations)[:, clip.skeleton.names.index("mantle")]
+    mantle = ch.skeleton.names.index("mantle")
+    np.testing.assert_allclose(got, root_translations(ch, times)[:, mantle], atol=1e-4)  # BVH's printed digits
+    inside = (times >= heads[0]) & (times <= heads[-1])
+    live_root = np.stack([np.interp(times[inside], heads, live[:, mantle, k]) for k in range(3)], axis=1)
+    np.testing.assert_allclose(got[inside], live_root, atol=2e-3)
+    assert np.ptp(got[inside][:, [0, 2]], axis=0).max() > 0.1
+
+
 def test_root_motion_off_records_no_travel_and_the_same_rotations_bit_for_bit():
     off, heads_off, live_off = _record("off", ticks=60)
     on, heads_on, live_on = _record("scale", ticks=60)
@@ -150,7 +169,7 @@ def test_symmetric_copies_are_recorded_and_replay_as_shown():
 
 @settings(max_examples=30, deadline=None)
 @given(st.lists(st.floats(-5, 5), min_size=3, max_size=30), st.floats(0, 3), st.booleans())
-def test_a_take_without_root_travel_leaves_the_export_translations_bit_for_bit(values, start, muted):
+def test_a_takes_travel_moves_only_the_roots_and_a_muted_take_moves_nothing(values, start, muted):
     squid = _SQUID
     times = np.linspace(0.0, 2.0, 7)
     assert root_translations(squid, times) is None
