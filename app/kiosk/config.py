@@ -167,18 +167,21 @@ _CHECKS: dict[str, Callable] = {
     "performers": _integer(1, 6), "fps": _number(1.0, 240.0, open_lo=False), "pixels": _integer(160, 7680),
     "bytes": _integer(10_000, 10**9), "backups": _integer(1, 50), "takes": _integer(1, 1000),
     "port": _integer(1, 65535), "gesture": _choice(GESTURES), "units": _choice(UNITS + (AUTO,)),
-    "stall": _number(0.0, 600.0), "root_motion": _choice(("scale", "copy", "off")),
+    "stall": _number(0.0, 600.0), "drawings": _integer(1, 6), "root_motion": _choice(("scale", "copy", "off")),
     "heights": _number(0.0, 20.0, open_lo=False),
 }
 
 SECTIONS: dict[str, list[Key]] = {
     "kiosk": [
         Key("performers", "performers", 2, "at most this many children perform at once (1 to 6)"),
-        Key("dwell_seconds", "seconds", 1.5,
+        Key("dwell_seconds", "seconds", 1.0,
             "holding still this long selects the highlighted part (a ring counts down)"),
         Key("still_metres", "metres", 0.12,
-            "still means no joint the highlighted part binds moves further than this during the dwell "
-            "(measured from the pelvis and smoothed, so a child's sway is still)"),
+            "still means every joint the highlighted part binds stays within this of the middle of where "
+            "it rests (measured from the pelvis, so a child's sway is still)"),
+        Key("steady_seconds", "seconds0", 1.75,
+            "a child who cannot keep still but keeps the same part highlighted this long is given it "
+            "(0: only holding still selects)"),
         Key("cycle_gesture", "gesture", "raise_both_hands",
             "the gesture that skips to the next part: raise_both_hands, step_sideways or none"),
         Key("step_metres", "metres", 0.35, "how far a sideways step goes (cycle_gesture = step_sideways)"),
@@ -219,6 +222,14 @@ SECTIONS: dict[str, list[Key]] = {
         Key("max_bytes", "bytes", 1_000_000, "each log file is rotated at this size"),
         Key("backups", "backups", 3,
             "rotated files kept per log: the logs never exceed (backups + 1) x max_bytes each"),
+    ],
+    "draw": [
+        Key("enabled", "bool", False, "the drawing station: attract mode offers a button to draw a creature with a "
+                                      "finger or the mouse (one closed outline per part), which then joins the stage"),
+        Key("timeout_seconds", "seconds", 45.0, "the drawing screen goes back to attract mode after this long untouched"),
+        Key("keep", "drawings", 2, "drawn creatures on the stage at once, kept for the day (the oldest goes)"),
+        Key("drive", "drive", {"arms": ["part*"]}, "what a child's body may drive on a drawn creature (as [[creature]] "
+                                                   "drive): the parts drawn after the body, part1_*, part2_*..."),
     ],
     "stage": [
         Key("root_motion", "root_motion", "scale",
