@@ -167,7 +167,8 @@ _CHECKS: dict[str, Callable] = {
     "performers": _integer(1, 6), "fps": _number(1.0, 240.0, open_lo=False), "pixels": _integer(160, 7680),
     "bytes": _integer(10_000, 10**9), "backups": _integer(1, 50), "takes": _integer(1, 1000),
     "port": _integer(1, 65535), "gesture": _choice(GESTURES), "units": _choice(UNITS + (AUTO,)),
-    "stall": _number(0.0, 600.0), "drawings": _integer(1, 6),
+    "stall": _number(0.0, 600.0), "drawings": _integer(1, 6), "root_motion": _choice(("scale", "copy", "off")),
+    "heights": _number(0.0, 20.0, open_lo=False),
 }
 
 SECTIONS: dict[str, list[Key]] = {
@@ -229,6 +230,14 @@ SECTIONS: dict[str, list[Key]] = {
         Key("keep", "drawings", 2, "drawn creatures on the stage at once, kept for the day (the oldest goes)"),
         Key("drive", "drive", {"arms": ["part*"]}, "what a child's body may drive on a drawn creature (as [[creature]] "
                                                    "drive): the parts drawn after the body, part1_*, part2_*..."),
+    ],
+    "stage": [
+        Key("root_motion", "root_motion", "scale",
+            "a child's walking moves the creature they drive (the first child on it): scale (by the ratio of "
+            "hip heights), copy, or off; the attract stream plays on the spot"),
+        Key("half_width", "heights", 0.5,
+            "the stage box: the creature travels at most this many of its own heights left, right, toward and "
+            "away from where it rests, and stops at the edge (0: it stays put, at most 20)"),
     ],
     "watchdog": [
         Key("stall_seconds", "stall", 2.0,

@@ -93,7 +93,10 @@ class DrawnCreatures:
                                drive=self.cfg.drive, extend=False, attract_stream="", attract_bind=[], drawn=True)
 
     def _session(self, name: str) -> KioskSession:
-        return KioskSession(self.kiosk.people, name=name, on_entry=lambda s, e: self.kiosk.logs.session(s.name, e))
+        session = KioskSession(self.kiosk.people, name=name, on_entry=lambda s, e: self.kiosk.logs.session(s.name, e))
+        st = self.kiosk.cfg.stage  # a drawn creature walks with its child as the others do
+        session.execute("stage", {"root_motion": st.root_motion, "half_width": st.half_width})
+        return session
 
     def saved_today(self) -> list[str]:
         """Today's saved drawings, oldest first."""

@@ -154,6 +154,8 @@ class Kiosk:
             entry = session.execute("load", {"target": c.target})
         if not entry["ok"]:
             raise UserError(f"creature {c.name}: {entry['error']}")
+        st = self.cfg.stage
+        session.execute("stage", {"root_motion": st.root_motion, "half_width": st.half_width})
         if saved:
             try:
                 session.own_takes = int(read_json(meta).get("own_takes", 0))
@@ -180,7 +182,7 @@ class Kiosk:
             clip = load_stream(c.attract_stream)
         except UserError as e:
             raise UserError(f"creature {c.name}: attract_stream {c.attract_stream!r}: {e}") from None
-        run("source", {"stream": c.attract_stream})
+        run("source", {"stream": c.attract_stream, "root_motion": "off"})
         pairs = list(c.attract_bind) or [",".join(s) + "=" + ",".join(t) for s, t in session.character.default_binds]
         if pairs:
             run("bind", {"pairs": pairs})
