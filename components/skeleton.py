@@ -76,6 +76,14 @@ class Skeleton:
         j = self.joint_count
         pos = np.zeros((j, 3))
         rot = np.zeros((j, 4))
+        if np.all(self.rest_rotation[:, :3] == 0.0) and np.all(self.rest_rotation[:, 3] == 1.0):
+            # identity rest rotations (BVH, sketched parts): rotating by one is exact, so the
+            # same figures without the quaternion arithmetic (a sketch calls this per part)
+            for i in range(j):
+                p = self.parent[i]
+                pos[i] = self.offset[i] if p < 0 else pos[p] + self.offset[i]
+            rot[:, 3] = 1.0
+            return pos, rot
         for i in range(j):
             p = self.parent[i]
             if p < 0:

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from animesh.systems.kernels.modeling import nearest_on_sides
+
 SMOOTH_ITERATIONS = 8
 RECENTRE_ITERATIONS = 8
 CIRCLE_SLACK = 1e-9     # relative: a vertex on the circle counts as inside
@@ -59,7 +61,7 @@ class OutlineDistance:
 
     def __init__(self, outline: np.ndarray, neighbours: int = 3):
         from scipy.spatial import cKDTree
-        self.a = np.asarray(outline, np.float64)
+        self.a = np.ascontiguousarray(outline, np.float64)
         self.b = np.roll(self.a, -1, axis=0)
         self.ab = self.b - self.a                                   # each side i→i+1, once
         self.ab2 = np.maximum(np.einsum("kj,kj->k", self.ab, self.ab), 1e-300)
@@ -72,13 +74,9 @@ class OutlineDistance:
         _, idx = self.tree.query(p, k=self.k)
         idx = idx.reshape(len(p), -1)
         sides = np.concatenate([idx, (idx - 1) % len(self.a)], axis=1)   # sides i→i+1 and i-1→i
-        a, ab = self.a[sides], self.ab[sides]
-        t = np.einsum("nkj,nkj->nk", p[:, None] - a, ab) / self.ab2[sides]
-        q = a + np.clip(t, 0.0, 1.0)[..., None] * ab
-        d2 = np.einsum("nkj,nkj->nk", p[:, None] - q, p[:, None] - q)
-        best = np.argmin(d2, axis=1)
-        rows = np.arange(len(p))
-        return np.sqrt(d2[rows, best]), q[rows, best]
+        dist, nearest = np.empty(len(p)), np.empty((len(p), 2))
+        nearest_on_sides(np.ascontiguousarray(p), self.a, self.ab, self.ab2, sides.astype(np.int64), dist, nearest)
+        return dist, nearest
 
 
 def constrained_delaunay(outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

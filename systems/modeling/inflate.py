@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from animesh.systems.kernels.modeling import best_triangle, ldl_numeric, ldl_solve, ldl_symbolic, max_ball_height
 from animesh.systems.modeling.axis import ChordalAxis, OutlineDistance
 
 INTERIOR_SPACING = 1.2    # interior edge length / outline spacing
@@ -192,28 +193,69 @@ def _harmonic(plane: PlanarMesh, fixed: np.ndarray, values: list[np.ndarray]) ->
     from scipy import sparse
     n = len(plane.points)
     a, deg = plane.umbrella()
-    lap = (sparse.diags(deg) - a).tocsr()
     is_fixed = np.zeros(n, bool)
     is_fixed[fixed] = True
     free = np.nonzero(~is_fixed)[0]
     out = []
-    solve = _spd_solver(lap[free][:, free]) if len(free) else None
-    coupling = lap[free][:, fixed] if len(free) else None
+    if not len(free):
+        for v in values:
+            f = np.zeros(n)
+            f[fixed] = v
+            out.append(f)
+        return out
+    # the uniform Laplacian deg − A: its free rows split into the free block and the coupling
+    index = np.full(n, -1, np.int64)
+    index[free] = np.arange(len(free))
+    edges = a.tocoo()
+    r, c = index[edges.row], index[edges.col]
+    inner = (r >= 0) & (c >= 0)
+    block = sparse.coo_matrix((np.r_[-edges.data[inner], deg[free]], (np.r_[r[inner], np.arange(len(free))],
+                              np.r_[c[inner], np.arange(len(free))])), shape=(len(free), len(free)))
+    solve = _spd_solver(block)
+    toward = (r >= 0) & (c < 0)                      # free row, fixed column
     for v in values:
         f = np.zeros(n)
         f[fixed] = v
-        if solve is not None:
-            f[free] = solve(-(coupling @ np.asarray(v, np.float64)))
+        rhs = np.bincount(r[toward], weights=edges.data[toward] * f[edges.col[toward]], minlength=len(free))
+        f[free] = solve(rhs)
         out.append(f)
     return out
 
 
 def _spd_solver(matrix):
-    """The solve function of a sparse symmetric positive definite matrix: SuperLU with a
-    symmetric ordering and no pivoting (a quarter faster than its general default here)."""
+    """The solve function (b (n,) → x (n,)) of a sparse symmetric positive definite matrix:
+    LDLᵀ (systems.kernels.modeling) under a reverse Cuthill–McKee ordering, a few times faster
+    than SuperLU here. A matrix that is not positive definite (a free vertex no fixed one
+    reaches) goes to SuperLU, which says so as it always did."""
+    from scipy import sparse
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
     from scipy.sparse.linalg import splu
-    return splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                options={"SymmetricMode": True}).solve
+    a = sparse.csr_matrix(matrix)
+    n = a.shape[0]
+    perm = reverse_cuthill_mckee(a, symmetric_mode=True).astype(np.int64)
+    rank = np.empty(n, np.int64)
+    rank[perm] = np.arange(n)
+    c = a.tocoo()
+    r, k = rank[c.row], rank[c.col]
+    up = r <= k
+    upper = sparse.csc_matrix((c.data[up], (r[up], k[up])), shape=(n, n))
+    ap, ai = upper.indptr.astype(np.int64), upper.indices.astype(np.int64)
+    parent, counts = np.empty(n, np.int64), np.empty(n, np.int64)
+    nnz = ldl_symbolic(n, ap, ai, parent, counts)
+    lp = np.zeros(n + 1, np.int64)
+    np.cumsum(counts, out=lp[1:])
+    li, lx, d = np.empty(nnz, np.int64), np.empty(nnz), np.empty(n)
+    if ldl_numeric(n, ap, ai, upper.data.astype(np.float64), parent, lp, li, lx, d) < n:
+        return splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                    options={"SymmetricMode": True}).solve
+
+    def solve(b):
+        x = np.empty(n)
+        ldl_solve(lp, li, lx, d, np.ascontiguousarray(np.asarray(b, np.float64)[perm]), x)
+        out = np.empty(n)
+        out[perm] = x
+        return out
+    return solve
 
 
 def poisson(plane: PlanarMesh) -> np.ndarray:
@@ -232,12 +274,15 @@ def poisson(plane: PlanarMesh) -> np.ndarray:
         rows += [i, j, i, j]
         cols += [j, i, i, j]
         vals += [-w, -w, w, w]
-    stiff = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                              shape=(n, n)).tocsr()
     mass = np.bincount(t.T.ravel(), weights=np.tile(area / 3.0, 3), minlength=n)
     free = np.nonzero(~plane.rim)[0]
+    index = np.full(n, -1, np.int64)             # the rim's rows and columns drop out (u = 0 there)
+    index[free] = np.arange(len(free))
+    r, c = index[np.concatenate(rows)], index[np.concatenate(cols)]
+    keep = (r >= 0) & (c >= 0)
+    stiff = sparse.coo_matrix((np.concatenate(vals)[keep], (r[keep], c[keep])), shape=(len(free), len(free)))
     u = np.zeros(n)
-    u[free] = _spd_solver(stiff[free][:, free])(mass[free])
+    u[free] = _spd_solver(stiff)(mass[free])
     return np.maximum(u, 0.0)
 
 
@@ -288,10 +333,11 @@ def ball_height(points: np.ndarray, axis: ChordalAxis, distance: OutlineDistance
         return np.zeros(len(points))
     nodes, radius = _ends(axis, distance, spacing)
     kk = min(16, len(nodes))
-    dist, idx = cKDTree(nodes).query(points, k=kk)
-    dist, idx = dist.reshape(len(points), kk), idx.reshape(len(points), kk)
-    h2 = radius[idx] ** 2 - dist ** 2
-    return np.sqrt(np.maximum(h2.max(axis=1), 0.0))
+    _, idx = cKDTree(nodes).query(points, k=kk)
+    out = np.empty(len(points))
+    max_ball_height(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(nodes), np.ascontiguousarray(radius),
+                    idx.reshape(len(points), kk).astype(np.int64), out)
+    return out
 
 
 def _ends(axis: ChordalAxis, distance: OutlineDistance, spacing: float):
@@ -370,18 +416,11 @@ def _best_of(points, triangles, queries, tree, kk):
     """Among each query's ``kk`` triangles with the nearest centres, the one whose smallest
     barycentric coordinate is largest: (triangle (N,), barycentrics (N, 3), inside (N,) bool)."""
     _, cand = tree.query(queries, k=kk)
-    cand = cand.reshape(len(queries), kk)
-    a, b, c = (points[triangles[cand, i]] for i in range(3))
-    v0, v1, v2 = b - a, c - a, queries[:, None] - a
-    den = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
-    den = np.where(np.abs(den) > 1e-300, den, 1e-300)
-    l1 = (v2[..., 0] * v1[..., 1] - v2[..., 1] * v1[..., 0]) / den
-    l2 = (v0[..., 0] * v2[..., 1] - v0[..., 1] * v2[..., 0]) / den
-    bary = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
-    low = bary.min(axis=-1)
-    best = np.argmax(low, axis=1)
-    rows = np.arange(len(queries))
-    return cand[rows, best], bary[rows, best], low[rows, best] >= 0.0
+    cand = cand.reshape(len(queries), kk).astype(np.int64)
+    tri, bary = np.empty(len(queries), np.int64), np.empty((len(queries), 3))
+    best_triangle(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(triangles, np.int64),
+                  np.ascontiguousarray(queries, np.float64), cand, tri, bary)
+    return tri, bary, bary.min(axis=1) >= 0.0
 
 
 def _signed_areas(p, t):

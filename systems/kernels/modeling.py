@@ -1,0 +1,218 @@
+"""Kernels of sketch modeling (systems.modeling): the sparse solves and per-point loops that
+turn a stroke into a part within the modeling budget (DESIGN §6: < 100 ms for 200 points).
+
+- ``ldl_symbolic`` / ``ldl_numeric`` / ``ldl_solve``: LDLᵀ of a sparse symmetric positive
+  definite matrix, the up-looking algorithm of QDLDL (Stellato et al.) on its upper triangle in
+  CSC. The planar meshes' Laplacians factor with a few tens of thousands of nonzeros under a
+  reverse Cuthill–McKee ordering; SuperLU spends most of its time around that (ordering,
+  supernodes, the general LU's bookkeeping). No pivoting: the matrices are SPD.
+- ``nearest_on_sides``: the distance from points to a polygon given candidate sides.
+- ``best_triangle``: the candidate triangle holding each query, and its barycentrics.
+- ``max_ball_height``: the height of the union of balls over points, from candidate balls.
+
+Twins: ``systems.reference.ldl`` / ``ldl_solve``, ``nearest_on_sides``, ``best_triangle``,
+``max_ball_height``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from animesh.engine.jit import njit, register_warmup
+
+
+@njit
+def ldl_symbolic(n, ap, ai, parent, counts):
+    """Elimination tree and column counts of L for the upper triangle (CSC: ap (n+1,), ai (nnz,)
+    int64, rows ≤ column, sorted or not) of an n × n matrix. Fills parent (n,) int64 (-1 for a
+    root) and counts (n,) int64 (nonzeros below the diagonal of each column of L); returns
+    their sum, or -1 if an entry lies below the diagonal."""
+    work = np.empty(n, np.int64)
+    for i in range(n):
+        parent[i] = -1
+        counts[i] = 0
+    for j in range(n):
+        work[j] = j
+        for p in range(ap[j], ap[j + 1]):
+            i = ai[p]
+            if i > j:
+                return -1
+            while work[i] != j:
+                if parent[i] == -1:
+                    parent[i] = j
+                counts[i] += 1
+                work[i] = j
+                i = parent[i]
+    total = 0
+    for i in range(n):
+        total += counts[i]
+    return total
+
+
+@njit
+def ldl_numeric(n, ap, ai, ax, parent, lp, li, lx, d):
+    """L (unit lower triangular, CSC lp (n+1,) given from the column counts, li/lx filled here,
+    rows ascending in each column) and D (n,) with A = L·D·Lᵀ, from the upper triangle of A (ap,
+    ai, ax) and its elimination tree ``parent``. Returns the number of positive pivots: n for a
+    positive definite matrix (the factor is meaningless otherwise)."""
+    marked = np.zeros(n, np.bool_)
+    y = np.zeros(n)
+    pattern = np.empty(n, np.int64)
+    stack = np.empty(n, np.int64)
+    fill = np.empty(n, np.int64)
+    for i in range(n):
+        fill[i] = lp[i]
+    positive = 0
+    for k in range(n):
+        # the pattern of row k of L: the etree paths from the column's rows up to k, in topological order
+        d[k] = 0.0
+        top = 0
+        for p in range(ap[k], ap[k + 1]):
+            i = ai[p]
+            if i == k:
+                d[k] += ax[p]
+                continue
+            y[i] += ax[p]
+            if marked[i]:
+                continue
+            depth = 0
+            while i != -1 and i < k and not marked[i]:
+                marked[i] = True
+                stack[depth] = i
+                depth += 1
+                i = parent[i]
+            while depth > 0:
+                depth -= 1
+                pattern[top] = stack[depth]
+                top += 1
+        # the sparse triangular solve for row k, columns in topological order
+        for t in range(top - 1, -1, -1):
+            c = pattern[t]
+            yc = y[c]
+            for q in range(lp[c], fill[c]):
+                y[li[q]] -= lx[q] * yc
+            lkc = yc / d[c]
+            li[fill[c]] = k
+            lx[fill[c]] = lkc
+            fill[c] += 1
+            d[k] -= yc * lkc
+            y[c] = 0.0
+            marked[c] = False
+        if d[k] > 0.0:
+            positive += 1
+    return positive
+
+
+@njit
+def ldl_solve(lp, li, lx, d, b, x):
+    """x (n,) = (L·D·Lᵀ)⁻¹ b (n,) from the factor of :func:`ldl_numeric` (x may be b)."""
+    n = len(d)
+    for i in range(n):
+        x[i] = b[i]
+    for i in range(n):
+        xi = x[i]
+        for q in range(lp[i], lp[i + 1]):
+            x[li[q]] -= lx[q] * xi
+    for i in range(n):
+        x[i] /= d[i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for q in range(lp[i], lp[i + 1]):
+            s -= lx[q] * x[li[q]]
+        x[i] = s
+
+
+@njit
+def nearest_on_sides(points, a, ab, ab2, sides, dist, nearest):
+    """For each point (N, 2) the nearest point on its candidate sides (N, C) int64 of a polygon
+    (side s from a[s] along ab[s], squared length ab2[s]): dist (N,) and nearest (N, 2). The
+    first of equally near candidates wins."""
+    for n in range(points.shape[0]):
+        px, py = points[n, 0], points[n, 1]
+        best = np.inf
+        bx = by = 0.0
+        for c in range(sides.shape[1]):
+            s = sides[n, c]
+            ax, ay, ux, uy = a[s, 0], a[s, 1], ab[s, 0], ab[s, 1]
+            t = ((px - ax) * ux + (py - ay) * uy) / ab2[s]
+            t = min(max(t, 0.0), 1.0)
+            qx, qy = ax + t * ux, ay + t * uy
+            d2 = (px - qx) * (px - qx) + (py - qy) * (py - qy)
+            if d2 < best:
+                best, bx, by = d2, qx, qy
+        dist[n] = np.sqrt(best)
+        nearest[n, 0], nearest[n, 1] = bx, by
+
+
+@njit
+def best_triangle(points, triangles, queries, cand, tri, bary):
+    """Among each query's (N, 2) candidate triangles cand (N, C) int64 of a planar mesh
+    (points (P, 2), triangles (T, 3)), the one whose smallest barycentric coordinate is largest
+    (the first on a tie): tri (N,) and its barycentrics bary (N, 3); returns how many queries
+    lie outside all their candidates."""
+    outside = 0
+    for n in range(queries.shape[0]):
+        qx, qy = queries[n, 0], queries[n, 1]
+        best = -np.inf
+        for c in range(cand.shape[1]):
+            t = cand[n, c]
+            i, j, k = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+            ax, ay = points[i, 0], points[i, 1]
+            v0x, v0y = points[j, 0] - ax, points[j, 1] - ay
+            v1x, v1y = points[k, 0] - ax, points[k, 1] - ay
+            v2x, v2y = qx - ax, qy - ay
+            den = v0x * v1y - v0y * v1x
+            if not abs(den) > 1e-300:
+                den = 1e-300
+            l1 = (v2x * v1y - v2y * v1x) / den
+            l2 = (v0x * v2y - v0y * v2x) / den
+            l0 = 1.0 - l1 - l2
+            low = min(l0, min(l1, l2))
+            if low > best:
+                best = low
+                tri[n] = t
+                bary[n, 0], bary[n, 1], bary[n, 2] = l0, l1, l2
+        if best < 0.0:
+            outside += 1
+    return outside
+
+
+@njit
+def max_ball_height(points, centres, radius, cand, out):
+    """out (N,) = sqrt(max(0, max over each point's candidate balls cand (N, C) int64 of
+    radius² − |point − centre|²)) for points (N, 2), centres (K, 2), radius (K,)."""
+    for n in range(points.shape[0]):
+        px, py = points[n, 0], points[n, 1]
+        best = -np.inf
+        for c in range(cand.shape[1]):
+            b = cand[n, c]
+            dx, dy = px - centres[b, 0], py - centres[b, 1]
+            h2 = radius[b] * radius[b] - (dx * dx + dy * dy)
+            if h2 > best:
+                best = h2
+        out[n] = np.sqrt(max(best, 0.0))
+
+
+def _warm_ldl() -> None:
+    ap = np.array([0, 1, 3], np.int64)
+    ai = np.array([0, 0, 1], np.int64)
+    ax = np.array([2.0, -1.0, 2.0])
+    parent, counts = np.empty(2, np.int64), np.empty(2, np.int64)
+    nnz = ldl_symbolic(2, ap, ai, parent, counts)
+    lp = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    li, lx, d = np.empty(nnz, np.int64), np.empty(nnz), np.empty(2)
+    ldl_numeric(2, ap, ai, ax, parent, lp, li, lx, d)
+    x = np.empty(2)
+    ldl_solve(lp, li, lx, d, np.ones(2), x)
+
+
+def _warm_points() -> None:
+    p = np.zeros((1, 2))
+    one = np.zeros((1, 1), np.int64)
+    nearest_on_sides(p, np.zeros((1, 2)), np.ones((1, 2)), np.ones(1), one, np.empty(1), np.empty((1, 2)))
+    best_triangle(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), np.array([[0, 1, 2]], np.int64), p, one,
+                  np.empty(1, np.int64), np.empty((1, 3)))
+    max_ball_height(p, np.zeros((1, 2)), np.ones(1), one, np.empty(1))
+
+
+register_warmup("ldl", _warm_ldl)
+register_warmup("modeling_points", _warm_points)

@@ -1,0 +1,62 @@
+"""Float64 numpy twins of the modeling kernels (systems.kernels.modeling), written for clarity,
+not speed; re-exported by systems.reference."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def ldl(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Twin of ``ldl_symbolic`` + ``ldl_numeric``: the dense factor (L (n, n) unit lower
+    triangular, D (n,)) with A = L·diag(D)·Lᵀ of a symmetric positive definite A (n, n), no
+    pivoting."""
+    a = np.array(a, np.float64)
+    n = len(a)
+    lower, d = np.eye(n), np.zeros(n)
+    for k in range(n):
+        d[k] = a[k, k] - np.sum(lower[k, :k] ** 2 * d[:k])
+        lower[k + 1:, k] = (a[k + 1:, k] - lower[k + 1:, :k] @ (lower[k, :k] * d[:k])) / d[k]
+    return lower, d
+
+
+def ldl_solve(lower: np.ndarray, d: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Twin of ``ldl_solve``: x (n,) with L·diag(D)·Lᵀ x = b, by two triangular solves."""
+    y = np.linalg.solve(lower, np.asarray(b, np.float64))
+    return np.linalg.solve(lower.T, y / d)
+
+
+def nearest_on_sides(points, a, ab, ab2, sides) -> tuple[np.ndarray, np.ndarray]:
+    """Twin of ``nearest_on_sides``: (distance (N,), nearest point (N, 2)) of points (N, 2) to
+    their candidate sides (N, C) of a polygon (a (M, 2) starts, ab (M, 2) sides, ab2 (M,) their
+    squared lengths); the first of equally near candidates wins."""
+    p = np.asarray(points, np.float64)
+    a_, ab_ = a[sides], ab[sides]
+    t = np.einsum("nkj,nkj->nk", p[:, None] - a_, ab_) / ab2[sides]
+    q = a_ + np.clip(t, 0.0, 1.0)[..., None] * ab_
+    d2 = np.einsum("nkj,nkj->nk", p[:, None] - q, p[:, None] - q)
+    best = np.argmin(d2, axis=1)
+    rows = np.arange(len(p))
+    return np.sqrt(d2[rows, best]), q[rows, best]
+
+
+def best_triangle(points, triangles, queries, cand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Twin of ``best_triangle``: among each query's candidate triangles (N, C) the one whose
+    smallest barycentric coordinate is largest (the first on a tie): (triangle (N,),
+    barycentrics (N, 3), outside (N,) bool: negative even there)."""
+    a, b, c = (points[triangles[cand, i]] for i in range(3))
+    v0, v1, v2 = b - a, c - a, queries[:, None] - a
+    den = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
+    den = np.where(np.abs(den) > 1e-300, den, 1e-300)
+    l1 = (v2[..., 0] * v1[..., 1] - v2[..., 1] * v1[..., 0]) / den
+    l2 = (v0[..., 0] * v2[..., 1] - v0[..., 1] * v2[..., 0]) / den
+    bary = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+    low = bary.min(axis=-1)
+    best = np.argmax(low, axis=1)
+    rows = np.arange(len(queries))
+    return cand[rows, best], bary[rows, best], low[rows, best] < 0.0
+
+
+def max_ball_height(points, centres, radius, cand) -> np.ndarray:
+    """Twin of ``max_ball_height``: (N,) sqrt(max(0, max over the candidate balls (N, C) of
+    r² − |p − c|²))."""
+    d2 = np.sum((np.asarray(points, np.float64)[:, None] - centres[cand]) ** 2, axis=-1)
+    return np.sqrt(np.maximum((radius[cand] ** 2 - d2).max(axis=1), 0.0))
