@@ -79,6 +79,12 @@ class InflatedMesh:
     distance: np.ndarray
     radius: np.ndarray
 
+    def mirror(self) -> np.ndarray:
+        """(V,) int64 the vertex each vertex mirrors across the drawing plane: a back vertex
+        its front twin, a front or rim vertex itself."""
+        _, first, inverse = np.unique(self.planar, return_index=True, return_inverse=True)
+        return first[inverse].astype(np.int64)
+
 
 def _edges(tris):
     return np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])

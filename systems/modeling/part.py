@@ -222,7 +222,7 @@ def sketch_part(points, view="front", depth=0.0, name: str = "part", anchor=None
     sk = Skeleton([f"{name}_{i}" for i in range(len(joints))], parent, offset)
     verts = mesh.vertices @ to_world.T + frame[:3, 3]
     bone_of = vertex_bones(mesh.plane.points, mesh.plane.triangles, mesh.plane.axis_vertex, rig.node_bone)
-    jw, ww = part_weights(verts, mesh.triangles, sk, bone_of[mesh.planar])
+    jw, ww = part_weights(verts, mesh.triangles, sk, bone_of[mesh.planar], mesh.mirror())
     t4 = time.perf_counter()
     ib = np.tile(np.eye(4), (len(joints), 1, 1))
     ib[:, :3, 3] = -joints

@@ -292,10 +292,11 @@ def vertex_bones(plane_points, plane_triangles, axis_vertex, node_bone) -> np.nd
     return out
 
 
-def part_weights(vertices, triangles, skeleton: Skeleton, vertex_bone) -> tuple[np.ndarray, np.ndarray]:
+def part_weights(vertices, triangles, skeleton: Skeleton, vertex_bone, mirror=None) -> tuple[np.ndarray, np.ndarray]:
     """(joints (V, 4) uint16, weights (V, 4) float32 summing to 1) for a part's mesh at rest.
     vertex_bone (V,) the bone (end joint index) each vertex belongs to; a vertex sees the
-    segments of that bone and of the bones sharing a joint with it."""
+    segments of that bone and of the bones sharing a joint with it. mirror (V,) int64: the
+    front vertex each back one mirrors (see ``automatic_weights``; the bones lie in the plane)."""
     j = skeleton.joint_count
     v = len(vertices)
     if j == 1:
@@ -312,4 +313,5 @@ def part_weights(vertices, triangles, skeleton: Skeleton, vertex_bone) -> tuple[
     group_of = np.asarray(vertex_bone, np.int64)
     group_of = np.where(parent[group_of] >= 0, group_of, bones[0])       # the root ends no bone
     group_segments = share[:, seg_bone]                                   # (J, S): group = bone index
-    return automatic_weights(vertices, triangles, skeleton, groups=group_of, group_segments=group_segments)
+    return automatic_weights(vertices, triangles, skeleton, groups=group_of, group_segments=group_segments,
+                             mirror=mirror)

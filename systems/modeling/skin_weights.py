@@ -110,18 +110,39 @@ def vertex_adjacency(triangles: np.ndarray, vertex_count: int):
     return sparse.diags(1.0 / deg) @ a
 
 
-def smooth_weights(weights: np.ndarray, triangles: np.ndarray, iterations: int = 8, rate: float = 0.5) -> np.ndarray:
+def smooth_weights(weights: np.ndarray, triangles: np.ndarray, iterations: int = 8, rate: float = 0.5,
+                   mirror: np.ndarray | None = None) -> np.ndarray:
     """``iterations`` steps of W ← (1 − rate)·W + rate·(mean of the neighbours' W) over the mesh
-    edges. weights (V, J) float64; returns (V, J) float64 with rows still summing to 1."""
+    edges. weights (V, J) float64; returns (V, J) float64 with rows still summing to 1. With
+    ``mirror`` (V,) int64 (see :func:`automatic_weights`) the rows of ``weights`` are the kept
+    vertices' (K, J), in index order, and the steps run as if each vertex carried its mirror's."""
     w = np.asarray(weights, dtype=np.float64)
     if iterations <= 0:
         return w.copy()
     from scipy import sparse
 
-    step = ((1.0 - rate) * sparse.identity(len(w), format="csr") + rate * vertex_adjacency(triangles, len(w))).tocsr()
+    adjacency = vertex_adjacency(triangles, len(w) if mirror is None else len(mirror))
+    if mirror is not None:
+        adjacency = _folded(adjacency, np.asarray(mirror, np.int64))
+    step = ((1.0 - rate) * sparse.identity(len(w), format="csr") + rate * adjacency).tocsr()
     for _ in range(int(iterations)):
         w = step @ w
     return w
+
+
+def _folded(adjacency, mirror: np.ndarray):
+    """The (K, K) operator on the kept vertices (mirror[i] == i) of a (V, V) one, each column
+    of a vertex added onto its mirror's: what it does to weights that are equal on mirrored
+    vertices."""
+    from scipy import sparse
+    keep = np.nonzero(mirror == np.arange(len(mirror)))[0]
+    at = np.full(len(mirror), -1, np.int64)
+    at[keep] = np.arange(len(keep))
+    into = at[mirror]
+    if np.any(into < 0):
+        raise ValueError("a vertex mirrors one that is not kept (mirror[mirror] must be mirror)")
+    fold = sparse.csr_matrix((np.ones(len(mirror)), (np.arange(len(mirror)), into)), shape=(len(mirror), len(keep)))
+    return (adjacency[keep] @ fold).tocsr()
 
 
 def top_influences(weights: np.ndarray, k: int = 4) -> tuple[np.ndarray, np.ndarray]:
@@ -146,7 +167,7 @@ def automatic_weights(vertices: np.ndarray, triangles: np.ndarray, skeleton: Ske
                       groups: np.ndarray | None = None, group_segments: np.ndarray | None = None,
                       power: float = 4.0, iterations: int = 16, rate: float = 0.5,
                       tip_extension: float = 0.5, extra_segments=None,
-                      soft: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                      soft: float | None = None, mirror: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Smooth four-influence weights for a mesh at the skeleton's rest pose.
 
     vertices (V, 3), triangles (T, 3); ``extra_segments`` (start (E, 3), end (E, 3), joint (E,))
@@ -154,8 +175,12 @@ def automatic_weights(vertices: np.ndarray, triangles: np.ndarray, skeleton: Ske
     inside it); groups (V,) int and group_segments (G, S + E) bool say which segments each group
     of vertices sees (give both or neither). ``soft`` (metres, see :func:`distance_weights`)
     defaults to 0.3 × the median bone length: one value for the whole mesh, so a long bone (the
-    root's, into each appendage) still owns the skin around it. Returns (joints (V, 4) uint16, weights (V, 4)
-    float32 summing to 1)."""
+    root's, into each appendage) still owns the skin around it. ``mirror`` (V,) int64, for a
+    mesh symmetric about a plane that holds every segment (a sketched part's front and back):
+    the vertex each vertex mirrors, its own index for the half kept (with the plane's own
+    vertices); the weights are worked out on that half and copied to the other — the same
+    figures for half the work. Returns (joints (V, 4) uint16, weights (V, 4) float32 summing
+    to 1)."""
     start, end, seg_joint, seg_bone = bone_segments(skeleton, tip_extension)
     if soft is None:
         bones = np.linalg.norm(end - start, axis=1)[seg_joint != seg_bone]
@@ -165,9 +190,19 @@ def automatic_weights(vertices: np.ndarray, triangles: np.ndarray, skeleton: Ske
         start = np.concatenate([start, np.asarray(ea, dtype=np.float64).reshape(-1, 3)])
         end = np.concatenate([end, np.asarray(eb, dtype=np.float64).reshape(-1, 3)])
         seg_joint = np.concatenate([seg_joint, np.asarray(ej, dtype=np.int64).ravel()])
+    points = np.asarray(vertices, dtype=np.float64)
+    if mirror is not None:
+        mirror = np.asarray(mirror, dtype=np.int64)
+        keep = np.nonzero(mirror == np.arange(len(mirror)))[0]
+        points = points[keep]
+        groups = None if groups is None else np.asarray(groups)[keep]
     allowed = None
     if groups is not None:
         allowed = np.asarray(group_segments, dtype=bool)[np.asarray(groups)]
-    w = distance_weights(vertices, start, end, seg_joint, skeleton.joint_count, allowed, power, soft)
-    w = smooth_weights(w, triangles, iterations, rate)
-    return top_influences(w, 4)
+    w = distance_weights(points, start, end, seg_joint, skeleton.joint_count, allowed, power, soft)
+    w = smooth_weights(w, triangles, iterations, rate, mirror)
+    joints, weights = top_influences(w, 4)
+    if mirror is None:
+        return joints, weights
+    at = np.cumsum(mirror == np.arange(len(mirror))) - 1      # a kept vertex's row
+    return joints[at[mirror]], weights[at[mirror]]

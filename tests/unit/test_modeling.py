@@ -16,6 +16,7 @@ import trimesh
 
 from animesh.engine.errors import UserError
 from animesh.systems.modeling.part import sketch_part, view_frame
+from animesh.systems.modeling.rig import part_weights, vertex_bones
 from animesh.systems.modeling.stroke import StrokeError
 from support import strokes
 from support.meshcheck import self_intersections, winding_numbers
@@ -283,3 +284,27 @@ def test_round_cross_sections_whose_radius_is_the_distance_to_the_outline():
     # a disc becomes a sphere of its radius
     v = sketch_part(strokes.ellipse(200, 0.5, 0.5)).character.skin.rest_vertices.astype(np.float64)
     np.testing.assert_allclose(np.linalg.norm(v, axis=1), 0.5, atol=0.006)
+
+
+@pytest.mark.parametrize("view", ["front", "side", {"direction": [1.0, 2.0, -3.0]}])
+def test_a_parts_weights_worked_out_on_its_front_half_are_those_of_the_whole_mesh(view):
+    p = sketch_part(strokes.star(), view=view)
+    mesh, sk = p.mesh, p.character.skeleton
+    mirror = mesh.mirror()
+    back = mirror != np.arange(len(mirror))
+    assert 0.4 < back.mean() < 0.5                          # the back, less the shared rim
+    np.testing.assert_array_equal(mesh.vertices[back, :2], mesh.vertices[mirror[back], :2])
+    np.testing.assert_array_equal(mesh.vertices[back, 2], -mesh.vertices[mirror[back], 2])
+    plane = mesh.plane
+    bone_of = vertex_bones(plane.points, plane.triangles, plane.axis_vertex, p.rig.node_bone)[mesh.planar]
+    verts = mesh.vertices @ p.frame[:3, :3].T + p.frame[:3, 3]
+    whole = part_weights(verts, mesh.triangles, sk, bone_of)              # every vertex on its own
+    assert np.array_equal(_dense_of(*whole, sk.joint_count), _dense(p.character.skin, sk.joint_count))
+    jb, wb = whole
+    assert np.array_equal(jb[back], jb[mirror[back]]) and np.array_equal(wb[back], wb[mirror[back]])
+
+
+def _dense_of(joints, weights, joint_count):
+    out = np.zeros((len(joints), joint_count))
+    np.add.at(out, (np.arange(len(joints))[:, None], joints.astype(np.int64)), weights)
+    return out
