@@ -283,8 +283,9 @@ def vertex_bones(plane_points, plane_triangles, axis_vertex, node_bone) -> np.nd
     if len(sources) == 0:
         return np.zeros(n, np.int64)
     _, _, src = dijkstra(g, directed=False, indices=sources, min_only=True, return_predecessors=True)
-    lookup = dict(zip(sources.tolist(), bone_at_source.tolist()))
-    out = np.array([lookup.get(int(s), -1) for s in src], np.int64)
+    bone_of_source = np.full(n, -1, np.int64)
+    bone_of_source[sources] = bone_at_source
+    out = np.where(src >= 0, bone_of_source[np.maximum(src, 0)], -1)
     if np.any(out < 0):                                  # unreachable: the nearest source in the plane
         bad = out < 0
         _, near = cKDTree(p[sources]).query(p[bad])

@@ -100,14 +100,16 @@ def vertex_adjacency(triangles: np.ndarray, vertex_count: int):
     tri = np.asarray(triangles, dtype=np.int64)
     i = np.concatenate([tri[:, 0], tri[:, 1], tri[:, 2], tri[:, 1], tri[:, 2], tri[:, 0]])
     j = np.concatenate([tri[:, 1], tri[:, 2], tri[:, 0], tri[:, 0], tri[:, 1], tri[:, 2]])
-    a = sparse.coo_matrix((np.ones(len(i)), (i, j)), shape=(vertex_count, vertex_count)).tocsr()
-    a.data[:] = 1.0  # an edge shared by two triangles counts once
-    deg = np.asarray(a.sum(axis=1)).ravel()
-    lonely = np.nonzero(deg == 0)[0]
+    a = sparse.csr_matrix((np.ones(len(i)), (i, j)), shape=(vertex_count, vertex_count))
+    a.sum_duplicates()
+    lonely = np.nonzero(np.diff(a.indptr) == 0)[0]
     if len(lonely):
-        a = a + sparse.coo_matrix((np.ones(len(lonely)), (lonely, lonely)), shape=a.shape).tocsr()
-        deg = np.asarray(a.sum(axis=1)).ravel()
-    return sparse.diags(1.0 / deg) @ a
+        a = (a + sparse.csr_matrix((np.ones(len(lonely)), (lonely, lonely)), shape=a.shape)).tocsr()
+        a.sum_duplicates()
+    # an edge shared by two triangles counts once: each row's entries are 1 / its neighbour count
+    count = np.diff(a.indptr)
+    a.data = np.repeat(1.0 / count, count)
+    return a
 
 
 def smooth_weights(weights: np.ndarray, triangles: np.ndarray, iterations: int = 8, rate: float = 0.5,
