@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from animesh.systems.kernels.modeling import nearest_on_sides
+from animesh.systems.kernels.modeling import Grid, nearest_on_sides
 
 SMOOTH_ITERATIONS = 8
 RECENTRE_ITERATIONS = 8
@@ -60,19 +60,17 @@ class OutlineDistance:
     uniformly resampled outline checking the sides of the few nearest vertices is exact."""
 
     def __init__(self, outline: np.ndarray, neighbours: int = 3):
-        from scipy.spatial import cKDTree
         self.a = np.ascontiguousarray(outline, np.float64)
         self.b = np.roll(self.a, -1, axis=0)
         self.ab = self.b - self.a                                   # each side i→i+1, once
         self.ab2 = np.maximum(np.einsum("kj,kj->k", self.ab, self.ab), 1e-300)
-        self.tree = cKDTree(self.a)
+        self.tree = Grid(self.a)
         self.k = min(neighbours, len(self.a))
 
     def __call__(self, points) -> tuple[np.ndarray, np.ndarray]:
         """(D (N,) float64, nearest (N, 2) float64) for points (N, 2)."""
         p = np.asarray(points, np.float64).reshape(-1, 2)
         _, idx = self.tree.query(p, k=self.k)
-        idx = idx.reshape(len(p), -1)
         sides = np.concatenate([idx, (idx - 1) % len(self.a)], axis=1)   # sides i→i+1 and i-1→i
         dist, nearest = np.empty(len(p)), np.empty((len(p), 2))
         nearest_on_sides(np.ascontiguousarray(p), self.a, self.ab, self.ab2, sides.astype(np.int64), dist, nearest)
@@ -252,8 +250,8 @@ def _smooth_chains(nodes, edges, distance):
     r0, _ = distance(nodes)
     p = nodes.copy()
     for _ in range(SMOOTH_ITERATIONS):
-        acc = np.zeros_like(p)
-        np.add.at(acc, nb_sum_idx[:, 0], p[nb_sum_idx[:, 1]])
+        nb = p[nb_sum_idx[:, 1]]                 # bincount adds in np.add.at's order: the same sums
+        acc = np.stack([np.bincount(nb_sum_idx[:, 0], weights=nb[:, c], minlength=n) for c in range(2)], axis=1)
         avg = acc / np.maximum(deg, 1)[:, None]
         p = np.where(free[:, None], 0.5 * p + 0.5 * avg, p)
     r1, _ = distance(p)

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from animesh.systems.kernels.modeling import best_triangle, ldl_numeric, ldl_solve, ldl_symbolic, max_ball_height
+from animesh.systems.kernels.modeling import Grid, best_triangle, ldl_numeric, ldl_solve, ldl_symbolic, max_ball_height
 from animesh.systems.modeling.axis import ChordalAxis, OutlineDistance
 
 INTERIOR_SPACING = 1.2    # interior edge length / outline spacing
@@ -272,14 +272,19 @@ def poisson(plane: PlanarMesh) -> np.ndarray:
     n = len(p)
     rows, cols, vals = [], [], []
     area = np.abs(_signed_areas(p, t))
+    diagonal = np.zeros(n)
     for k in range(3):
         i, j, o = t[:, (k + 1) % 3], t[:, (k + 2) % 3], t[:, k]
         u, v = p[i] - p[o], p[j] - p[o]
         cot = np.einsum("ij,ij->i", u, v) / np.maximum(np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]), 1e-300)
         w = 0.5 * cot
-        rows += [i, j, i, j]
-        cols += [j, i, i, j]
-        vals += [-w, -w, w, w]
+        rows += [i, j]
+        cols += [j, i]
+        vals += [-w, -w]
+        diagonal += np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
+    rows.append(np.arange(n))
+    cols.append(np.arange(n))
+    vals.append(diagonal)
     mass = np.bincount(t.T.ravel(), weights=np.tile(area / 3.0, 3), minlength=n)
     free = np.nonzero(~plane.rim)[0]
     index = np.full(n, -1, np.int64)             # the rim's rows and columns drop out (u = 0 there)
@@ -298,8 +303,9 @@ def inflate(outline: np.ndarray, axis: ChordalAxis, spacing: float,
     distance = distance if distance is not None else OutlineDistance(outline)
     plane = planar_mesh(outline, axis, spacing)
     p = plane.points
-    d, q = distance(p)
-    d[plane.rim] = 0.0
+    inner = ~plane.rim                     # the rim stays where it is, at z = 0: no figures for it
+    d, q = np.zeros(len(p)), p.copy()
+    d[inner], q[inner] = distance(p[inner])
     g = np.sqrt(2.0 * poisson(plane))
     on_axis = plane.axis_vertex >= 0
     fixed, first = np.unique(plane.axis_vertex[on_axis], return_index=True)
@@ -318,12 +324,12 @@ def inflate(outline: np.ndarray, axis: ChordalAxis, spacing: float,
     move[plane.rim] = 0.0
     move *= (1.0 - ridge_band(inward, plane))[:, None]
     moved = _safe_move(p, move, plane.triangles)
-    tri, bary = locate(p, plane.triangles, moved)
+    tri, bary = locate(p, plane.triangles, moved[inner])
     corners = plane.triangles[tri]
     u_at = np.einsum("nk,nk->n", bary, 0.5 * g[corners] ** 2)
     k_at = np.einsum("nk,nk->n", bary, k[corners])
-    z = k_at * np.sqrt(2.0 * np.maximum(u_at, 0.0))
-    z[plane.rim] = 0.0
+    z = np.zeros(len(p))
+    z[inner] = k_at * np.sqrt(2.0 * np.maximum(u_at, 0.0))
     return _lift(PlanarMesh(moved, plane.triangles, plane.rim, plane.axis_vertex, plane._adjacency), z, d, radius)
 
 
@@ -334,12 +340,11 @@ def ball_height(points: np.ndarray, axis: ChordalAxis, distance: OutlineDistance
     RigMesh sweeps circles along the bones the same way. The pruned axis stops short of a
     round end, so each end is carried on (:func:`_ends`) to where its ball meets the outline:
     past it the union is a hemisphere."""
-    from scipy.spatial import cKDTree
     if not len(axis.nodes):
         return np.zeros(len(points))
     nodes, radius = _ends(axis, distance, spacing)
     kk = min(16, len(nodes))
-    _, idx = cKDTree(nodes).query(points, k=kk)
+    _, idx = Grid(nodes).query(points, kk)
     out = np.empty(len(points))
     max_ball_height(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(nodes), np.ascontiguousarray(radius),
                     idx.reshape(len(points), kk).astype(np.int64), out)
@@ -381,7 +386,9 @@ def shape_factor(plane: PlanarMesh, g: np.ndarray, axis: ChordalAxis, spacing: f
     drown a finger): k is then smooth — no point constraint, so no cone — and varies only as
     slowly as the shape does; the surface k·g keeps g's smoothness and vertical rim tangent."""
     from scipy import sparse
-    target = ball_height(plane.points, axis, distance, spacing)
+    target = np.zeros(len(g))
+    lifted = g > 1e-12                      # only these count (the rim's weight is 0)
+    target[lifted] = ball_height(plane.points[lifted], axis, distance, spacing)
     inner = (g > 1e-12) & (target > 0)
     w = np.where(inner, np.minimum(g / radius, 1.0) ** K_WEIGHT_POWER, 0.0)
     ratio = np.where(inner, target / np.maximum(g, 1e-300), 0.0)
@@ -404,9 +411,8 @@ def locate(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> tu
     """For each query (N, 2): the triangle of the planar mesh holding it (N,) int64 and its
     barycentric coordinates (N, 3) float64 (the nearest triangle's, clamped, for a query just
     outside)."""
-    from scipy.spatial import cKDTree
     cen = points[triangles].mean(axis=1)
-    tree = cKDTree(cen)
+    tree = Grid(cen)
     # The 4 triangles with the nearest centres hold almost every query; the few they miss
     # look among 8.
     tri, bary, inside = _best_of(points, triangles, queries, tree, min(4, len(triangles)))
@@ -421,8 +427,7 @@ def locate(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> tu
 def _best_of(points, triangles, queries, tree, kk):
     """Among each query's ``kk`` triangles with the nearest centres, the one whose smallest
     barycentric coordinate is largest: (triangle (N,), barycentrics (N, 3), inside (N,) bool)."""
-    _, cand = tree.query(queries, k=kk)
-    cand = cand.reshape(len(queries), kk).astype(np.int64)
+    _, cand = tree.query(queries, kk)
     tri, bary = np.empty(len(queries), np.int64), np.empty((len(queries), 3))
     best_triangle(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(triangles, np.int64),
                   np.ascontiguousarray(queries, np.float64), cand, tri, bary)

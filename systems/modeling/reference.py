@@ -60,3 +60,13 @@ def max_ball_height(points, centres, radius, cand) -> np.ndarray:
     r² − |p − c|²))."""
     d2 = np.sum((np.asarray(points, np.float64)[:, None] - centres[cand]) ** 2, axis=-1)
     return np.sqrt(np.maximum((radius[cand] ** 2 - d2).max(axis=1), 0.0))
+
+
+def knn(ref, queries, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Twin of ``grid_knn`` (through ``Grid``): (distances (M, k), indices (M, k)) of the k
+    points of ref (N, 2) nearest each query (M, 2), nearest first, the lower index first at
+    equal distance — by brute force."""
+    ref, q = np.asarray(ref, np.float64), np.asarray(queries, np.float64)
+    d2 = ((q[:, None, :] - ref[None, :, :]) ** 2).sum(axis=-1)
+    idx = np.argsort(d2, axis=1, kind="stable")[:, :k]
+    return np.sqrt(np.take_along_axis(d2, idx, axis=1)), idx

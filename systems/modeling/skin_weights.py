@@ -97,7 +97,7 @@ def vertex_adjacency(triangles: np.ndarray, vertex_count: int):
     isolated vertex is its own neighbour."""
     from scipy import sparse
 
-    tri = np.asarray(triangles, dtype=np.int64)
+    tri = np.asarray(triangles, dtype=np.int32 if vertex_count < 2 ** 31 else np.int64)   # int32: a faster sort
     i = np.concatenate([tri[:, 0], tri[:, 1], tri[:, 2], tri[:, 1], tri[:, 2], tri[:, 0]])
     j = np.concatenate([tri[:, 1], tri[:, 2], tri[:, 0], tri[:, 0], tri[:, 1], tri[:, 2]])
     a = sparse.csr_matrix((np.ones(len(i)), (i, j)), shape=(vertex_count, vertex_count))

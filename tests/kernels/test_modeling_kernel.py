@@ -10,7 +10,7 @@ from scipy.spatial import Delaunay
 from animesh.benchmarks.bench_model import star
 from animesh.engine import jit
 from animesh.systems import reference as ref
-from animesh.systems.kernels.modeling import (best_triangle, ldl_numeric, ldl_solve, ldl_symbolic,
+from animesh.systems.kernels.modeling import (Grid, best_triangle, ldl_numeric, ldl_solve, ldl_symbolic,
                                               max_ball_height, nearest_on_sides)
 from animesh.systems.modeling.axis import OutlineDistance
 from animesh.systems.modeling.inflate import poisson
@@ -142,7 +142,30 @@ def test_max_ball_height_matches_its_twin():
     assert (out == 0).any() and (out > 0).any()
 
 
+@pytest.mark.parametrize("case", ["one", "cloud", "flat", "duplicates", "circle", "line"])
+def test_grid_knn_matches_its_twin(case):
+    rng = np.random.default_rng(len(case))
+    ref_pts = {"one": np.array([[0.3, -0.2]]), "cloud": rng.normal(size=(3000, 2)),
+               "flat": rng.normal(size=(700, 2)) * [1.0, 1e-3],
+               "duplicates": np.repeat(rng.random((40, 2)), 5, axis=0),
+               "circle": np.c_[np.cos(np.arange(500) * 0.0125), np.sin(np.arange(500) * 0.0125)] * 3,
+               "line": np.c_[np.linspace(0, 1, 300), np.zeros(300)]}[case]
+    queries = np.concatenate([rng.normal(size=(400, 2)) * 2, [[1e9, -1e9], [-1e12, 3.0], [0.0, 0.0]],
+                              ref_pts[:20]])                      # far outside, and on points
+    grid = Grid(ref_pts)
+    for k in sorted({1, min(3, len(ref_pts)), min(16, len(ref_pts))}):
+        d, i = grid.query(queries, k)
+        td, ti = ref.knn(ref_pts, queries, k)
+        np.testing.assert_allclose(d, td, rtol=1e-13, atol=1e-13)
+        # the same neighbours, but for points at equal distance up to rounding
+        same = (i == ti) | np.isclose(np.linalg.norm(queries[:, None] - ref_pts[i], axis=-1), td, rtol=1e-12, atol=1e-14)
+        assert same.all()
+        assert np.all(np.diff(d, axis=1) >= 0)
+    with pytest.raises(ValueError):
+        grid.query(queries, len(ref_pts) + 1)
+
+
 def test_warmups_are_registered():
-    for name in ("ldl", "modeling_points"):
+    for name in ("ldl", "modeling_points", "grid_knn"):
         assert name in jit.registered()
-    jit.warm_up(["ldl", "modeling_points"])
+    jit.warm_up(["ldl", "modeling_points", "grid_knn"])
