@@ -9,12 +9,14 @@ turn a stroke into a part within the modeling budget (DESIGN §6: < 100 ms for 2
 - ``nearest_on_sides``: the distance from points to a polygon given candidate sides.
 - ``best_triangle``: the candidate triangle holding each query, and its barycentrics.
 - ``max_ball_height``: the height of the union of balls over points, from candidate balls.
+- ``segment_min_distances``: each point's distance to each joint's nearest bone segment it
+  sees (the skin weights' first step).
 - ``grid_build`` / ``grid_knn`` (through :class:`Grid`): k nearest points in the plane by a
   uniform grid, three to four times faster than scipy's k-d tree (build and query) on the
   few thousand points of a part, with the same neighbours.
 
 Twins: ``systems.reference.ldl`` / ``ldl_solve``, ``nearest_on_sides``, ``best_triangle``,
-``max_ball_height``, ``knn``.
+``max_ball_height``, ``knn``, ``segment_min_distances``.
 """
 from __future__ import annotations
 
@@ -195,6 +197,32 @@ def max_ball_height(points, centres, radius, cand, out):
         out[n] = np.sqrt(max(best, 0.0))
 
 
+@njit
+def segment_min_distances(points, start, end, seg_joint, allowed, soft, per_joint):
+    """per_joint (V, J), filled with inf by the caller, lowered to each joint's smallest
+    sqrt(d² + soft²) over its segments s (start (S, 3) → end (S, 3), joint seg_joint (S,),
+    soft (S,)) that the point sees (allowed (V, S) bool), d the distance from the point (V, 3)
+    to the segment."""
+    for s in range(start.shape[0]):
+        ax, ay, az = start[s, 0], start[s, 1], start[s, 2]
+        ux, uy, uz = end[s, 0] - ax, end[s, 1] - ay, end[s, 2] - az
+        denom = ux * ux + uy * uy + uz * uz
+        j = seg_joint[s]
+        soft2 = soft[s] * soft[s]
+        for v in range(points.shape[0]):
+            if not allowed[v, s]:
+                continue
+            px, py, pz = points[v, 0] - ax, points[v, 1] - ay, points[v, 2] - az
+            t = 0.0
+            if denom > 0.0:
+                t = min(max((px * ux + py * uy + pz * uz) / denom, 0.0), 1.0)
+            qx, qy, qz = px - t * ux, py - t * uy, pz - t * uz
+            d = np.sqrt(qx * qx + qy * qy + qz * qz)
+            d = np.sqrt(d * d + soft2)
+            if d < per_joint[v, j]:
+                per_joint[v, j] = d
+
+
 def _warm_ldl() -> None:
     ap = np.array([0, 1, 3], np.int64)
     ai = np.array([0, 0, 1], np.int64)
@@ -215,6 +243,8 @@ def _warm_points() -> None:
     best_triangle(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), np.array([[0, 1, 2]], np.int64), p, one,
                   np.empty(1, np.int64), np.empty((1, 3)))
     max_ball_height(p, np.zeros((1, 2)), np.ones(1), one, np.empty(1))
+    segment_min_distances(np.zeros((1, 3)), np.zeros((1, 3)), np.ones((1, 3)), np.zeros(1, np.int64),
+                          np.ones((1, 1), np.bool_), np.zeros(1), np.full((1, 1), np.inf))
 
 
 register_warmup("ldl", _warm_ldl)

@@ -70,3 +70,18 @@ def knn(ref, queries, k: int) -> tuple[np.ndarray, np.ndarray]:
     d2 = ((q[:, None, :] - ref[None, :, :]) ** 2).sum(axis=-1)
     idx = np.argsort(d2, axis=1, kind="stable")[:, :k]
     return np.sqrt(np.take_along_axis(d2, idx, axis=1)), idx
+
+
+def segment_min_distances(points, start, end, seg_joint, joint_count: int, allowed, soft) -> np.ndarray:
+    """Twin of ``segment_min_distances``: (V, J) each joint's smallest sqrt(d² + soft²) over
+    its segments the point sees (allowed (V, S) bool), inf where it sees none."""
+    p = np.asarray(points, np.float64)
+    out = np.full((len(p), joint_count), np.inf)
+    for s, j in enumerate(seg_joint):
+        ab, ap = end[s] - start[s], p - start[s]
+        denom = float(ab @ ab)
+        t = np.clip(ap @ ab / denom, 0.0, 1.0) if denom > 0.0 else np.zeros(len(p))
+        q = ap - t[:, None] * ab
+        d = np.sqrt(np.sqrt(np.einsum("ij,ij->i", q, q)) ** 2 + soft[s] ** 2)
+        out[:, j] = np.where(allowed[:, s], np.minimum(out[:, j], d), out[:, j])
+    return out

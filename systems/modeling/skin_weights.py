@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from animesh.components.skeleton import Skeleton
+from animesh.systems.kernels.modeling import segment_min_distances
 
 
 def bone_segments(skeleton: Skeleton, tip_extension: float = 0.5
@@ -75,14 +76,13 @@ def distance_weights(points: np.ndarray, start: np.ndarray, end: np.ndarray, seg
     segments each point may see; every point must see at least one. ``soft`` (S,) or scalar,
     metres: each distance becomes sqrt(d² + soft²), which sets the width of the blend at a joint
     even where the mesh hugs the bone (a thin tentacle tip)."""
-    p = np.asarray(points, dtype=np.float64)
-    soft = np.broadcast_to(np.asarray(soft, dtype=np.float64), (len(seg_joint),))
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    soft = np.ascontiguousarray(np.broadcast_to(np.asarray(soft, dtype=np.float64), (len(seg_joint),)))
     per_joint = np.full((len(p), joint_count), np.inf)
-    for s, j in enumerate(seg_joint):
-        # Only the points that see the segment: with groups that is a small share of the mesh.
-        rows = slice(None) if allowed is None else np.nonzero(allowed[:, s])[0]
-        d = np.sqrt(_distance_to_segment(p[rows], start[s], end[s]) ** 2 + soft[s] ** 2)
-        per_joint[rows, j] = np.minimum(per_joint[rows, j], d)
+    sees = np.ones((len(p), len(seg_joint)), bool) if allowed is None else np.ascontiguousarray(allowed, bool)
+    segment_min_distances(p, np.ascontiguousarray(start, np.float64).reshape(-1, 3),
+                          np.ascontiguousarray(end, np.float64).reshape(-1, 3),
+                          np.ascontiguousarray(seg_joint, np.int64), sees, soft, per_joint)
     dmin = per_joint.min(axis=1, keepdims=True)
     if not np.all(np.isfinite(dmin)):
         raise ValueError("a vertex sees no bone segment: check the skin-weight groups")

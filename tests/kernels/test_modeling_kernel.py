@@ -11,7 +11,7 @@ from animesh.benchmarks.bench_model import star
 from animesh.engine import jit
 from animesh.systems import reference as ref
 from animesh.systems.kernels.modeling import (Grid, best_triangle, ldl_numeric, ldl_solve, ldl_symbolic,
-                                              max_ball_height, nearest_on_sides)
+                                              max_ball_height, nearest_on_sides, segment_min_distances)
 from animesh.systems.modeling.axis import OutlineDistance
 from animesh.systems.modeling.inflate import poisson
 from animesh.systems.modeling.part import sketch_part
@@ -163,6 +163,23 @@ def test_grid_knn_matches_its_twin(case):
         assert np.all(np.diff(d, axis=1) >= 0)
     with pytest.raises(ValueError):
         grid.query(queries, len(ref_pts) + 1)
+
+
+def test_segment_min_distances_matches_its_twin():
+    rng = np.random.default_rng(10)
+    pts = rng.normal(size=(600, 3))
+    start, end = rng.normal(size=(9, 3)), rng.normal(size=(9, 3))
+    end[4] = start[4]                                    # a zero-length segment
+    seg_joint = np.array([0, 1, 1, 2, 3, 3, 4, 0, 2], np.int64)
+    allowed = rng.random((600, 9)) < 0.6
+    soft = 0.1 * rng.random(9)
+    out = np.full((600, 5), np.inf)
+    segment_min_distances(pts, start, end, seg_joint, allowed, soft, out)
+    want = ref.segment_min_distances(pts, start, end, seg_joint, 5, allowed, soft)
+    np.testing.assert_array_equal(np.isinf(out), np.isinf(want))
+    fin = np.isfinite(want)
+    np.testing.assert_allclose(out[fin], want[fin], rtol=1e-12)
+    assert np.isinf(out).any() and fin.mean() > 0.5
 
 
 def test_warmups_are_registered():
