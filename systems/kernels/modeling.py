@@ -1,7 +1,7 @@
 """Kernels of sketch modeling (systems.modeling): the sparse solves and per-point loops that
 turn a stroke into a part within the modeling budget (DESIGN §6: < 100 ms for 200 points).
 
-- ``ldl_symbolic`` / ``ldl_numeric`` / ``ldl_solve``: LDLᵀ of a sparse symmetric positive
+- ``permuted_upper``, ``ldl_symbolic`` / ``ldl_numeric`` / ``ldl_solve``: LDLᵀ of a sparse symmetric positive
   definite matrix, the up-looking algorithm of QDLDL (Stellato et al.) on its upper triangle in
   CSC. The planar meshes' Laplacians factor with a few tens of thousands of nonzeros under a
   reverse Cuthill–McKee ordering; SuperLU spends most of its time around that (ordering,
@@ -15,7 +15,7 @@ turn a stroke into a part within the modeling budget (DESIGN §6: < 100 ms for 2
   uniform grid, three to four times faster than scipy's k-d tree (build and query) on the
   few thousand points of a part, with the same neighbours.
 
-Twins: ``systems.reference.ldl`` / ``ldl_solve``, ``nearest_on_sides``, ``best_triangle``,
+Twins: ``systems.reference.permuted_upper``, ``ldl`` / ``ldl_solve``, ``nearest_on_sides``, ``best_triangle``,
 ``max_ball_height``, ``knn``, ``segment_min_distances``.
 """
 from __future__ import annotations
@@ -23,6 +23,31 @@ from __future__ import annotations
 import numpy as np
 
 from animesh.engine.jit import njit, register_warmup
+
+
+@njit
+def permuted_upper(n, indptr, indices, data, rank, ap, ai, ax):
+    """The upper triangle of P·A·Pᵀ in CSC (ap (n+1,), ai, ax: as long as data) from A in CSR
+    (indptr, indices, data), P taking row i to rank[i]; duplicates are kept (the factor adds
+    them). Returns the number of entries written."""
+    for c in range(n + 1):
+        ap[c] = 0
+    for i in range(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            r, c = rank[i], rank[indices[p]]
+            if r <= c:
+                ap[c + 1] += 1
+    for c in range(n):
+        ap[c + 1] += ap[c]
+    fill = ap[:n].copy()
+    for i in range(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            r, c = rank[i], rank[indices[p]]
+            if r <= c:
+                ai[fill[c]] = r
+                ax[fill[c]] = data[p]
+                fill[c] += 1
+    return ap[n]
 
 
 @njit
@@ -224,6 +249,9 @@ def segment_min_distances(points, start, end, seg_joint, allowed, soft, per_join
 
 
 def _warm_ldl() -> None:
+    one = np.zeros(1, np.int64)
+    permuted_upper(1, np.array([0, 1], np.int64), one, np.ones(1), one, np.empty(2, np.int64), np.empty(1, np.int64),
+                   np.empty(1))
     ap = np.array([0, 1, 3], np.int64)
     ai = np.array([0, 0, 1], np.int64)
     ax = np.array([2.0, -1.0, 2.0])

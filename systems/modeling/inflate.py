@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from animesh.systems.kernels.modeling import Grid, best_triangle, ldl_numeric, ldl_solve, ldl_symbolic, max_ball_height
+from animesh.systems.kernels.modeling import (Grid, best_triangle, ldl_numeric, ldl_solve, ldl_symbolic, max_ball_height,
+                                              permuted_upper)
 from animesh.systems.modeling.axis import ChordalAxis, OutlineDistance
 
 INTERIOR_SPACING = 1.2    # interior edge length / outline spacing
@@ -241,17 +242,15 @@ def _spd_solver(matrix):
     perm = reverse_cuthill_mckee(a, symmetric_mode=True).astype(np.int64)
     rank = np.empty(n, np.int64)
     rank[perm] = np.arange(n)
-    c = a.tocoo()
-    r, k = rank[c.row], rank[c.col]
-    up = r <= k
-    upper = sparse.csc_matrix((c.data[up], (r[up], k[up])), shape=(n, n))
-    ap, ai = upper.indptr.astype(np.int64), upper.indices.astype(np.int64)
+    ap, ai, ax = np.empty(n + 1, np.int64), np.empty(a.nnz, np.int64), np.empty(a.nnz)
+    permuted_upper(n, a.indptr.astype(np.int64), a.indices.astype(np.int64), a.data.astype(np.float64), rank,
+                   ap, ai, ax)
     parent, counts = np.empty(n, np.int64), np.empty(n, np.int64)
     nnz = ldl_symbolic(n, ap, ai, parent, counts)
     lp = np.zeros(n + 1, np.int64)
     np.cumsum(counts, out=lp[1:])
     li, lx, d = np.empty(nnz, np.int64), np.empty(nnz), np.empty(n)
-    if ldl_numeric(n, ap, ai, upper.data.astype(np.float64), parent, lp, li, lx, d) < n:
+    if ldl_numeric(n, ap, ai, ax, parent, lp, li, lx, d) < n:
         return splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                     options={"SymmetricMode": True}).solve
 

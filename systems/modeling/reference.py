@@ -5,6 +5,15 @@ from __future__ import annotations
 import numpy as np
 
 
+def permuted_upper(a: np.ndarray, rank: np.ndarray) -> np.ndarray:
+    """Twin of ``permuted_upper``: the dense upper triangle (n, n) of P·A·Pᵀ for a dense A
+    (n, n), P taking row i to rank[i]."""
+    a = np.asarray(a, np.float64)
+    b = np.empty_like(a)
+    b[np.ix_(rank, rank)] = a
+    return np.triu(b)
+
+
 def ldl(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Twin of ``ldl_symbolic`` + ``ldl_numeric``: the dense factor (L (n, n) unit lower
     triangular, D (n,)) with A = L·diag(D)·Lᵀ of a symmetric positive definite A (n, n), no

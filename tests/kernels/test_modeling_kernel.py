@@ -11,7 +11,8 @@ from animesh.benchmarks.bench_model import star
 from animesh.engine import jit
 from animesh.systems import reference as ref
 from animesh.systems.kernels.modeling import (Grid, best_triangle, ldl_numeric, ldl_solve, ldl_symbolic,
-                                              max_ball_height, nearest_on_sides, segment_min_distances)
+                                              max_ball_height, nearest_on_sides, permuted_upper,
+                                              segment_min_distances)
 from animesh.systems.modeling.axis import OutlineDistance
 from animesh.systems.modeling.inflate import poisson
 from animesh.systems.modeling.part import sketch_part
@@ -64,6 +65,18 @@ def test_ldl_matches_the_dense_twin_on_mesh_laplacians(n, seed):
     ldl_solve(lp, li, lx, d, b, x)
     np.testing.assert_allclose(x, ref.ldl_solve(t_lower, t_d, b), rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(a @ x, b, atol=1e-9 * np.abs(b).max() * m)
+
+
+def test_permuted_upper_matches_its_twin():
+    rng = np.random.default_rng(4)
+    a = _mesh_laplacian(rng, 80).tocsr()
+    n = a.shape[0]
+    rank = rng.permutation(n).astype(np.int64)
+    ap, ai, ax = np.empty(n + 1, np.int64), np.empty(a.nnz, np.int64), np.empty(a.nnz)
+    count = permuted_upper(n, a.indptr.astype(np.int64), a.indices.astype(np.int64), a.data, rank, ap, ai, ax)
+    got = sparse.csc_matrix((ax[:count], ai[:count], ap), shape=(n, n)).toarray()
+    np.testing.assert_array_equal(got, ref.permuted_upper(a.toarray(), rank))
+    assert count == (a.nnz + n) // 2                # the diagonal and one of each symmetric pair
 
 
 def test_ldl_reports_a_matrix_that_is_not_positive_definite():
