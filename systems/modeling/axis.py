@@ -165,13 +165,17 @@ def chordal_axis(outline: np.ndarray, distance: OutlineDistance | None = None, r
     kinds = (nbr >= 0).sum(axis=1).astype(np.int8)
     absorbed, cut, blob = _prune(outline, tris, nbr, kinds)
 
+    # Nodes are named first (a side's two corners, or a junction's triangle) and placed at the
+    # end in one go: a small numpy sum per node would cost more than the whole loop.
+    m = len(outline)
     key_of: dict = {}
-    pos: list = []
+    made: list = []                  # per node: (a, b) of a side's midpoint, or (-1, t) of a centroid
 
-    def node(key, p):
+    def node(t):
+        key = -1 - t
         if key not in key_of:
-            key_of[key] = len(pos)
-            pos.append(p)
+            key_of[key] = len(made)
+            made.append((-1, t))
         return key_of[key]
 
     corners = tris.tolist()          # Python ints: the loop below runs once per triangle side
@@ -179,10 +183,10 @@ def chordal_axis(outline: np.ndarray, distance: OutlineDistance | None = None, r
     def mid(t, k):
         tri = corners[t]
         a, b = tri[(k + 1) % 3], tri[(k + 2) % 3]
-        key = ("e", min(a, b), max(a, b))
+        key = min(a, b) * m + max(a, b)
         if key not in key_of:
-            key_of[key] = len(pos)
-            pos.append(0.5 * (outline[a] + outline[b]))
+            key_of[key] = len(made)
+            made.append((a, b))
         return key_of[key]
 
     edges = []
@@ -193,14 +197,18 @@ def chordal_axis(outline: np.ndarray, distance: OutlineDistance | None = None, r
             if kind_of[t] == 2:
                 edges.append((mid(t, inner[0]), mid(t, inner[1])))
             elif kind_of[t] == 3:
-                c = node(("c", t), outline[tris[t]].mean(axis=0))
+                c = node(t)
                 live = [k for k in inner if (t, k) not in cut]
                 for k in live:                                       # none: a lone junction, one node
                     edges.append((c, mid(t, k)))
-    if blob or not pos:
-        centre = _inscribed_centre(outline)
-        pos, edges = [centre], []
-    nodes = np.array(pos, np.float64).reshape(-1, 2)
+    if blob or not made:
+        nodes, edges = _inscribed_centre(outline).reshape(1, 2), []
+    else:
+        ab = np.array(made, np.int64).reshape(-1, 2)
+        side = ab[:, 0] >= 0
+        nodes = np.empty((len(ab), 2))
+        nodes[side] = 0.5 * (outline[ab[side, 0]] + outline[ab[side, 1]])
+        nodes[~side] = outline[tris[ab[~side, 1]]].mean(axis=1)
     e = np.array(edges, np.int64).reshape(-1, 2)
     if refine:
         nodes = _smooth_chains(_recentre(nodes, distance), e, distance)
