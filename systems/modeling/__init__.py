@@ -10,6 +10,8 @@ stroke becomes a smooth inflated part with its skeleton and skin weights at once
 - :mod:`systems.modeling.skin_weights`: automatic smooth skin weights from the distance of each
   vertex to the bones (the sketched parts' and the squid's);
 - :mod:`systems.modeling.part`: all of it from a stroke and a view (:func:`sketch_part`);
+- :mod:`systems.modeling.solve`: the sparse SPD solves (an LDLᵀ kernel), and
+  :mod:`systems.modeling.reference` the float64 twins of the modeling kernels;
 
 The edit operations ``sketch``, ``mirror`` and ``transform`` that use them are in
 :mod:`systems.editing.part_ops`, with the other edit operations (modeling never imports editing).

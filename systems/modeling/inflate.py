@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from animesh.systems.kernels.modeling import (Grid, best_triangle, ldl_numeric, ldl_solve, ldl_symbolic, max_ball_height,
-                                              permuted_upper)
+from animesh.systems.kernels.modeling import Grid, best_triangle, max_ball_height
 from animesh.systems.modeling.axis import ChordalAxis, OutlineDistance
+from animesh.systems.modeling.solve import spd_solver
 
 INTERIOR_SPACING = 1.2    # interior edge length / outline spacing
 INTERIOR_RADIUS_SHARE = 0.15   # interior edge length / the axis radius (90th percentile), at least
@@ -218,7 +218,7 @@ def _harmonic(plane: PlanarMesh, fixed: np.ndarray, values: list[np.ndarray]) ->
     inner = (r >= 0) & (c >= 0)
     block = sparse.coo_matrix((np.r_[-edges.data[inner], deg[free]], (np.r_[r[inner], np.arange(len(free))],
                               np.r_[c[inner], np.arange(len(free))])), shape=(len(free), len(free)))
-    solve = _spd_solver(block)
+    solve = spd_solver(block)
     toward = (r >= 0) & (c < 0)                      # free row, fixed column
     for v in values:
         f = np.zeros(n)
@@ -227,40 +227,6 @@ def _harmonic(plane: PlanarMesh, fixed: np.ndarray, values: list[np.ndarray]) ->
         f[free] = solve(rhs)
         out.append(f)
     return out
-
-
-def _spd_solver(matrix):
-    """The solve function (b (n,) → x (n,)) of a sparse symmetric positive definite matrix:
-    LDLᵀ (systems.kernels.modeling) under a reverse Cuthill–McKee ordering, a few times faster
-    than SuperLU here. A matrix that is not positive definite (a free vertex no fixed one
-    reaches) goes to SuperLU, which says so as it always did."""
-    from scipy import sparse
-    from scipy.sparse.csgraph import reverse_cuthill_mckee
-    from scipy.sparse.linalg import splu
-    a = sparse.csr_matrix(matrix)
-    n = a.shape[0]
-    perm = reverse_cuthill_mckee(a, symmetric_mode=True).astype(np.int64)
-    rank = np.empty(n, np.int64)
-    rank[perm] = np.arange(n)
-    ap, ai, ax = np.empty(n + 1, np.int64), np.empty(a.nnz, np.int64), np.empty(a.nnz)
-    permuted_upper(n, a.indptr.astype(np.int64), a.indices.astype(np.int64), a.data.astype(np.float64), rank,
-                   ap, ai, ax)
-    parent, counts = np.empty(n, np.int64), np.empty(n, np.int64)
-    nnz = ldl_symbolic(n, ap, ai, parent, counts)
-    lp = np.zeros(n + 1, np.int64)
-    np.cumsum(counts, out=lp[1:])
-    li, lx, d = np.empty(nnz, np.int64), np.empty(nnz), np.empty(n)
-    if ldl_numeric(n, ap, ai, ax, parent, lp, li, lx, d) < n:
-        return splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                    options={"SymmetricMode": True}).solve
-
-    def solve(b):
-        x = np.empty(n)
-        ldl_solve(lp, li, lx, d, np.ascontiguousarray(np.asarray(b, np.float64)[perm]), x)
-        out = np.empty(n)
-        out[perm] = x
-        return out
-    return solve
 
 
 def poisson(plane: PlanarMesh) -> np.ndarray:
@@ -292,7 +258,7 @@ def poisson(plane: PlanarMesh) -> np.ndarray:
     keep = (r >= 0) & (c >= 0)
     stiff = sparse.coo_matrix((np.concatenate(vals)[keep], (r[keep], c[keep])), shape=(len(free), len(free)))
     u = np.zeros(n)
-    u[free] = _spd_solver(stiff)(mass[free])
+    u[free] = spd_solver(stiff)(mass[free])
     return np.maximum(u, 0.0)
 
 

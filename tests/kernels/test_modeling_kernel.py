@@ -16,6 +16,7 @@ from animesh.systems.kernels.modeling import (Grid, best_triangle, ldl_numeric, 
 from animesh.systems.modeling.axis import OutlineDistance
 from animesh.systems.modeling.inflate import poisson
 from animesh.systems.modeling.part import sketch_part
+from animesh.systems.modeling.solve import spd_solver
 
 
 def _factor(a):
@@ -84,6 +85,16 @@ def test_ldl_reports_a_matrix_that_is_not_positive_definite():
     lap = _mesh_laplacian(rng, 40, fixed_share=0.0)        # nothing fixed: singular
     *_, positive = _factor(lap + sparse.diags(np.r_[-1.0, np.zeros(39)]))
     assert positive < 40
+
+
+def test_spd_solver_solves_and_leaves_an_indefinite_matrix_to_superlu():
+    rng = np.random.default_rng(6)
+    a = _mesh_laplacian(rng, 300)
+    b = rng.normal(size=a.shape[0])
+    np.testing.assert_allclose(spd_solver(a)(b), sparse.linalg.spsolve(a.tocsc(), b), rtol=1e-9, atol=1e-12)
+    shifted = (a - 2.5 * sparse.identity(a.shape[0])).tocsr()       # negative pivots: not for LDLᵀ
+    x = spd_solver(shifted)(b)
+    np.testing.assert_allclose(shifted @ x, b, atol=1e-8)
 
 
 def test_a_sketched_parts_poisson_height_solves_its_system():
