@@ -37,7 +37,8 @@ def _mesh_laplacian(rng, n, fixed_share=0.2):
     pts = rng.random((n, 2))
     tri = Delaunay(pts).simplices
     e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-    a = sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)).tocsr()
+    a = sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                          shape=(n, n)).tocsr()
     a.data[:] = 1.0
     lap = (sparse.diags(np.asarray(a.sum(axis=1)).ravel()) - a).tocsr()
     free = np.sort(rng.permutation(n)[int(np.ceil(fixed_share * n)):])
@@ -112,7 +113,8 @@ def test_a_sketched_parts_poisson_height_solves_its_system():
         rows += [i, j, i, j]
         cols += [j, i, i, j]
         vals += [-w, -w, w, w]
-    stiff = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsc()
+    stiff = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                              shape=(n, n)).tocsc()
     a, b, c = p[t[:, 0]], p[t[:, 1]], p[t[:, 2]]
     area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
     mass = np.bincount(t.T.ravel(), weights=np.tile(area / 3.0, 3), minlength=n)
@@ -182,7 +184,8 @@ def test_grid_knn_matches_its_twin(case):
         td, ti = ref.knn(ref_pts, queries, k)
         np.testing.assert_allclose(d, td, rtol=1e-13, atol=1e-13)
         # the same neighbours, but for points at equal distance up to rounding
-        same = (i == ti) | np.isclose(np.linalg.norm(queries[:, None] - ref_pts[i], axis=-1), td, rtol=1e-12, atol=1e-14)
+        mine = np.linalg.norm(queries[:, None] - ref_pts[i], axis=-1)
+        same = (i == ti) | np.isclose(mine, td, rtol=1e-12, atol=1e-14)
         assert same.all()
         assert np.all(np.diff(d, axis=1) >= 0)
     with pytest.raises(ValueError):
