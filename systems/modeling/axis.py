@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from animesh.systems.kernels.modeling import Grid, nearest_on_sides
+
 SMOOTH_ITERATIONS = 8
 RECENTRE_ITERATIONS = 8
 CIRCLE_SLACK = 1e-9     # relative: a vertex on the circle counts as inside
@@ -58,27 +60,21 @@ class OutlineDistance:
     uniformly resampled outline checking the sides of the few nearest vertices is exact."""
 
     def __init__(self, outline: np.ndarray, neighbours: int = 3):
-        from scipy.spatial import cKDTree
-        self.a = np.asarray(outline, np.float64)
+        self.a = np.ascontiguousarray(outline, np.float64)
         self.b = np.roll(self.a, -1, axis=0)
         self.ab = self.b - self.a                                   # each side i→i+1, once
         self.ab2 = np.maximum(np.einsum("kj,kj->k", self.ab, self.ab), 1e-300)
-        self.tree = cKDTree(self.a)
+        self.tree = Grid(self.a)
         self.k = min(neighbours, len(self.a))
 
     def __call__(self, points) -> tuple[np.ndarray, np.ndarray]:
         """(D (N,) float64, nearest (N, 2) float64) for points (N, 2)."""
         p = np.asarray(points, np.float64).reshape(-1, 2)
         _, idx = self.tree.query(p, k=self.k)
-        idx = idx.reshape(len(p), -1)
         sides = np.concatenate([idx, (idx - 1) % len(self.a)], axis=1)   # sides i→i+1 and i-1→i
-        a, ab = self.a[sides], self.ab[sides]
-        t = np.einsum("nkj,nkj->nk", p[:, None] - a, ab) / self.ab2[sides]
-        q = a + np.clip(t, 0.0, 1.0)[..., None] * ab
-        d2 = np.einsum("nkj,nkj->nk", p[:, None] - q, p[:, None] - q)
-        best = np.argmin(d2, axis=1)
-        rows = np.arange(len(p))
-        return np.sqrt(d2[rows, best]), q[rows, best]
+        dist, nearest = np.empty(len(p)), np.empty((len(p), 2))
+        nearest_on_sides(np.ascontiguousarray(p), self.a, self.ab, self.ab2, sides.astype(np.int64), dist, nearest)
+        return dist, nearest
 
 
 def constrained_delaunay(outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -169,13 +165,17 @@ def chordal_axis(outline: np.ndarray, distance: OutlineDistance | None = None, r
     kinds = (nbr >= 0).sum(axis=1).astype(np.int8)
     absorbed, cut, blob = _prune(outline, tris, nbr, kinds)
 
+    # Nodes are named first (a side's two corners, or a junction's triangle) and placed at the
+    # end in one go: a small numpy sum per node would cost more than the whole loop.
+    m = len(outline)
     key_of: dict = {}
-    pos: list = []
+    made: list = []                  # per node: (a, b) of a side's midpoint, or (-1, t) of a centroid
 
-    def node(key, p):
+    def node(t):
+        key = -1 - t
         if key not in key_of:
-            key_of[key] = len(pos)
-            pos.append(p)
+            key_of[key] = len(made)
+            made.append((-1, t))
         return key_of[key]
 
     corners = tris.tolist()          # Python ints: the loop below runs once per triangle side
@@ -183,10 +183,10 @@ def chordal_axis(outline: np.ndarray, distance: OutlineDistance | None = None, r
     def mid(t, k):
         tri = corners[t]
         a, b = tri[(k + 1) % 3], tri[(k + 2) % 3]
-        key = ("e", min(a, b), max(a, b))
+        key = min(a, b) * m + max(a, b)
         if key not in key_of:
-            key_of[key] = len(pos)
-            pos.append(0.5 * (outline[a] + outline[b]))
+            key_of[key] = len(made)
+            made.append((a, b))
         return key_of[key]
 
     edges = []
@@ -197,14 +197,18 @@ def chordal_axis(outline: np.ndarray, distance: OutlineDistance | None = None, r
             if kind_of[t] == 2:
                 edges.append((mid(t, inner[0]), mid(t, inner[1])))
             elif kind_of[t] == 3:
-                c = node(("c", t), outline[tris[t]].mean(axis=0))
+                c = node(t)
                 live = [k for k in inner if (t, k) not in cut]
                 for k in live:                                       # none: a lone junction, one node
                     edges.append((c, mid(t, k)))
-    if blob or not pos:
-        centre = _inscribed_centre(outline)
-        pos, edges = [centre], []
-    nodes = np.array(pos, np.float64).reshape(-1, 2)
+    if blob or not made:
+        nodes, edges = _inscribed_centre(outline).reshape(1, 2), []
+    else:
+        ab = np.array(made, np.int64).reshape(-1, 2)
+        side = ab[:, 0] >= 0
+        nodes = np.empty((len(ab), 2))
+        nodes[side] = 0.5 * (outline[ab[side, 0]] + outline[ab[side, 1]])
+        nodes[~side] = outline[tris[ab[~side, 1]]].mean(axis=1)
     e = np.array(edges, np.int64).reshape(-1, 2)
     if refine:
         nodes = _smooth_chains(_recentre(nodes, distance), e, distance)
@@ -254,8 +258,8 @@ def _smooth_chains(nodes, edges, distance):
     r0, _ = distance(nodes)
     p = nodes.copy()
     for _ in range(SMOOTH_ITERATIONS):
-        acc = np.zeros_like(p)
-        np.add.at(acc, nb_sum_idx[:, 0], p[nb_sum_idx[:, 1]])
+        nb = p[nb_sum_idx[:, 1]]                 # bincount adds in np.add.at's order: the same sums
+        acc = np.stack([np.bincount(nb_sum_idx[:, 0], weights=nb[:, c], minlength=n) for c in range(2)], axis=1)
         avg = acc / np.maximum(deg, 1)[:, None]
         p = np.where(free[:, None], 0.5 * p + 0.5 * avg, p)
     r1, _ = distance(p)

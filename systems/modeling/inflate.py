@@ -33,7 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from animesh.systems.kernels.modeling import Grid, best_triangle, max_ball_height
 from animesh.systems.modeling.axis import ChordalAxis, OutlineDistance
+from animesh.systems.modeling.solve import spd_solver
 
 INTERIOR_SPACING = 1.2    # interior edge length / outline spacing
 INTERIOR_RADIUS_SHARE = 0.15   # interior edge length / the axis radius (90th percentile), at least
@@ -77,6 +79,12 @@ class InflatedMesh:
     plane: PlanarMesh
     distance: np.ndarray
     radius: np.ndarray
+
+    def mirror(self) -> np.ndarray:
+        """(V,) int64 the vertex each vertex mirrors across the drawing plane: a back vertex
+        its front twin, a front or rim vertex itself."""
+        _, first, inverse = np.unique(self.planar, return_index=True, return_inverse=True)
+        return first[inverse].astype(np.int64)
 
 
 def _edges(tris):
@@ -192,28 +200,33 @@ def _harmonic(plane: PlanarMesh, fixed: np.ndarray, values: list[np.ndarray]) ->
     from scipy import sparse
     n = len(plane.points)
     a, deg = plane.umbrella()
-    lap = (sparse.diags(deg) - a).tocsr()
     is_fixed = np.zeros(n, bool)
     is_fixed[fixed] = True
     free = np.nonzero(~is_fixed)[0]
     out = []
-    solve = _spd_solver(lap[free][:, free]) if len(free) else None
-    coupling = lap[free][:, fixed] if len(free) else None
+    if not len(free):
+        for v in values:
+            f = np.zeros(n)
+            f[fixed] = v
+            out.append(f)
+        return out
+    # the uniform Laplacian deg − A: its free rows split into the free block and the coupling
+    index = np.full(n, -1, np.int64)
+    index[free] = np.arange(len(free))
+    edges = a.tocoo()
+    r, c = index[edges.row], index[edges.col]
+    inner = (r >= 0) & (c >= 0)
+    block = sparse.coo_matrix((np.r_[-edges.data[inner], deg[free]], (np.r_[r[inner], np.arange(len(free))],
+                              np.r_[c[inner], np.arange(len(free))])), shape=(len(free), len(free)))
+    solve = spd_solver(block)
+    toward = (r >= 0) & (c < 0)                      # free row, fixed column
     for v in values:
         f = np.zeros(n)
         f[fixed] = v
-        if solve is not None:
-            f[free] = solve(-(coupling @ np.asarray(v, np.float64)))
+        rhs = np.bincount(r[toward], weights=edges.data[toward] * f[edges.col[toward]], minlength=len(free))
+        f[free] = solve(rhs)
         out.append(f)
     return out
-
-
-def _spd_solver(matrix):
-    """The solve function of a sparse symmetric positive definite matrix: SuperLU with a
-    symmetric ordering and no pivoting (a quarter faster than its general default here)."""
-    from scipy.sparse.linalg import splu
-    return splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                options={"SymmetricMode": True}).solve
 
 
 def poisson(plane: PlanarMesh) -> np.ndarray:
@@ -224,20 +237,28 @@ def poisson(plane: PlanarMesh) -> np.ndarray:
     n = len(p)
     rows, cols, vals = [], [], []
     area = np.abs(_signed_areas(p, t))
+    diagonal = np.zeros(n)
     for k in range(3):
         i, j, o = t[:, (k + 1) % 3], t[:, (k + 2) % 3], t[:, k]
         u, v = p[i] - p[o], p[j] - p[o]
         cot = np.einsum("ij,ij->i", u, v) / np.maximum(np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]), 1e-300)
         w = 0.5 * cot
-        rows += [i, j, i, j]
-        cols += [j, i, i, j]
-        vals += [-w, -w, w, w]
-    stiff = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                              shape=(n, n)).tocsr()
+        rows += [i, j]
+        cols += [j, i]
+        vals += [-w, -w]
+        diagonal += np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
+    rows.append(np.arange(n))
+    cols.append(np.arange(n))
+    vals.append(diagonal)
     mass = np.bincount(t.T.ravel(), weights=np.tile(area / 3.0, 3), minlength=n)
     free = np.nonzero(~plane.rim)[0]
+    index = np.full(n, -1, np.int64)             # the rim's rows and columns drop out (u = 0 there)
+    index[free] = np.arange(len(free))
+    r, c = index[np.concatenate(rows)], index[np.concatenate(cols)]
+    keep = (r >= 0) & (c >= 0)
+    stiff = sparse.coo_matrix((np.concatenate(vals)[keep], (r[keep], c[keep])), shape=(len(free), len(free)))
     u = np.zeros(n)
-    u[free] = _spd_solver(stiff[free][:, free])(mass[free])
+    u[free] = spd_solver(stiff)(mass[free])
     return np.maximum(u, 0.0)
 
 
@@ -247,8 +268,9 @@ def inflate(outline: np.ndarray, axis: ChordalAxis, spacing: float,
     distance = distance if distance is not None else OutlineDistance(outline)
     plane = planar_mesh(outline, axis, spacing)
     p = plane.points
-    d, q = distance(p)
-    d[plane.rim] = 0.0
+    inner = ~plane.rim                     # the rim stays where it is, at z = 0: no figures for it
+    d, q = np.zeros(len(p)), p.copy()
+    d[inner], q[inner] = distance(p[inner])
     g = np.sqrt(2.0 * poisson(plane))
     on_axis = plane.axis_vertex >= 0
     fixed, first = np.unique(plane.axis_vertex[on_axis], return_index=True)
@@ -267,12 +289,12 @@ def inflate(outline: np.ndarray, axis: ChordalAxis, spacing: float,
     move[plane.rim] = 0.0
     move *= (1.0 - ridge_band(inward, plane))[:, None]
     moved = _safe_move(p, move, plane.triangles)
-    tri, bary = locate(p, plane.triangles, moved)
+    tri, bary = locate(p, plane.triangles, moved[inner])
     corners = plane.triangles[tri]
     u_at = np.einsum("nk,nk->n", bary, 0.5 * g[corners] ** 2)
     k_at = np.einsum("nk,nk->n", bary, k[corners])
-    z = k_at * np.sqrt(2.0 * np.maximum(u_at, 0.0))
-    z[plane.rim] = 0.0
+    z = np.zeros(len(p))
+    z[inner] = k_at * np.sqrt(2.0 * np.maximum(u_at, 0.0))
     return _lift(PlanarMesh(moved, plane.triangles, plane.rim, plane.axis_vertex, plane._adjacency), z, d, radius)
 
 
@@ -283,15 +305,15 @@ def ball_height(points: np.ndarray, axis: ChordalAxis, distance: OutlineDistance
     RigMesh sweeps circles along the bones the same way. The pruned axis stops short of a
     round end, so each end is carried on (:func:`_ends`) to where its ball meets the outline:
     past it the union is a hemisphere."""
-    from scipy.spatial import cKDTree
     if not len(axis.nodes):
         return np.zeros(len(points))
     nodes, radius = _ends(axis, distance, spacing)
     kk = min(16, len(nodes))
-    dist, idx = cKDTree(nodes).query(points, k=kk)
-    dist, idx = dist.reshape(len(points), kk), idx.reshape(len(points), kk)
-    h2 = radius[idx] ** 2 - dist ** 2
-    return np.sqrt(np.maximum(h2.max(axis=1), 0.0))
+    _, idx = Grid(nodes).query(points, kk)
+    out = np.empty(len(points))
+    max_ball_height(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(nodes), np.ascontiguousarray(radius),
+                    idx.reshape(len(points), kk).astype(np.int64), out)
+    return out
 
 
 def _ends(axis: ChordalAxis, distance: OutlineDistance, spacing: float):
@@ -329,7 +351,9 @@ def shape_factor(plane: PlanarMesh, g: np.ndarray, axis: ChordalAxis, spacing: f
     drown a finger): k is then smooth — no point constraint, so no cone — and varies only as
     slowly as the shape does; the surface k·g keeps g's smoothness and vertical rim tangent."""
     from scipy import sparse
-    target = ball_height(plane.points, axis, distance, spacing)
+    target = np.zeros(len(g))
+    lifted = g > 1e-12                      # only these count (the rim's weight is 0)
+    target[lifted] = ball_height(plane.points[lifted], axis, distance, spacing)
     inner = (g > 1e-12) & (target > 0)
     w = np.where(inner, np.minimum(g / radius, 1.0) ** K_WEIGHT_POWER, 0.0)
     ratio = np.where(inner, target / np.maximum(g, 1e-300), 0.0)
@@ -352,9 +376,8 @@ def locate(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> tu
     """For each query (N, 2): the triangle of the planar mesh holding it (N,) int64 and its
     barycentric coordinates (N, 3) float64 (the nearest triangle's, clamped, for a query just
     outside)."""
-    from scipy.spatial import cKDTree
     cen = points[triangles].mean(axis=1)
-    tree = cKDTree(cen)
+    tree = Grid(cen)
     # The 4 triangles with the nearest centres hold almost every query; the few they miss
     # look among 8.
     tri, bary, inside = _best_of(points, triangles, queries, tree, min(4, len(triangles)))
@@ -369,19 +392,11 @@ def locate(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray) -> tu
 def _best_of(points, triangles, queries, tree, kk):
     """Among each query's ``kk`` triangles with the nearest centres, the one whose smallest
     barycentric coordinate is largest: (triangle (N,), barycentrics (N, 3), inside (N,) bool)."""
-    _, cand = tree.query(queries, k=kk)
-    cand = cand.reshape(len(queries), kk)
-    a, b, c = (points[triangles[cand, i]] for i in range(3))
-    v0, v1, v2 = b - a, c - a, queries[:, None] - a
-    den = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
-    den = np.where(np.abs(den) > 1e-300, den, 1e-300)
-    l1 = (v2[..., 0] * v1[..., 1] - v2[..., 1] * v1[..., 0]) / den
-    l2 = (v0[..., 0] * v2[..., 1] - v0[..., 1] * v2[..., 0]) / den
-    bary = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
-    low = bary.min(axis=-1)
-    best = np.argmax(low, axis=1)
-    rows = np.arange(len(queries))
-    return cand[rows, best], bary[rows, best], low[rows, best] >= 0.0
+    _, cand = tree.query(queries, kk)
+    tri, bary = np.empty(len(queries), np.int64), np.empty((len(queries), 3))
+    best_triangle(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(triangles, np.int64),
+                  np.ascontiguousarray(queries, np.float64), cand, tri, bary)
+    return tri, bary, bary.min(axis=1) >= 0.0
 
 
 def _signed_areas(p, t):

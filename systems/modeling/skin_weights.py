@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from animesh.components.skeleton import Skeleton
+from animesh.systems.kernels.modeling import segment_min_distances
 
 
 def bone_segments(skeleton: Skeleton, tip_extension: float = 0.5
@@ -75,14 +76,13 @@ def distance_weights(points: np.ndarray, start: np.ndarray, end: np.ndarray, seg
     segments each point may see; every point must see at least one. ``soft`` (S,) or scalar,
     metres: each distance becomes sqrt(d² + soft²), which sets the width of the blend at a joint
     even where the mesh hugs the bone (a thin tentacle tip)."""
-    p = np.asarray(points, dtype=np.float64)
-    soft = np.broadcast_to(np.asarray(soft, dtype=np.float64), (len(seg_joint),))
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    soft = np.ascontiguousarray(np.broadcast_to(np.asarray(soft, dtype=np.float64), (len(seg_joint),)))
     per_joint = np.full((len(p), joint_count), np.inf)
-    for s, j in enumerate(seg_joint):
-        # Only the points that see the segment: with groups that is a small share of the mesh.
-        rows = slice(None) if allowed is None else np.nonzero(allowed[:, s])[0]
-        d = np.sqrt(_distance_to_segment(p[rows], start[s], end[s]) ** 2 + soft[s] ** 2)
-        per_joint[rows, j] = np.minimum(per_joint[rows, j], d)
+    sees = np.ones((len(p), len(seg_joint)), bool) if allowed is None else np.ascontiguousarray(allowed, bool)
+    segment_min_distances(p, np.ascontiguousarray(start, np.float64).reshape(-1, 3),
+                          np.ascontiguousarray(end, np.float64).reshape(-1, 3),
+                          np.ascontiguousarray(seg_joint, np.int64), sees, soft, per_joint)
     dmin = per_joint.min(axis=1, keepdims=True)
     if not np.all(np.isfinite(dmin)):
         raise ValueError("a vertex sees no bone segment: check the skin-weight groups")
@@ -97,31 +97,54 @@ def vertex_adjacency(triangles: np.ndarray, vertex_count: int):
     isolated vertex is its own neighbour."""
     from scipy import sparse
 
-    tri = np.asarray(triangles, dtype=np.int64)
+    tri = np.asarray(triangles, dtype=np.int32 if vertex_count < 2 ** 31 else np.int64)   # int32: a faster sort
     i = np.concatenate([tri[:, 0], tri[:, 1], tri[:, 2], tri[:, 1], tri[:, 2], tri[:, 0]])
     j = np.concatenate([tri[:, 1], tri[:, 2], tri[:, 0], tri[:, 0], tri[:, 1], tri[:, 2]])
-    a = sparse.coo_matrix((np.ones(len(i)), (i, j)), shape=(vertex_count, vertex_count)).tocsr()
-    a.data[:] = 1.0  # an edge shared by two triangles counts once
-    deg = np.asarray(a.sum(axis=1)).ravel()
-    lonely = np.nonzero(deg == 0)[0]
+    a = sparse.csr_matrix((np.ones(len(i)), (i, j)), shape=(vertex_count, vertex_count))
+    a.sum_duplicates()
+    lonely = np.nonzero(np.diff(a.indptr) == 0)[0]
     if len(lonely):
-        a = a + sparse.coo_matrix((np.ones(len(lonely)), (lonely, lonely)), shape=a.shape).tocsr()
-        deg = np.asarray(a.sum(axis=1)).ravel()
-    return sparse.diags(1.0 / deg) @ a
+        a = (a + sparse.csr_matrix((np.ones(len(lonely)), (lonely, lonely)), shape=a.shape)).tocsr()
+        a.sum_duplicates()
+    # an edge shared by two triangles counts once: each row's entries are 1 / its neighbour count
+    count = np.diff(a.indptr)
+    a.data = np.repeat(1.0 / count, count)
+    return a
 
 
-def smooth_weights(weights: np.ndarray, triangles: np.ndarray, iterations: int = 8, rate: float = 0.5) -> np.ndarray:
+def smooth_weights(weights: np.ndarray, triangles: np.ndarray, iterations: int = 8, rate: float = 0.5,
+                   mirror: np.ndarray | None = None) -> np.ndarray:
     """``iterations`` steps of W ← (1 − rate)·W + rate·(mean of the neighbours' W) over the mesh
-    edges. weights (V, J) float64; returns (V, J) float64 with rows still summing to 1."""
+    edges. weights (V, J) float64; returns (V, J) float64 with rows still summing to 1. With
+    ``mirror`` (V,) int64 (see :func:`automatic_weights`) the rows of ``weights`` are the kept
+    vertices' (K, J), in index order, and the steps run as if each vertex carried its mirror's."""
     w = np.asarray(weights, dtype=np.float64)
     if iterations <= 0:
         return w.copy()
     from scipy import sparse
 
-    step = ((1.0 - rate) * sparse.identity(len(w), format="csr") + rate * vertex_adjacency(triangles, len(w))).tocsr()
+    adjacency = vertex_adjacency(triangles, len(w) if mirror is None else len(mirror))
+    if mirror is not None:
+        adjacency = _folded(adjacency, np.asarray(mirror, np.int64))
+    step = ((1.0 - rate) * sparse.identity(len(w), format="csr") + rate * adjacency).tocsr()
     for _ in range(int(iterations)):
         w = step @ w
     return w
+
+
+def _folded(adjacency, mirror: np.ndarray):
+    """The (K, K) operator on the kept vertices (mirror[i] == i) of a (V, V) one, each column
+    of a vertex added onto its mirror's: what it does to weights that are equal on mirrored
+    vertices."""
+    from scipy import sparse
+    keep = np.nonzero(mirror == np.arange(len(mirror)))[0]
+    at = np.full(len(mirror), -1, np.int64)
+    at[keep] = np.arange(len(keep))
+    into = at[mirror]
+    if np.any(into < 0):
+        raise ValueError("a vertex mirrors one that is not kept (mirror[mirror] must be mirror)")
+    fold = sparse.csr_matrix((np.ones(len(mirror)), (np.arange(len(mirror)), into)), shape=(len(mirror), len(keep)))
+    return (adjacency[keep] @ fold).tocsr()
 
 
 def top_influences(weights: np.ndarray, k: int = 4) -> tuple[np.ndarray, np.ndarray]:
@@ -146,7 +169,7 @@ def automatic_weights(vertices: np.ndarray, triangles: np.ndarray, skeleton: Ske
                       groups: np.ndarray | None = None, group_segments: np.ndarray | None = None,
                       power: float = 4.0, iterations: int = 16, rate: float = 0.5,
                       tip_extension: float = 0.5, extra_segments=None,
-                      soft: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                      soft: float | None = None, mirror: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Smooth four-influence weights for a mesh at the skeleton's rest pose.
 
     vertices (V, 3), triangles (T, 3); ``extra_segments`` (start (E, 3), end (E, 3), joint (E,))
@@ -154,8 +177,12 @@ def automatic_weights(vertices: np.ndarray, triangles: np.ndarray, skeleton: Ske
     inside it); groups (V,) int and group_segments (G, S + E) bool say which segments each group
     of vertices sees (give both or neither). ``soft`` (metres, see :func:`distance_weights`)
     defaults to 0.3 × the median bone length: one value for the whole mesh, so a long bone (the
-    root's, into each appendage) still owns the skin around it. Returns (joints (V, 4) uint16, weights (V, 4)
-    float32 summing to 1)."""
+    root's, into each appendage) still owns the skin around it. ``mirror`` (V,) int64, for a
+    mesh symmetric about a plane that holds every segment (a sketched part's front and back):
+    the vertex each vertex mirrors, its own index for the half kept (with the plane's own
+    vertices); the weights are worked out on that half and copied to the other — the same
+    figures for half the work. Returns (joints (V, 4) uint16, weights (V, 4) float32 summing
+    to 1)."""
     start, end, seg_joint, seg_bone = bone_segments(skeleton, tip_extension)
     if soft is None:
         bones = np.linalg.norm(end - start, axis=1)[seg_joint != seg_bone]
@@ -165,9 +192,19 @@ def automatic_weights(vertices: np.ndarray, triangles: np.ndarray, skeleton: Ske
         start = np.concatenate([start, np.asarray(ea, dtype=np.float64).reshape(-1, 3)])
         end = np.concatenate([end, np.asarray(eb, dtype=np.float64).reshape(-1, 3)])
         seg_joint = np.concatenate([seg_joint, np.asarray(ej, dtype=np.int64).ravel()])
+    points = np.asarray(vertices, dtype=np.float64)
+    if mirror is not None:
+        mirror = np.asarray(mirror, dtype=np.int64)
+        keep = np.nonzero(mirror == np.arange(len(mirror)))[0]
+        points = points[keep]
+        groups = None if groups is None else np.asarray(groups)[keep]
     allowed = None
     if groups is not None:
         allowed = np.asarray(group_segments, dtype=bool)[np.asarray(groups)]
-    w = distance_weights(vertices, start, end, seg_joint, skeleton.joint_count, allowed, power, soft)
-    w = smooth_weights(w, triangles, iterations, rate)
-    return top_influences(w, 4)
+    w = distance_weights(points, start, end, seg_joint, skeleton.joint_count, allowed, power, soft)
+    w = smooth_weights(w, triangles, iterations, rate, mirror)
+    joints, weights = top_influences(w, 4)
+    if mirror is None:
+        return joints, weights
+    at = np.cumsum(mirror == np.arange(len(mirror))) - 1      # a kept vertex's row
+    return joints[at[mirror]], weights[at[mirror]]
