@@ -6,7 +6,8 @@ to the clip's first frame is the travel ``delta(t)`` (F, 3). The target's skelet
 ``scale · delta(t)`` added to their local translations (they have no parent, so that is a
 world translation): the whole character travels rigidly, its joint rotations untouched.
 
-Modes: ``copy`` (scale 1: joint-by-joint driving of the same rig, names and units agree),
+Modes: ``copy`` (scale 1: joint-by-joint driving of the same rig, names and units agree; the
+mover's namesake on the target is put where the file has it, its first frame included),
 ``scale`` (the ratio of the target's hip height to the source's: each mover's rest height
 above its skeleton's lowest joint, or the skeletons' rest heights where a mover is the lowest;
 chain retargeting between bodies of any size and unit), ``off`` (nothing stored: every pose
@@ -50,6 +51,13 @@ def source_mover(clip) -> int:
 def source_travel(clip, joint: int) -> np.ndarray:
     """(F, 3) world position of ``joint`` relative to the clip's first frame (NaN frames of a
     positions stream hold the last seen position)."""
+    p = source_positions(clip, joint)
+    return p - p[0]
+
+
+def source_positions(clip, joint: int) -> np.ndarray:
+    """(F, 3) world position of ``joint`` over the clip (NaN frames of a positions stream hold
+    the last seen position; all zero when it is never seen)."""
     if clip.world_positions is not None:
         p = np.asarray(clip.world_positions[:, joint], np.float64).copy()
         seen = np.isfinite(p).all(axis=1)
@@ -59,7 +67,21 @@ def source_travel(clip, joint: int) -> np.ndarray:
         p = p[np.where(last < 0, int(np.argmax(seen)), last)]
     else:
         p = forward_kinematics(clip.skeleton, None, clip.local_rotations, clip.local_translations)[0][:, joint]
-    return p - p[0]
+    return p
+
+
+def same_rig_start(clip, character, pairs, joint: int) -> np.ndarray:
+    """(3,) where the source's mover is in the clip's first frame less where its namesake rests
+    on the target, for ``copy`` of joint-by-joint driving: added to the travel, the target's
+    mover is where the file puts it at every frame (a run whose hips sit lower than the bind
+    pose plays as made), not where the bind pose has it. Zero when the mover has no namesake."""
+    name = clip.skeleton.names[joint]
+    target = next((t[0] for s, t in pairs if len(s) == 1 and len(t) == 1 and s[0] == name), None)
+    if target is None or target not in character.skeleton.names:
+        return np.zeros(3)
+    rest = forward_kinematics(character.skeleton, character.modeling)[0][character.skeleton.index(target)]
+    start = source_positions(clip, joint)[0]
+    return (np.asarray(start, np.float64) - np.asarray(rest, np.float64)) if np.isfinite(start).all() else np.zeros(3)
 
 
 def _hip_height(positions: np.ndarray, joint: int) -> float:
@@ -95,6 +117,8 @@ def attach_root_motion(character, clip, pairs, mode: str | None = None) -> str |
         mode = "copy" if all(is_joint_pair(p) for p in pairs) else "scale"
     joint = source_mover(clip)
     delta = source_travel(clip, joint)
+    if mode == "copy":
+        delta = delta + same_rig_start(clip, character, pairs, joint)
     scale = 1.0 if mode == "copy" else travel_scale(clip, character, joint)
     times = np.asarray(clip.times, np.float64) - float(clip.times[0])
     character.meta = dict(character.meta)

@@ -8,11 +8,12 @@ from hypothesis import strategies as st
 
 from animesh.app.replay import replay_batch, resolve_pairs
 from animesh.devices.bvh import read_bvh
+from animesh.scenes.gltf_import import load_gltf
 from animesh.scenes.loaders import load_stream, load_target
 from animesh.systems.fk import forward_kinematics
 from animesh.systems.retarget import chains as retarget
 from animesh.systems.retarget.root_motion import KEY, root_translations, shift_positions, source_travel
-from support.paths import WALK
+from support.paths import WALK, data_file
 
 
 def _squid_walk(mode):
@@ -71,6 +72,31 @@ def test_a_walk_onto_its_own_skeleton_copies_the_hips_path():
     walked = np.linalg.norm((src[-1] - src[0])[[0, 2]])
     assert walked > 10 * abs(rest[1] - src[0, 1]) + 1e-9 or walked > 1.0
     assert np.linalg.norm(got[-1, [0, 2]]) == pytest.approx(walked, rel=1e-2)
+
+
+def test_an_animation_onto_the_rig_it_was_made_for_puts_every_skinned_joint_where_the_file_does():
+    # The Fox's walk sits its hips lower than the bind pose from the first frame on: played onto
+    # the Fox, each joint that carries skin is where the file's own node transforms put it (what
+    # Blender shows), the first frame's offset included, not only the travel after it.
+    fox_path = str(data_file("gltf/Fox.glb"))
+    clip = next(iter(load_gltf(fox_path, animation="Walk").clips.values()))
+    fox = load_gltf(fox_path).character
+    fox.tracks = list(fox.tracks)
+    res, _ = replay_batch(fox, clip, resolve_pairs(fox, clip, []))
+    assert fox.meta[KEY]["mode"] == "copy"
+    own = forward_kinematics(clip.skeleton, None, clip.local_rotations, clip.local_translations)[0]
+    frames = np.rint((res["times"]) / np.mean(np.diff(clip.times))).astype(int)
+    on_frame = np.abs(res["times"] - clip.times[frames.clip(0, clip.frame_count - 1)] + clip.times[0]) < 1e-6
+    skinned = np.unique(np.asarray(fox.skin.joints)[np.asarray(fox.skin.weights) > 0])
+    names = [fox.skeleton.names[j] for j in skinned]
+    src = [clip.skeleton.index(n) for n in names]
+    got = res["world_positions"][on_frame][:, skinned]
+    want = own[frames[on_frame]][:, src]
+    height = np.ptp(forward_kinematics(fox.skeleton, fox.modeling)[0][:, 1])
+    hips = clip.skeleton.index("b_Hip_01")
+    rest_hips = forward_kinematics(fox.skeleton, fox.modeling)[0][fox.skeleton.index("b_Hip_01")]
+    assert np.linalg.norm(own[0, hips] - rest_hips) > 0.02 * height  # the file's hips start off the bind pose
+    assert on_frame.sum() >= 10 and np.abs(got - want).max() < 0.005 * height
 
 
 @settings(max_examples=40, deadline=None)
