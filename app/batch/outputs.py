@@ -35,6 +35,7 @@ from animesh.engine.errors import UserError
 from animesh.engine.fileio import STALE_AFTER_S, atomic_write, file_mode, process_gone, write_json
 
 STAGE_PREFIX = "staging-"
+REMOVING_PREFIX = "removing-"  # a staging folder being removed (renamed first: see remove_stage)
 STAGE_TOKEN_FILE = "token"
 STAGE_OWNER_FILE = "owner"  # "HOST PID" of the client whose batch it is
 
@@ -54,7 +55,19 @@ def staging(out_dir):
     try:
         yield {"dir": str(folder), "token": token}
     finally:
-        shutil.rmtree(folder, ignore_errors=True)
+        remove_stage(folder)
+
+
+def remove_stage(folder: Path) -> None:
+    """Remove a staging folder and what it holds. It is renamed first: a task still running on
+    a worker (cancelled on an existing cluster, not yet stopped) names the folder by its path,
+    so from then on it can create nothing in it, and nothing it writes outlives the removal."""
+    gone = folder.with_name(f"{REMOVING_PREFIX}{folder.name}")
+    try:
+        os.replace(folder, gone)
+    except OSError:
+        gone = folder
+    shutil.rmtree(gone, ignore_errors=True)
 
 
 def _stale(folder: Path) -> bool:
@@ -79,6 +92,10 @@ def remove_stale_staging(out_dir) -> int:
     with contextlib.suppress(OSError):
         for folder in (Path(out_dir) / STATE_DIR).glob(f"{STAGE_PREFIX}*"):
             if folder.is_dir() and _stale(folder):
+                shutil.rmtree(folder, ignore_errors=True)
+                removed += 1
+        for folder in (Path(out_dir) / STATE_DIR).glob(f"{REMOVING_PREFIX}{STAGE_PREFIX}*"):
+            if folder.is_dir():  # a removal that a killed client did not finish
                 shutil.rmtree(folder, ignore_errors=True)
                 removed += 1
     return removed

@@ -10,7 +10,10 @@ import shutil
 import subprocess
 import sys
 
-from animesh.app.batch.outputs import remove_stale_staging, staging, stored_poses, write_pair
+import pytest
+
+from animesh.app.batch.outputs import (REMOVING_PREFIX, STAGE_PREFIX, remove_stale_staging, staging, stored_poses,
+                                        write_pair)
 from animesh.app.batch.plan import STATE_DIR, completed_state, expand_motions, output_path, parse_targets, plan_pairs
 from animesh.app.batch.task import run_pair
 from support.batch_library import npz_digest, reference_replay
@@ -96,3 +99,24 @@ def test_the_next_batch_removes_a_killed_batchs_staging_folder_and_never_a_runni
     with staging(out) as running:
         assert remove_stale_staging(out) == 1
         assert not os.path.exists(left) and os.path.isdir(running["dir"])
+
+
+def test_a_staging_folder_is_renamed_before_it_is_removed_and_a_half_removed_one_is_swept(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    removed = []
+    rmtree = shutil.rmtree
+    monkeypatch.setattr(shutil, "rmtree", lambda path, *a, **k: (removed.append(os.path.basename(path)),
+                                                                  rmtree(path, *a, **k)))
+    with staging(out) as stage:
+        late = stage["dir"]
+    # Renamed first: a task still running names the folder by its old path, so from then on
+    # it cannot create a file there while the removal lists and deletes what the folder holds.
+    assert removed == [REMOVING_PREFIX + os.path.basename(late)]
+    with pytest.raises(FileNotFoundError):
+        open(os.path.join(late, ".npz.late.tmp"), "wb")
+    assert not list((out / STATE_DIR).iterdir())
+    # A client killed while removing leaves the renamed folder: the next batch sweeps it.
+    half = out / STATE_DIR / f"{REMOVING_PREFIX}{STAGE_PREFIX}0123456789abcdef"
+    half.mkdir(parents=True)
+    (half / ".npz.half.tmp").write_bytes(b"PK")
+    assert remove_stale_staging(out) == 1 and not half.exists()
