@@ -120,3 +120,20 @@ def xvfb(request):
     yield display
     proc.terminate()
     proc.wait(5)
+
+
+@pytest.fixture()
+def studio(xvfb, tmp_path):
+    """Starts the studio on the test's X display: ``studio(*args, **kw)`` is a
+    :class:`animesh.benchmarks.xdrive.StudioRun` in ``tmp_path``; every one started is closed
+    after the test."""
+    from animesh.benchmarks.xdrive import StudioRun
+    runs = []
+
+    def start(*args, **kw):
+        r = StudioRun(xvfb, tmp_path, *args, **kw)
+        runs.append(r)
+        return r
+    yield start
+    for r in runs:
+        r.close()

@@ -12,7 +12,6 @@ WebSocket, whose frames carry every joint's skinning matrix."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
 import socket
@@ -28,6 +27,7 @@ from PIL import Image
 from animesh.app.kiosk.drawing import PART_COLOURS, DrawingStation
 from animesh.app.session.core import Session
 from support.devtools import wait_until
+from support.kiosk_runs import start_window_kiosk
 from support.xscreen import screenshot
 
 from test_kiosk_pauses import Watcher  # the kiosk tests' own helpers
@@ -133,11 +133,7 @@ stall_seconds = 60.0
 route = "osceleton"
 port = {udp}
 """)
-    env = dict(os.environ, DISPLAY=xvfb)
-    env.pop("ANIMESH_HEADLESS", None)
-    log = open(tmp_path / "kiosk.stderr", "w")
-    kiosk = subprocess.Popen([sys.executable, "-m", "animesh.app.cli", "kiosk", "--config", str(cfg)], env=env,
-                             stdout=log, stderr=subprocess.STDOUT)
+    kiosk = start_window_kiosk(cfg, xvfb, tmp_path / "kiosk.stderr")
     peer = None
     watcher = Watcher(f"ws://127.0.0.1:{aud}/ws")
     st = DrawingStation(W, H)  # the same layout the kiosk draws: where its buttons and paper are
@@ -203,7 +199,7 @@ port = {udp}
             if p is not None and p.poll() is None:
                 p.send_signal(signal.SIGKILL)
                 p.wait()
-        log.close()
+        kiosk.log.close()
         for name, img in shots.items():
             Image.fromarray(img).save(tmp_path / f"screen-{name}.png")
 

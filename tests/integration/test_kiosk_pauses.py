@@ -12,7 +12,6 @@ move of where the part comes to rest."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
 import subprocess
@@ -25,6 +24,7 @@ import pytest
 
 from animesh.app.audience.protocol import FRAME_MAGIC, read_frame
 from support.devtools import wait_until
+from support.kiosk_runs import start_window_kiosk
 
 from test_kiosk_screens import free_port, status  # the kiosk tests' own helpers
 from test_live_pauses import Performer
@@ -92,11 +92,7 @@ stall_seconds = 60.0
 route = "osceleton"
 port = {udp}
 """)
-    env = dict(os.environ, DISPLAY=xvfb)
-    env.pop("ANIMESH_HEADLESS", None)
-    log = open(tmp_path / "kiosk.stderr", "w")
-    kiosk = subprocess.Popen([sys.executable, "-m", "animesh.app.cli", "kiosk", "--config", str(cfg)], env=env,
-                             stdout=log, stderr=subprocess.STDOUT)
+    kiosk = start_window_kiosk(cfg, xvfb, tmp_path / "kiosk.stderr")
     peer = Performer(udp)
     watcher = Watcher(f"ws://127.0.0.1:{aud}/ws")
     hogs: list[subprocess.Popen] = []
@@ -142,7 +138,7 @@ port = {udp}
             except subprocess.TimeoutExpired:
                 kiosk.kill()
                 kiosk.wait()
-        log.close()
+        kiosk.log.close()
     events = [json.loads(line) for line in (tmp_path / "state" / "kiosk-state.jsonl").read_text().splitlines()]
     kinds = [e["event"] for e in events]
     assert "select" in kinds and "leave" not in kinds[kinds.index("select"):], kinds  # the child kept the part

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from support.kiosk_runs import start_window_kiosk
 from support.xscreen import screenshot
 
 pytestmark = [pytest.mark.gl, pytest.mark.network, pytest.mark.slow]
@@ -137,11 +138,7 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
     if shutil.which("xdotool") is None:
         pytest.fail("xdotool is not installed: `bash setup.sh --test` installs it")
     cfg, udp, http = kiosk_config
-    env = dict(os.environ, DISPLAY=xvfb)
-    env.pop("ANIMESH_HEADLESS", None)
-    log = open(tmp_path / "kiosk.stderr", "w")
-    kiosk = subprocess.Popen([sys.executable, "-m", "animesh.app.cli", "kiosk", "--config", str(cfg)], env=env,
-                             stdout=log, stderr=subprocess.STDOUT)
+    kiosk = start_window_kiosk(cfg, xvfb, tmp_path / "kiosk.stderr")
     peer = None
     shots: dict[str, np.ndarray] = {}
     try:
@@ -212,7 +209,7 @@ def test_every_screen_on_a_live_bridge_stream(xvfb, kiosk_config, tmp_path):
             if p is not None and p.poll() is None:
                 p.kill()
                 p.wait()
-        log.close()
+        kiosk.log.close()
     state = tmp_path / "state"
     events = [json.loads(line) for line in (state / "kiosk-state.jsonl").read_text().splitlines()]
     seen = [e["screen"] for e in events if e["event"] == "screen"]

@@ -10,27 +10,9 @@ import pytest
 from PIL import Image
 
 from animesh.benchmarks.xdrive import StudioRun, xdotool
+from support.studio_window import BIG_SCREEN, centre
 
 pytestmark = [pytest.mark.gl, pytest.mark.slow]
-BIG_SCREEN = pytest.mark.parametrize("xvfb", ["1400x900x24"], indirect=True)
-
-
-@pytest.fixture()
-def studio(xvfb, tmp_path):
-    runs = []
-
-    def start(*args, **kw):
-        r = StudioRun(xvfb, tmp_path, *args, **kw)
-        runs.append(r)
-        return r
-    yield start
-    for r in runs:
-        r.close()
-
-
-def centre(rect) -> tuple[float, float]:
-    x0, y0, x1, y1 = rect
-    return (x0 + x1) / 2, (y0 + y1) / 2
 
 
 def live_keys(s: dict) -> list[str]:

@@ -7,24 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from animesh.benchmarks.xdrive import StudioRun
 from animesh.scenes.project import load_project
+from support.studio_window import BIG_SCREEN
 
 pytestmark = [pytest.mark.gl, pytest.mark.slow]
-BIG_SCREEN = pytest.mark.parametrize("xvfb", ["1400x900x24"], indirect=True)
-
-
-@pytest.fixture()
-def studio(xvfb, tmp_path):
-    runs = []
-
-    def start(*args, **kw):
-        r = StudioRun(xvfb, tmp_path, *args, **kw)
-        runs.append(r)
-        return r
-    yield start
-    for r in runs:
-        r.close()
 
 
 def joint_world(s: dict, name: str) -> np.ndarray:

@@ -14,25 +14,12 @@ from animesh.benchmarks.xdrive import StudioRun, xdotool
 from animesh.scenes.project import open_project
 from support.gltf_validator import require_validator, validate
 from support.studio_replay import replay_log
+from support.studio_window import BIG_SCREEN
 
 pytestmark = [pytest.mark.gl, pytest.mark.slow]
-BIG_SCREEN = pytest.mark.parametrize("xvfb", ["1400x900x24"], indirect=True)
 FOX = os.path.join(os.path.dirname(__file__), "..", "data", "gltf", "Fox.glb")
 HIGHLIGHT = np.array([38, 230, 255])   # the renderer's highlight colour (systems/render/shaders.py)
 LANE = np.array([120, 200, 90])        # a take's bar in the timeline (app/studio/panels.py)
-
-
-@pytest.fixture()
-def studio(xvfb, tmp_path):
-    runs = []
-
-    def start(*args, **kw):
-        r = StudioRun(xvfb, tmp_path, *args, **kw)
-        runs.append(r)
-        return r
-    yield start
-    for r in runs:
-        r.close()
 
 
 def project(status: dict, points) -> np.ndarray:

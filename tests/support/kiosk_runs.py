@@ -70,3 +70,19 @@ def events(state_dir, kind: str | None = None) -> list[dict]:
 
 def screens(state_dir) -> list[str]:
     return [e["screen"] for e in events(state_dir, "screen")]
+
+
+def start_window_kiosk(config_path, display: str, log_path):
+    """``animesh kiosk --config CONFIG`` in a child process with its window on X ``display``
+    (never headless), its output into ``log_path``. Returns the Popen (the open log is
+    ``proc.log``, closed by whoever ends the process)."""
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, DISPLAY=display)
+    env.pop("ANIMESH_HEADLESS", None)
+    log = open(log_path, "w")
+    proc = subprocess.Popen([sys.executable, "-m", "animesh.app.cli", "kiosk", "--config", str(config_path)],
+                            env=env, stdout=log, stderr=subprocess.STDOUT)
+    proc.log = log
+    return proc
