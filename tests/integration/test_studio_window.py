@@ -344,7 +344,9 @@ def stroke(r: StudioRun, points) -> None:
 
 @BIG_SCREEN
 def test_pose_by_dragging_bind_by_hand_and_a_sketched_part_merged_by_dragging(studio, tmp_path):
-    r = studio("squid", "--stream", "walk")
+    # Root motion off: a squid that walks with the bound chain moves the drop target away
+    # while a drag is in flight on a slow frame.
+    r = studio("squid", "--stream", "walk", "--root-motion", "off")
     # pose: drag the tip of the left tentacle's last bone sideways
     r.key("g")
     tip0 = np.array(r.joint_xy("tentacle0_11"))
