@@ -8,10 +8,9 @@ least 8 of the 10 are chosen within 5 s of walking in. The times are printed (``
 the record."""
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from animesh.app.kiosk.visitors import arrival_at, restless_child
+from support.kiosk_peer import arrivals
 from support.kiosk_runs import events, kiosk_config, run_plan
 
 pytestmark = pytest.mark.slow
@@ -33,21 +32,20 @@ def first_hold(v, dwell: float) -> float | None:
 def test_ten_arrivals_at_random_rows_are_chosen_soon_after_they_hold_still(tmp_path):
     # The issue's measure: a child in the stream is chosen within 5 s of arriving in at least
     # 8 of 10 arrivals at random rows.
-    moves = restless_child(7)
-    rows = np.random.default_rng(1).integers(0, 500 * 30, 10)
+    # (The same ten children test_kiosk_arrivals_window sends to the real window as OSCeleton.)
     times = []
-    for i, row in enumerate(rows):
+    for i, v in enumerate(arrivals(ARRIVE)):
+        who = f"child {i + 1}"
         d = tmp_path / str(i)
         cfg = kiosk_config(d)
-        v = arrival_at(moves, int(row), arrive=ARRIVE, seed=i)
         hold = first_hold(v, cfg.kiosk.dwell_seconds)
         assert hold is not None and hold < 12.0
         k = run_plan(cfg, [v], seconds=ARRIVE + hold + 6.0)
         k.close()
         sel = [e["t"] - ARRIVE for e in events(d, "select")]
-        assert sel, f"row {row}: never chosen"
-        assert ENTER < sel[0] <= hold + cfg.kiosk.dwell_seconds + 0.7, (row, sel[0], hold)
-        assert not events(d, "cycle"), f"row {row}: a pump was read as the skip gesture"
+        assert sel, f"{who}: never chosen"
+        assert ENTER < sel[0] <= hold + cfg.kiosk.dwell_seconds + 0.7, (who, sel[0], hold)
+        assert not events(d, "cycle"), f"{who}: a pump was read as the skip gesture"
         times.append(round(sel[0], 2))
     soon = sum(t <= 5.0 for t in times)
     print("arrival to chosen (s):", times, "within 5 s:", soon, "of", len(times))

@@ -3,20 +3,28 @@ x, y, z, confidence, one message per joint; ``/new_user``, ``/lost_user``) sent 
 at 30 frames a second in real time, for the children of a scenario.
 
     python tests/support/kiosk_peer.py PORT SCENARIO [--from SECONDS] [--users-from N]
+    python tests/support/kiosk_peer.py PORT arrival --child I
 
 ``--from`` starts the scenario that many seconds in (a bridge restarted mid-visit); user ids
 start at ``--users-from`` (OSCeleton hands out new ids after a restart). Run as a process so a
 test can kill it like a bridge that dies.
+
+``arrival``: one of the ten restless children of :func:`arrivals` (user id ``I`` + 1) walks in
+as the peer starts and goes on with their stream until the peer gets SIGUSR1; then they walk
+out, the bridge says /lost_user and the peer exits.
 """
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import time
+
+import numpy as np
 
 from pythonosc.udp_client import SimpleUDPClient
 
-from animesh.app.kiosk.visitors import FRAME_RATE, Move, Visitor
+from animesh.app.kiosk.visitors import FRAME_RATE, Move, Visitor, arrival_at, restless_child
 
 # Seconds from the start of the scenario. "screens": attract, one child (choosing, then
 # performing, half hidden for a second, then a step back past the sensor's range for 3 s: a
@@ -45,15 +53,37 @@ SCENARIOS = {
 }
 
 
+def arrivals(arrive: float = 6.0) -> list[Visitor]:
+    """Ten children walking in at ``arrive`` (6 s: when ``test_kiosk_arrivals`` has them walk
+    in; a child's sway and jitter follow the scenario's clock): the restless child's stream
+    (seed 7) cut at ten random rows (seed 1), the arrivals that test runs headless; user ids 1–10."""
+    moves = restless_child(7)
+    rows = np.random.default_rng(1).integers(0, 500 * 30, 10)
+    return [arrival_at(moves, int(row), arrive=arrive, user=i + 1, seed=i) for i, row in enumerate(rows)]
+
+
+def walking_out(v: Visitor, t: float) -> Visitor:
+    """``v`` walking out from where they stand at ``t`` (1.5 s), the bridge saying goodbye after."""
+    return Visitor(v.user, t, [Move("leave", 1.5)], x=v._x_at(t), z=v._z_at(t), height=v.height, side=v.side,
+                   seed=v.seed)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("port", type=int)
-    ap.add_argument("scenario", choices=sorted(SCENARIOS))
+    ap.add_argument("scenario", choices=sorted([*SCENARIOS, "arrival"]))
+    ap.add_argument("--child", type=int, default=0, help="arrival: which of the ten children")
     ap.add_argument("--from", dest="start", type=float, default=0.0)
     ap.add_argument("--users-from", type=int, default=0)
     args = ap.parse_args(argv)
     client = SimpleUDPClient("127.0.0.1", args.port)
-    visitors = SCENARIOS[args.scenario]
+    leave = []
+    if args.scenario == "arrival":
+        visitors = [arrivals()[args.child]]
+        args.start = visitors[0].arrive  # the child walks in as the peer starts
+        signal.signal(signal.SIGUSR1, lambda *_: leave.append(True))
+    else:
+        visitors = SCENARIOS[args.scenario]
     t0 = time.monotonic() - args.start
     said_hello, said_goodbye = set(), set()
     frame = int(args.start * FRAME_RATE)
@@ -63,6 +93,10 @@ def main(argv=None) -> None:
         wait = t0 + t - time.monotonic()
         if wait > 0:
             time.sleep(wait)
+        if leave and visitors[0].moves[0].kind != "leave":
+            visitors = [walking_out(visitors[0], t)]
+        if leave and said_goodbye:
+            return
         for v in visitors:
             uid = v.user + args.users_from
             joints = v.joints(t)
