@@ -179,7 +179,7 @@ SECTIONS: dict[str, list[Key]] = {
         Key("still_metres", "metres", 0.12,
             "still means every joint the highlighted part binds stays within this of the middle of where "
             "it rests (measured from the pelvis, so a child's sway is still)"),
-        Key("steady_seconds", "seconds0", 1.75,
+        Key("steady_seconds", "seconds0", 1.5,
             "a child who cannot keep still but keeps the same part highlighted this long is given it "
             "(0: only holding still selects)"),
         Key("cycle_gesture", "gesture", "raise_both_hands",
