@@ -12,7 +12,7 @@ from animesh.app.camera_control import CameraControl
 from animesh.app.demo_output import budget_line, parse_size, process_age, telemetry_text, write_outputs
 from animesh.app.gif import contact_sheet, write_gif, write_png
 from animesh.app.replay import resolve_pairs
-from animesh.app.session.core import live_session
+from animesh.app.session.live import live_session
 from animesh.app.vmc_out import VmcOut, parse_address
 from animesh.devices.clip_source import ClipSource
 from animesh.devices.joint_sets import arm_chains

@@ -22,7 +22,7 @@ import numpy as np
 
 from animesh.app.demo_output import parse_size, process_age, write_outputs
 from animesh.app.gif import contact_sheet, write_gif, write_png
-from animesh.app.session.core import live_session
+from animesh.app.session.live import live_session
 from animesh.engine.clock import DEFAULT_DT, RealtimeDriver
 from animesh.engine.errors import UserError
 from animesh.engine.jit import prepare

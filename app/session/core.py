@@ -489,17 +489,3 @@ def pose_rows(session: Session) -> tuple[np.ndarray, np.ndarray]:
     joints = session.world.table("joints")
     rows = joints.rows(session.ce)
     return joints.columns["world_pos"][rows].copy(), joints.columns["world_rot"][rows].copy()
-
-
-def live_session(character: Character, source, pairs=(), rest: str = "auto", dt: float = DEFAULT_DT) -> Session:
-    """A Session around ``character`` and the Source ``source`` (opened here), with ``pairs``
-    ((source chain, target chain) names) bound live from the rest pose ``rest``
-    (systems.puppet.link_source) and no root motion: what ``demo`` runs, a show without
-    commands, ticked through :meth:`Session.frame` like every other live path."""
-    s = Session(dt)
-    s.open_log(EditLog(character))
-    source.open()
-    s.attach_source(source)
-    if pairs:
-        puppet.link_source(s.world, s.se, s.ce, source, [(list(a), list(b)) for a, b in pairs], rest=rest)
-    return s
