@@ -74,11 +74,19 @@ def same_rig_start(clip, character, pairs, joint: int) -> np.ndarray:
     """(3,) where the source's mover is in the clip's first frame less where its namesake rests
     on the target, for ``copy`` of joint-by-joint driving: added to the travel, the target's
     mover is where the file puts it at every frame (a run whose hips sit lower than the bind
-    pose plays as made), not where the bind pose has it. Zero when the mover has no namesake."""
+    pose plays as made), not where the bind pose has it. Zero when the mover has no namesake or
+    the two are not one rig (a namesake's offset other than the mover's differs by more than
+    1e-4 of the skeleton's size: a rig of other proportions keeps the travel from its own start)."""
     name = clip.skeleton.names[joint]
     target = next((t[0] for s, t in pairs if len(s) == 1 and len(t) == 1 and s[0] == name), None)
     if target is None or target not in character.skeleton.names:
         return np.zeros(3)
+    src, tgt = clip.skeleton, character.skeleton
+    size = max(float(np.abs(tgt.offset).max()), 1e-12)
+    for s, t in pairs:
+        if len(s) == 1 and len(t) == 1 and s[0] != name and s[0] in src.names and t[0] in tgt.names:
+            if np.abs(src.offset[src.index(s[0])] - tgt.offset[tgt.index(t[0])]).max() > 1e-4 * size:
+                return np.zeros(3)
     rest = forward_kinematics(character.skeleton, character.modeling)[0][character.skeleton.index(target)]
     start = source_positions(clip, joint)[0]
     return (np.asarray(start, np.float64) - np.asarray(rest, np.float64)) if np.isfinite(start).all() else np.zeros(3)
