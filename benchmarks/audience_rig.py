@@ -43,10 +43,12 @@ def launch_chromium(playwright):
 
 
 def squid_session(vertices: int = 2000):
-    """A Session with a squid whose left tentacle the CMU walk's left arm drives (looping)."""
+    """A Session with a squid whose left tentacle the CMU walk's left arm drives (looping), in
+    place: root motion off, so the squid stays in the page's fixed camera (the walk's travel
+    would carry it out of view for part of each loop)."""
     s = Session()
     s.open_log(EditLog(squid(vertices)))
-    for do, args in (("source", {"stream": "walk", "loop": True}), ("bind", {"pairs": [f"{LEFT}={','.join(T0)}"]})):
+    for do, args in (("source", {"stream": "walk", "loop": True, "root_motion": "off"}), ("bind", {"pairs": [f"{LEFT}={','.join(T0)}"]})):
         entry = s.execute(do, args)
         if not entry["ok"]:
             raise RuntimeError(f"{do}: {entry['error']}")

@@ -32,5 +32,8 @@ def test_a_steady_state_tick_allocates_nothing_that_grows(walk_clip):
     # fraction of that, and the same for six times the vertices (views, small temporaries).
     assert small_peak < 32_000
     assert abs(large_peak - small_peak) < 2_000, (small_peak, large_peak)
-    # Over 1500 more ticks nothing accumulates (bounded windows, sliding live tracks).
-    assert small_kept < 4_000 and large_kept < 4_000, (small_kept, large_kept)
+    # Over 1500 more ticks nothing accumulates (bounded windows, sliding live tracks): one
+    # object of 32 bytes kept per tick would be 48 kB. What may still be filling holds a few kB
+    # whenever it fills: the source frames in flight, and the last 8 ticks over budget (how many
+    # ticks go over depends on the machine, so that window can fill during the measurement).
+    assert small_kept < 8_000 and large_kept < 8_000, (small_kept, large_kept)
