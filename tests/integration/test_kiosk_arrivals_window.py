@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from support.devtools import wait_until
-from support.kiosk_runs import start_window_kiosk
+from support.kiosk_runs import start_window_kiosk, window_kiosk_config
 
 from test_kiosk_screens import free_port, status, xdotool  # the kiosk window tests' own helpers
 
@@ -33,23 +33,7 @@ def states(http: int) -> list[str]:
 
 def test_ten_arrivals_on_the_kiosk_window_are_chosen_within_5_s(xvfb, tmp_path):
     udp, http = free_port(socket.SOCK_DGRAM), free_port()
-    cfg = tmp_path / "kiosk.toml"
-    cfg.write_text(f"""
-[kiosk]
-state_dir = "{tmp_path / 'state'}"
-grace_seconds = 1.5
-[screen]
-width = 480
-height = 270
-fps = 30
-[status]
-listen = "127.0.0.1:{http}"
-[watchdog]
-stall_seconds = 60.0
-[[device]]
-route = "osceleton"
-port = {udp}
-""")
+    cfg = window_kiosk_config(tmp_path, udp, http, grace=1.5)
     kiosk = start_window_kiosk(cfg, xvfb, tmp_path / "kiosk.stderr")
     peer = None
 

@@ -27,7 +27,7 @@ from PIL import Image
 from animesh.app.kiosk.drawing import PART_COLOURS, DrawingStation
 from animesh.app.session.core import Session
 from support.devtools import wait_until
-from support.kiosk_runs import start_window_kiosk
+from support.kiosk_runs import start_window_kiosk, window_kiosk_config
 from support.xscreen import screenshot
 
 from test_kiosk_pauses import Watcher  # the kiosk tests' own helpers
@@ -112,27 +112,7 @@ def test_a_child_draws_a_creature_on_the_kiosk_screen_then_drives_it_with_their_
     if shutil.which("xdotool") is None:
         pytest.fail("xdotool is not installed: `bash setup.sh --test` installs it")
     udp, http, aud = free_port(socket.SOCK_DGRAM), free_port(), free_port()
-    cfg = tmp_path / "kiosk.toml"
-    cfg.write_text(f"""
-[kiosk]
-state_dir = "{tmp_path / 'state'}"
-grace_seconds = 3.0
-[screen]
-width = {W}
-height = {H}
-fps = 30
-[status]
-listen = "127.0.0.1:{http}"
-[audience]
-listen = "127.0.0.1:{aud}"
-[draw]
-enabled = true
-[watchdog]
-stall_seconds = 60.0
-[[device]]
-route = "osceleton"
-port = {udp}
-""")
+    cfg = window_kiosk_config(tmp_path, udp, http, aud, size=(W, H), extra="[draw]\nenabled = true\n")
     kiosk = start_window_kiosk(cfg, xvfb, tmp_path / "kiosk.stderr")
     peer = None
     watcher = Watcher(f"ws://127.0.0.1:{aud}/ws")

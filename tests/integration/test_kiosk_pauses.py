@@ -24,7 +24,7 @@ import pytest
 
 from animesh.app.audience.protocol import FRAME_MAGIC, read_frame
 from support.devtools import wait_until
-from support.kiosk_runs import start_window_kiosk
+from support.kiosk_runs import start_window_kiosk, window_kiosk_config
 
 from test_kiosk_screens import free_port, status  # the kiosk tests' own helpers
 from test_live_pauses import Performer
@@ -73,25 +73,7 @@ def test_the_kiosk_creature_follows_within_a_second_after_eight_pauses_under_loa
     if shutil.which("Xvfb") is None:
         pytest.fail("Xvfb is not installed: `bash setup.sh --test` installs it")
     udp, http, aud = free_port(__import__("socket").SOCK_DGRAM), free_port(), free_port()
-    cfg = tmp_path / "kiosk.toml"
-    cfg.write_text(f"""
-[kiosk]
-state_dir = "{tmp_path / 'state'}"
-grace_seconds = 3.0
-[screen]
-width = 480
-height = 270
-fps = 30
-[status]
-listen = "127.0.0.1:{http}"
-[audience]
-listen = "127.0.0.1:{aud}"
-[watchdog]
-stall_seconds = 60.0
-[[device]]
-route = "osceleton"
-port = {udp}
-""")
+    cfg = window_kiosk_config(tmp_path, udp, http, aud)
     kiosk = start_window_kiosk(cfg, xvfb, tmp_path / "kiosk.stderr")
     peer = Performer(udp)
     watcher = Watcher(f"ws://127.0.0.1:{aud}/ws")

@@ -86,3 +86,30 @@ def start_window_kiosk(config_path, display: str, log_path):
                             env=env, stdout=log, stderr=subprocess.STDOUT)
     proc.log = log
     return proc
+
+
+def window_kiosk_config(tmp_path, udp: int, http: int, audience: int | None = None, grace: float = 3.0,
+                        size: tuple[int, int] = (480, 270), extra: str = "") -> Path:
+    """``tmp_path/kiosk.toml`` for a kiosk with its window (``size``, 30 fps), its state in
+    ``tmp_path/state``, an OSCeleton route on UDP ``udp``, the status endpoint on ``http``, the
+    audience server on ``audience`` (None: none), a watchdog that lets a paused process be, and
+    the TOML ``extra`` tables; returns its path."""
+    cfg = Path(tmp_path) / "kiosk.toml"
+    aud = f'[audience]\nlisten = "127.0.0.1:{audience}"\n' if audience is not None else ""
+    cfg.write_text(f"""
+[kiosk]
+state_dir = "{Path(tmp_path) / 'state'}"
+grace_seconds = {grace}
+[screen]
+width = {size[0]}
+height = {size[1]}
+fps = 30
+[status]
+listen = "127.0.0.1:{http}"
+{aud}{extra}[watchdog]
+stall_seconds = 60.0
+[[device]]
+route = "osceleton"
+port = {udp}
+""")
+    return cfg
