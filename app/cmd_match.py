@@ -16,6 +16,7 @@ from animesh.systems.matching.ranking import (
     source_view_for,
     suggest_view,
 )
+from animesh.systems.matching.runner_up import LABELS
 
 
 def add_arguments(p) -> None:
@@ -130,7 +131,8 @@ def run(args) -> int:
     print(f"{out['count']} candidate matches over {lv} level{'s' if lv != 1 else ''} of {character.name!r} "
           f"(root {out['target_root']}), {seconds * 1000:.2f} ms")
     for c in out["candidates"]:
-        print(f"#{c['rank']:<3} score {c['score']:+.4f}  level {c['level']}  root {c['root']}")
+        again = f"  ({LABELS[c['runner_up']]})" if c.get("runner_up") else ""
+        print(f"#{c['rank']:<3} score {c['score']:+.4f}  level {c['level']}  root {c['root']}{again}")
         for p in c["pairs"]:
             print(f"      {'>'.join(p['source'])}  ->  {'>'.join(p['target'])}")
     for n in out["notes"]:

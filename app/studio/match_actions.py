@@ -242,7 +242,8 @@ class MatchActions:
                                                                          m.candidate.branches[t].joints[1:]))
             sources = [[sn[j] for j in src.branches[i].joints] for i, _ in m.pairs] if src is not None else []
             out.append({"rank": m.rank, "score": round(float(m.score), 4), "level": int(m.level), "root": tn[m.root],
-                        "targets": targets, "sources": sources, "key": repr(m.key()), "bindable": bool(down)})
+                        "targets": targets, "sources": sources, "key": repr(m.key()), "bindable": bool(down),
+                        "runner_up": m.runner_up})
         return out
 
     def highlight(self) -> list[int]:

@@ -19,6 +19,7 @@ from animesh.app.demo_matching import branch_label
 from animesh.app.studio import outliner
 from animesh.app.studio.view import chain_through, pick_joint
 from animesh.devices.routes import ROUTES
+from animesh.systems.matching.runner_up import LABELS
 from animesh.systems.matching.views import as_view
 
 TOOLS = (("select", "Select / drag a part (Q)"), ("cut", "Cut at the click (C)"), ("insert", "Insert node (I)"),
@@ -317,7 +318,8 @@ def matching_panel(app, rect) -> None:
             for k, c in enumerate(shown):
                 label = (f"{k + 1}. {c['score']:.3f}  level {c['level']}  "
                          + " + ".join(branch_label(t) for t in c["targets"])
-                         + ("" if c["bindable"] else "  (runs up the skeleton: cannot bind)"))
+                         + ("" if c["bindable"] else "  (runs up the skeleton: cannot bind)")
+                         + (f"  ({LABELS[c['runner_up']]})" if c.get("runner_up") else ""))
                 clicked, _ = imgui.selectable(f"{label}###cand{k}", c["key"] == current)
                 ui.note(f"candidate_{k}")
                 held = held or imgui.is_item_active()

@@ -74,6 +74,7 @@ from animesh.systems.matching.abstraction import (
     simplify_source,
 )
 from animesh.systems.matching.reference import rank_entries as ref
+from animesh.systems.matching.runner_up import runner_up_pairing
 from animesh.systems.matching.views import (
     VIEWS,
     View,
@@ -96,7 +97,9 @@ class Match:
 
     score : sum of the pairs' cosine similarities (at most m); length_error : sum of squared
     differences of the paired normalised branch vectors (0 for the identical shape);
-    pairs : (source branch index, candidate branch index) in source branch order."""
+    pairs : (source branch index, candidate branch index) in source branch order; runner_up :
+    "" for a ranked entry, "other side" or "next best" for an entry offered again with its
+    branches paired another way (only when fewer entries rank than were asked for)."""
 
     rank: int
     score: float
@@ -107,9 +110,10 @@ class Match:
     pairs: tuple[tuple[int, int], ...]
     endon: tuple[bool, ...] = ()
     length_error: float = 0.0
+    runner_up: str = ""
 
     def key(self) -> tuple:
-        return (self.level, self.root, self.subset)
+        return (self.level, self.root, self.subset) + ((self.runner_up,) if self.runner_up else ())
 
 
 @dataclass
@@ -340,7 +344,42 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
         for (_, t), flag in zip(pairs, eo):
             if flag:
                 notes.append(f"match {r}: target branch ending at {tname(cand.branches[t].tip)} is seen end-on")
+    if top is not None and len(matches) < int(top) and m >= 2 and matches:
+        matches += _runner_ups(hierarchy, matches, proj, src, unit, perms, best_perm, order, entry_cand,
+                               entry_off, comb_off, table, int(top) - len(matches), notes)
     return Ranking(matches, len(order), notes, time.perf_counter() - t0, source, v, scores[order], mirror)
+
+
+def _runner_ups(hierarchy, matches, proj, src, unit, perms, best_perm, order, entry_cand, entry_off,
+                comb_off, table, want: int, notes) -> list[Match]:
+    """Up to ``want`` more matches when fewer entries bind than were asked for: each ranked
+    entry again, in rank order, with its branches paired the next-best way
+    (:func:`systems.matching.runner_up.runner_up_pairing`: the performer's other side, else the
+    next-best pairing); ranks continue after the entries."""
+    out: list[Match] = []
+    for r in range(min(want, len(order))):
+        e = int(order[r])
+        c = int(entry_cand[e])
+        cand = hierarchy.candidates[c]
+        sub = tuple(int(x) for x in table[comb_off[cand.n] + e - entry_off[c]])
+        hit = runner_up_pairing(hierarchy.root_pos, hierarchy.tip_pos, hierarchy.branch_offsets, c, sub,
+                                proj, src, unit, perms, int(best_perm[e]))
+        if hit is None:
+            break
+        p, score, err, other_side = hit
+        pairs = tuple((i, sub[int(perms[p][i])]) for i in range(len(src)))
+        first = matches[r]
+        endon = dict(zip((t for _, t in first.pairs), first.endon))
+        out.append(Match(len(order) + r, score, cand.level, cand.root, cand, sub, pairs,
+                         tuple(endon[t] for _, t in pairs), err,
+                         runner_up="other side" if other_side else "next best"))
+    if out:
+        a, b = out[0].rank, out[-1].rank
+        n = len(order)
+        notes.append(f"only {n} {'entry ranks' if n == 1 else 'entries rank'}: match{'es' if b > a else ''} "
+                     f"{a}{f'…{b}' if b > a else ''} pair{'' if b > a else 's'} the same branches "
+                     f"another way: the performer's other side, or else the next-best pairing")
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -503,6 +542,7 @@ def match_to_json(match: Match, source: SourceShape, source_names, target_names)
         "score": round(match.score, 9),
         "level": match.level,
         "root": target_names[match.root],
+        **({"runner_up": match.runner_up} if match.runner_up else {}),
         "pairs": [{"source": [source_names[j] for j in source.branches[i].joints],
                    "target": [target_names[j] for j in match.candidate.branches[t].joints]}
                   for i, t in match.pairs],

@@ -3,6 +3,8 @@ the squid every tick; cycling moves the cursor; selecting binds the chains and t
 starts to move; a manual selection replaces the link."""
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -157,4 +159,5 @@ def test_demo_match_binds_the_chosen_candidate_and_says_which(run_cli, tmp_path)
         assert f"{t[0]}..{t[-1]}" in line
     rc, out, err = run_cli("demo", "--headless", "--seconds", "0.5", "--vertices", "2000", "--out", tmp_path,
                            "--match", "4000")
-    assert rc == 2 and "only 49 candidates" in err and len(err.strip().splitlines()) == 1
+    said = re.search(r"--match 4000: there are only (\d+) candidates \(--match 0…(\d+)\)", err)
+    assert rc == 2 and said and int(said[2]) == int(said[1]) - 1 and len(err.strip().splitlines()) == 1

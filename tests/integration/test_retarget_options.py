@@ -29,9 +29,9 @@ def test_replay_source_joints_choose_what_is_matched(run_cli):
 
 def test_replay_match_past_the_candidates_is_one_line_in_good_grammar(run_cli):
     rc, out, err = run_cli("replay", "--stream", str(data_file("bvhio_example.bvh")), "--target",
-                           str(data_file("pybvh_standard_skeleton.bvh")), "--match", "1", timeout=600)
+                           str(data_file("pybvh_standard_skeleton.bvh")), "--match", "2", timeout=600)
     assert rc == 2 and len(err.strip().splitlines()) == 1
-    assert "there is only 1 candidate (--match 0…0)" in err
+    assert "there are only 2 candidates (--match 0…1)" in err
 
 
 def test_retarget_stores_the_view_options_and_refuses_an_unknown_joint(run_cli, tmp_path):

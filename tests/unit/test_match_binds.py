@@ -95,9 +95,11 @@ def test_match_past_the_candidates_says_how_many_in_good_grammar():
     assert candidate_count_phrase(1) == "there is only 1 candidate"
     assert candidate_count_phrase(3) == "there are only 3 candidates"
     assert candidate_count_phrase(0) == "there are no candidates"
-    # The mocapbank's upper body has one place on this skeleton with three branches.
+    # The mocapbank's upper body has one place on this skeleton with three branches: it is
+    # offered once as ranked and once with the performer's other side.
     clip = load_stream(str(data_file("bvhio_example.bvh")))
     character = load_target(str(data_file("pybvh_standard_skeleton.bvh")))
-    assert match_pairs_for_replay(clip, character, 0)
-    with pytest.raises(UserError, match=r"--match 1: there is only 1 candidate \(--match 0…0\)"):
-        match_pairs_for_replay(clip, character, 1)
+    first, other = match_pairs_for_replay(clip, character, 0), match_pairs_for_replay(clip, character, 1)
+    assert first and other and sorted(t for _, t in first) == sorted(t for _, t in other) and first != other
+    with pytest.raises(UserError, match=r"--match 2: there are only 2 candidates \(--match 0…1\)"):
+        match_pairs_for_replay(clip, character, 2)
