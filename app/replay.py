@@ -280,8 +280,9 @@ def build_world(character, source, pairs, view=None, up=None, with_skin=True, dt
 
 
 def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT, root_motion: str | None = None):
-    """The same replay through the engine loop, one tick per frame (the root motion added to
-    the poses the loop gives, as :func:`replay_batch` adds it)."""
+    """The same replay through the engine loop, one tick per frame (the World moves the roots
+    by the root motion stored with the character at its playhead, as :func:`replay_batch`
+    shifts its poses)."""
     use_root_motion(character, clip, pairs, root_motion)
     source = ClipSource(clip, lookahead=True)
     world, loop, ce = build_world(character, source, pairs, with_skin=False, dt=dt)
@@ -298,4 +299,4 @@ def replay_loop(character, clip, pairs, dt: float = DEFAULT_DT, root_motion: str
         wp[i], wr[i] = joints.columns["world_pos"][rows], joints.columns["world_rot"][rows]
     source.close()
     return {"times": times, "joint_names": np.array(character.skeleton.names),
-            "world_positions": shift_positions(character, times, wp), "world_rotations": wr}, loop.schedule.telemetry
+            "world_positions": wp, "world_rotations": wr}, loop.schedule.telemetry

@@ -35,7 +35,8 @@ from animesh.systems.layout import define_tables
 from animesh.systems.retarget.chains import DEFAULT_UP, DEFAULT_VIEW, chain_basis, chain_params
 from animesh.systems.retarget.joints import is_joint_pair
 from animesh.systems.retarget.live import LiveChain, LiveLibrary, LiveRows, source_world_pose
-from animesh.systems.retarget.root_motion import LiveRootMotion, source_mover, take_travel_at
+from animesh.systems.retarget.root_motion import KEY as ROOT_MOTION
+from animesh.systems.retarget.root_motion import LiveRootMotion, source_mover, travel_at
 from animesh.systems.retarget.symmetry import symmetric_copies
 from animesh.systems.skinning import RUNS_PARALLEL_THRESHOLD, compact_layout, skin_compact
 from animesh.systems.takes import Timeline, record, timeline
@@ -288,8 +289,10 @@ def retarget(world) -> None:
     offsets = joints.columns["offset"]
     travel = {}  # character entity -> (3,) world travel its skeleton roots carry this tick
     for e, ch in world.each("character"):
-        if any(t.root is not None and not t.muted for t in ch.takes):
-            travel[e] = take_travel_at(ch, tl.playhead_array)[0]  # the takes' recorded travel
+        if ch.meta.get(ROOT_MOTION) or any(t.root is not None and not t.muted for t in ch.takes):
+            # a retargeted clip's stored travel and the takes' recorded travel, as replay and
+            # export sample them
+            travel[e] = travel_at(ch, tl.playhead_array)[0]
         rows = joints.rows(e)
         out = anim[rows]
         out[:, :3] = 0.0

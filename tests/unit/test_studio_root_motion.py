@@ -45,3 +45,27 @@ def test_root_motion_setting_moves_the_live_squid_and_is_kept_in_the_project(tmp
     e = st.follow_symmetric(st.selected_joint)
     assert e["ok"] and len(e["result"]["following"]) == 7, e
     assert st.follow_symmetric(None) is None and not st.message_ok
+
+
+def test_a_project_made_by_retarget_walks_in_the_studio_as_its_replay_does(tmp_path):
+    # retarget stores the clip's travel with the project; played in the studio, the squid must
+    # travel where pose/replay put it at each playhead time, not walk on the spot.
+    from animesh.app.cli import main
+    from animesh.systems.retarget.root_motion import travel_at
+
+    path = str(tmp_path / "walk.animesh")
+    assert main(["retarget", "--stream", "walk", "--target", "squid", "--bind", f"{LEG}={ARM}", "--out", path]) == 0
+    project = load_project(path)
+    assert project.meta["root_motion"]["mode"] == "scale"
+    st = Studio(str(tmp_path / "o"), autosave=False)
+    assert st.open(path)["ok"]
+    mantle = st.character.skeleton.names.index("mantle")
+    st.advance(0.0)
+    start = pose_rows(st.session)[0][mantle].copy()
+    assert st.command("play")["ok"]
+    frames(st, 2.0, 0.0)
+    playhead = st.timeline.playhead
+    expected = travel_at(project, [playhead])[0] - travel_at(project, [0.0])[0]
+    assert np.linalg.norm(expected[[0, 2]]) > 0.3  # the walk carries the squid away
+    moved = pose_rows(st.session)[0][mantle] - start
+    assert np.allclose(moved, expected, atol=1e-5)
