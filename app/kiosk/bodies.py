@@ -161,6 +161,14 @@ def in_middle(bmap: BodyMap, pos: np.ndarray, conf: np.ndarray) -> bool:
     return bool(np.isfinite(x) and np.isfinite(z) and z > 0 and abs(x) < MIDDLE_SLOPE * z)
 
 
+def middle_shown(bmap: BodyMap, conf: np.ndarray) -> bool:
+    """Whether a frame shows what :func:`in_middle` reads (a partial frame, the last a bridge
+    sent before it died, may lack the body's root: it says nothing about where the child stood)."""
+    if bmap.leap:
+        return True
+    return bmap.root is not None and conf[bmap.root] >= CONFIDENT
+
+
 def hands_raised(bmap: BodyMap, pos: np.ndarray, conf: np.ndarray) -> bool:
     """Both hands above the head (a Leap: both palms in view, high above the device)."""
     if bmap.hands is None:

@@ -19,7 +19,7 @@ import logging
 
 import numpy as np
 
-from animesh.app.kiosk.bodies import CONFIDENT, body_map, device_range, in_middle, metres, tracking
+from animesh.app.kiosk.bodies import CONFIDENT, body_map, device_range, in_middle, metres, middle_shown, tracking
 from animesh.devices.live import EngineFeed
 from animesh.devices.osc_kinect import OscKinectBridge
 from animesh.devices.routes import make_route
@@ -39,7 +39,8 @@ class Person:
 
     ``key`` is stable while the device tracks them; ``first_seen`` / ``seen`` the kiosk times a
     body was first and last in a frame; ``quality`` "" (tracked well), "far" or "poor", since
-    ``quality_since``; ``raw`` the newest raw frame; ``middle`` whether they stood mid-view in it.
+    ``quality_since``; ``raw`` the newest raw frame; ``middle`` whether they stood mid-view in the
+    newest frame that showed their body's root.
     ``single``: the device tracks one body, so a frame without a confident joint shows nobody."""
 
     def __init__(self, key: str, inner, now_fn, far: float, single: bool = False, near: float = 0.0) -> None:
@@ -97,7 +98,8 @@ class Person:
         self.first_seen = t if self.first_seen is None else self.first_seen
         self.seen = t
         self.raw = frame
-        self.middle = in_middle(self.bmap, pos, conf)
+        if middle_shown(self.bmap, conf):
+            self.middle = in_middle(self.bmap, pos, conf)
 
     def present(self, now: float, within: float = SEEN_GRACE) -> bool:
         return self.seen is not None and now - self.seen <= within

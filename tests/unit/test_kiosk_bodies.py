@@ -176,3 +176,29 @@ def test_how_well_a_body_is_seen():
     side = pos.copy()
     side[:, 0] += 1.5
     assert not in_middle(bm, side, conf)
+
+
+def test_a_partial_last_frame_keeps_where_the_child_stood():
+    # A bridge killed while it sends a frame leaves a partial one (here without the hips):
+    # it says nothing about where the child stood, so a child seen mid-view stays mid-view (the
+    # kiosk's nap needs that), while a full frame to the side says they moved.
+    from types import SimpleNamespace
+
+    from animesh.app.kiosk.bodies import middle_shown
+    from animesh.app.kiosk.people import Person
+
+    topo = topology("kinect-v1")
+    bm = body_map(topo)
+    child = Person("1", SimpleNamespace(topology=topo), lambda: 0.0, far=3.5)
+    pos, conf = child_pose(Visitor(1, 0.0, [Move("hold", 1.0, pose="wide")], z=2.2, seed=1), 0.5, bm)
+    child.note(SimpleNamespace(positions=pos, confidence=conf))
+    assert child.middle
+    partial = conf.copy()
+    partial[[bm.names.index(n) for n in ("HipCenter", "HipLeft", "HipRight", "Spine")]] = 0.0
+    assert not middle_shown(bm, partial) and middle_shown(bm, conf)
+    child.note(SimpleNamespace(positions=np.where(partial[:, None] > 0, pos, np.nan), confidence=partial))
+    assert child.middle
+    side = pos.copy()
+    side[:, 0] += 1.5
+    child.note(SimpleNamespace(positions=side, confidence=conf))
+    assert not child.middle
