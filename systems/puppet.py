@@ -108,20 +108,22 @@ def link_source(world, source_entity: int, character_entity: int, source, pairs,
     return link
 
 
-def link_root_motion(world, link: Link, character, source, mode: str | None) -> dict | None:
+def link_root_motion(world, link: Link, character, source, mode: str | None, start=None) -> dict | None:
     """Let the source root's travel move the link's character (``mode`` scale, copy, or None
-    for replay's default for chains, scale; off: none). The roots start back at rest. Returns
+    for replay's default for chains, scale; off: none). The roots start back at rest, or, with
+    ``start`` (3,), that travel away from it (where another link left the character). Returns
     the setting a project stores, or None."""
     joints = world.table("joints")
     roots = np.asarray(character.skeleton.roots(), np.int64)
-    joints.columns["offset"][joints.rows(link.character).start + roots] = character.skeleton.offset[roots]
+    at = 0.0 if start is None or mode == "off" else np.asarray(start, np.float64)
+    joints.columns["offset"][joints.rows(link.character).start + roots] = character.skeleton.offset[roots] + at
     mode = "scale" if mode is None else mode
     if mode == "off":
         link.root_motion = None
         return None
     clip = getattr(source, "clip", None)
     mover = source_mover(clip) if clip is not None else None
-    link.root_motion = LiveRootMotion(mode, source.topology.skeleton, character, mover)
+    link.root_motion = LiveRootMotion(mode, source.topology.skeleton, character, mover, start)
     return link.root_motion.setting()
 
 

@@ -12,6 +12,8 @@ kiosk does, so every kiosk action is a logged session command that replays headl
   another performer holds a joint of the part or of what hangs below it;
 - ``record_part`` (``performer``): start a take of their chains (``record_stop`` ends it);
 - ``leave`` (``performer``): their source entity goes, and with it the live link: the part is free;
+  when they walked the creature about, the performer who joined first among those still
+  driving takes the travel over from where the creature stands;
 - ``keep_takes`` (``count``): keep the creature's own takes and the newest ``count`` visitor
   takes, one after another on the timeline; the edit log starts afresh;
 - ``stage`` (``root_motion``, ``half_width``): the first performer's travel moves the creature
@@ -194,9 +196,7 @@ class KioskSession(Session):
         link = puppet.link_source(self.world, slot.se, self.ce, src, parsed, view=DEFAULT_VIEW, up=DEFAULT_UP)
         others = [self.link_of(p) for p in self.performers if p != performer]
         if self.stage_root_motion != "off" and not any(o is not None and o.root_motion for o in others):
-            # The first performer walks the creature about, inside the stage box.
-            puppet.link_root_motion(self.world, link, ch, src, self.stage_root_motion)
-            link.root_motion.box = np.array([1.0, np.inf, 1.0]) * self.stage_half_width * creature_height(ch)
+            self._walk(link, src)  # the first performer walks the creature about
         slot.chains = [list(t) for t in link.targets]
         slot.claimed = part
         slot.body = body or ""
@@ -228,9 +228,33 @@ class KioskSession(Session):
         rec = self.timeline.recording
         if rec is not None and rec.link_source == slot.se:
             raise UserError("leave: stop recording their take first")
+        link = self.world.get("link", slot.se)
+        walked = link is not None and link.root_motion is not None
+        travel = link.root_motion.travel.copy() if walked else None
         self.world.despawn(slot.se)
         del self.performers[performer]
-        return {"released": [f"{t[0]}..{t[-1]}" for t in slot.chains]}
+        out = {"released": [f"{t[0]}..{t[-1]}" for t in slot.chains]}
+        heir = self._hand_travel_on(travel) if walked else None
+        if heir is not None:
+            out["travel_to"] = heir
+        return out
+
+    def _hand_travel_on(self, travel: np.ndarray) -> str | None:
+        """The performer who joined first among those still driving a part takes the creature's
+        travel over from where it stands (no jump back); None when nobody drives."""
+        for name, slot in self.performers.items():
+            link = self.world.get("link", slot.se)
+            if link is not None and len(link.rows):
+                self._walk(link, self.world.get("source", slot.se), travel)
+                return name
+        return None
+
+    def _walk(self, link, src, start=None) -> None:
+        """The link's performer moves the creature by their travel (from ``start``), kept
+        inside the stage box."""
+        ch = self.character
+        puppet.link_root_motion(self.world, link, ch, src, self.stage_root_motion, start=start)
+        link.root_motion.box = np.array([1.0, np.inf, 1.0]) * self.stage_half_width * creature_height(ch)
 
     def _do_keep_takes(self, count: int) -> dict:
         self._not_recording("keep_takes")

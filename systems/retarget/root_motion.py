@@ -223,9 +223,10 @@ class LiveRootMotion:
     relative to where it was first seen, times the mode's scale (``copy`` 1, ``scale`` the
     ratio of hip heights as :func:`travel_scale`), is ``travel`` (3,), which the puppet adds to
     the target's skeleton roots every tick. The mover is the clip's (:func:`source_mover`)
-    for a recorded stream, else the source skeleton's first root."""
+    for a recorded stream, else the source skeleton's first root. ``start`` (3,) the travel it
+    goes on from (a kiosk creature handed from one performer to the next stays where it is)."""
 
-    def __init__(self, mode: str, source_skeleton, character, mover: int | None = None) -> None:
+    def __init__(self, mode: str, source_skeleton, character, mover: int | None = None, start=None) -> None:
         if mode not in MODES or mode == "off":
             raise UserError(f"root_motion {mode!r}: use scale or copy (off attaches none)")
         self.mode = mode
@@ -237,7 +238,8 @@ class LiveRootMotion:
         self.rest_offsets = character.skeleton.offset[self.roots].copy()
         self.first: np.ndarray | None = None
         self.scale = 1.0
-        self.travel = np.zeros(3)
+        self.start = np.zeros(3) if start is None else np.asarray(start, np.float64).reshape(3).copy()
+        self.travel = self.start.copy()
         self.box: np.ndarray | None = None  # (3,) half-extents the travel is kept within (a kiosk's stage)
 
     def update(self, world_positions, rotations_source: bool) -> None:
@@ -252,7 +254,7 @@ class LiveRootMotion:
                 hs = _hip_height(np.asarray(rest, np.float64), self.mover)
                 ok = hs > 0 and self._target_height > 0 and np.isfinite(hs) and np.isfinite(self._target_height)
                 self.scale = self._target_height / hs if ok else 1.0
-        self.travel = (p - self.first) * self.scale
+        self.travel = self.start + (p - self.first) * self.scale
         if self.box is not None:
             self.travel = np.clip(self.travel, -self.box, self.box)
 

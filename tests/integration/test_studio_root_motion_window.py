@@ -42,11 +42,14 @@ def test_root_motion_off_puts_the_walking_squid_back_and_symmetry_makes_the_othe
     assert e["ok"] and e["mode"] == "off", e
     s = r.wait(lambda s: s["root_motion"] == "off" and np.allclose(joint_world(s, "mantle"), rest, atol=1e-6),
                30, "the squid back at rest")
-    # Select a joint of the bound chain (it swings on the spot now) and press Symmetry.
+    # Select a joint of the bound chain (it swings on the spot now) and press Symmetry. Its
+    # outer half, joint by joint: near the mantle the arms cross each other on screen, and the
+    # arm moves between reading where a bone is and the click landing.
     chain = chain_of(s, bound)
+    outer = chain[len(chain) // 2:][::-1][1:]
     r.key("q")
-    for _ in range(5):
-        r.click(*r.bone_point(chain[len(chain) // 2], 0.5))
+    for k in range(8):
+        r.click(*r.bone_point(outer[k % len(outer)], 0.5))
         s = r.frames_pass(3)
         if s["selected_joint"] in chain:
             break

@@ -100,3 +100,43 @@ def test_keep_takes_keeps_the_newest_visitor_takes_one_after_another(small_squid
     assert [t.duration for t in kept] == durations[1:]
     assert kept[0].start == 0.0 and kept[1].start == pytest.approx(kept[0].duration + 0.5)
     assert len(s.log.ops) == 2  # the edit log starts afresh: memory stays bounded
+
+
+def test_when_the_child_who_walks_the_creature_leaves_the_next_one_walks_it_on_from_there(small_squid):
+    import numpy as np
+
+    from animesh.app.session.core import pose_rows
+    from animesh.devices.bvh import read_bvh
+    from animesh.devices.clip_source import ClipSource
+    from support.paths import WALK
+
+    leg = "LeftUpLeg,LeftLeg,LeftFoot,LeftToeBase"
+    people = {"a": ClipSource(read_bvh(WALK)), "b": ClipSource(read_bvh(WALK))}
+    for source in people.values():
+        source.open()
+    s = stage(small_squid, people)
+    assert s.execute("stage", {"root_motion": "scale", "half_width": 50.0})["ok"]
+    root = int(s.character.skeleton.roots()[0])
+    rest = pose_rows(s)[0][root].copy()
+    for p, key, part in (("p1", "a", T0), ("p2", "b", A2)):
+        assert s.execute("join", {"performer": p, "person": key})["ok"]
+        assert s.execute("take_part", {"performer": p, "pairs": [f"{leg}={part}"]})["ok"]
+    where = []
+    for _ in range(240):
+        s.step()
+        where.append(pose_rows(s)[0][root].copy())
+    assert np.linalg.norm((where[-1] - rest)[[0, 2]]) > 0.3  # p1 walked it away
+    step = np.abs(np.diff(where, axis=0)).max()
+    e = s.execute("leave", {"performer": "p1"})
+    assert e["ok"] and e["result"]["travel_to"] == "p2"
+    after = []
+    for _ in range(240):
+        s.step()
+        after.append(pose_rows(s)[0][root].copy())
+    assert np.abs(after[0] - where[-1]).max() <= 2 * step + 1e-9  # no jump back
+    assert np.linalg.norm((after[-1] - after[0])[[0, 2]]) > 0.3  # p2 walks it on
+    # The last one to leave: nobody drives, the creature goes back to rest.
+    e = s.execute("leave", {"performer": "p2"})
+    assert e["ok"] and "travel_to" not in e["result"]
+    s.step()
+    assert np.allclose(pose_rows(s)[0][root], rest)
