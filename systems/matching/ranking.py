@@ -319,10 +319,18 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
                          f"chain of each turns at a joint both its ends hang from, or has no length, "
                          f"and cannot be bound")
             order = order[mask[order]]
-    ndeg = int(degenerate.sum())
+    # A sub-tree whose branches have no length at all (joints on top of each other) is not
+    # seen end-on from this view but from every view: say which it is.
+    reach = np.array([np.linalg.norm(hierarchy.tip_pos[a:b] - hierarchy.root_pos[c], axis=1).max(initial=0.0)
+                      for c, (a, b) in enumerate(zip(hierarchy.branch_offsets[:-1], hierarchy.branch_offsets[1:]))])
+    flat = np.asarray(degenerate, bool) & ~(reach > 0)
+    ndeg, nflat = int((degenerate & ~flat).sum()), int(flat.sum())
     if ndeg:
         notes.append(f"{ndeg} candidate sub-tree{' is' if ndeg == 1 else 's are'} seen entirely end-on and "
                      f"score{'s' if ndeg == 1 else ''} 0")
+    if nflat:
+        notes.append(f"{nflat} candidate sub-tree{' has' if nflat == 1 else 's have'} joints that all sit at one "
+                     f"point (bones of no length): {'it scores' if nflat == 1 else 'they score'} 0 from any view")
     k = len(order) if top is None else min(int(top), len(order))
     picks = list(range(k))
     if every_level and k < len(order):
@@ -342,8 +350,10 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
         eo = tuple(bool(endon[b0 + t]) for _, t in pairs)
         matches.append(Match(r, float(scores[e]), cand.level, cand.root, cand, sub, pairs, eo, float(ssd[e])))
         for (_, t), flag in zip(pairs, eo):
+            length = float(np.linalg.norm(np.subtract(cand.branches[t].end, cand.root_position)))
             if flag:
-                notes.append(f"match {r}: target branch ending at {tname(cand.branches[t].tip)} is seen end-on")
+                notes.append(f"match {r}: target branch ending at {tname(cand.branches[t].tip)} "
+                             + ("is seen end-on" if length > 0 else "has no length"))
     if top is not None and len(matches) < int(top) and m >= 2 and matches:
         matches += _runner_ups(hierarchy, matches, proj, src, unit, perms, best_perm, order, entry_cand,
                                entry_off, comb_off, table, int(top) - len(matches), notes)

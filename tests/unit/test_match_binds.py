@@ -103,3 +103,19 @@ def test_match_past_the_candidates_says_how_many_in_good_grammar():
     assert first and other and sorted(t for _, t in first) == sorted(t for _, t in other) and first != other
     with pytest.raises(UserError, match=r"--match 2: there are only 2 candidates \(--match 0…1\)"):
         match_pairs_for_replay(clip, character, 2)
+
+
+def test_a_target_whose_joints_sit_at_one_point_is_said_to_have_no_length_not_to_be_end_on():
+    from animesh.systems.matching.abstraction import abstract_tree, simplify_source
+    from animesh.systems.matching.ranking import rank
+
+    clip = read_bvh(WALK)
+    source = simplify_source(frame_positions(clip, 0), clip.skeleton.parent, clip.skeleton.names)
+    parent = np.array([-1, 0, 1])
+    flat = rank(abstract_tree(np.zeros((3, 3)), parent), source, "front")
+    assert any("sit at one point" in n for n in flat.notes)
+    assert not any("end-on" in n for n in flat.notes)
+    # The same chain pointing at the front camera is end-on from there, and says so.
+    toward = rank(abstract_tree(np.array([[0, 0, 0], [0, 0, 1.0], [0, 0, 2.0]]), parent), source, "front")
+    assert any("seen entirely end-on" in n for n in toward.notes)
+    assert not any("sit at one point" in n for n in toward.notes)
