@@ -1,9 +1,10 @@
-"""``animesh export SOURCE --out FILE.glb|FILE.bvh [--fps N] [--stream FILE --bind ...]``
+"""``animesh export SOURCE --out FILE.glb|FILE.bvh [--fps N] [--stream FILE --bind ... [--feet]]``
 
 SOURCE is a character file (``Fox.glb`` or ``Fox.glb#Walk`` for one of its animations), a
 project or a built-in scene. Without ``--stream`` a character file's own animation is exported
 (the first one unless ``#Name`` picks another; the rest pose when it has none). A project exports its own motion (every take and layer, after its edits) for as long as it lasts.
-With ``--stream`` the motion comes from retargeting the stream onto SOURCE. BVH files carry rotation channels in ``--channel-order`` (default
+With ``--stream`` the motion comes from retargeting the stream onto SOURCE (``--feet``: its feet
+held still during the stream's foot contacts, as ``replay --feet``). BVH files carry rotation channels in ``--channel-order`` (default
 ZXY: R = Rz·Rx·Ry, intrinsic) on every joint and position channels on the roots.
 """
 from __future__ import annotations
@@ -12,7 +13,7 @@ import argparse
 from pathlib import Path
 
 from animesh.app import argtypes
-from animesh.app.export import export_times, sample_character
+from animesh.app.export import export_times, plant_sampled, sample_character
 from animesh.app.cmd_replay import add_root_motion_argument
 from animesh.app.replay import motion_duration, resolve_pairs, use_root_motion
 from animesh.engine.errors import UserError
@@ -44,17 +45,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--channel-order", default="ZXY", type=argtypes.channel_order(),
                         help="BVH rotation channel order (default ZXY)")
     add_root_motion_argument(parser)
+    parser.add_argument("--feet", action="store_true",
+                        help="with --stream: hold the target's feet still while the stream's feet are in contact "
+                             "(two-bone IK on LeftUpLeg, LeftLeg, LeftFoot and the right leg, as replay --feet)")
 
 
-def _bind_stream(character, stream_spec: str, binds: list[str], root_motion: str | None = None) -> float:
+def _bind_stream(character, stream_spec: str, binds: list[str], root_motion: str | None = None):
     """Load the stream and bind it onto the character as ``animesh replay`` does (``--bind
-    SRC=TGT`` or the scene's default bindings). RETARGET HOOK. Returns the stream's duration."""
+    SRC=TGT`` or the scene's default bindings). RETARGET HOOK. Returns the stream's clip."""
 
     clip = load_stream(stream_spec)
     pairs = resolve_pairs(character, clip, [parse_bind(b) for b in binds])
     bind_clip_chains(character, clip, pairs)
     use_root_motion(character, clip, pairs, root_motion)
-    return clip.duration
+    return clip
 
 
 def _load_source(spec: str):
@@ -76,12 +80,17 @@ def run(args) -> int:
         raise UserError(f"--out {args.out}: the output must end in .glb or .bvh")
     if not args.fps or args.fps <= 0:
         raise UserError(f"--fps must be positive, got {args.fps}")
+    if args.feet and not args.stream:
+        raise UserError("--feet plants the feet a --stream's contacts show: give --stream")
     character, clip = _load_source(args.source)
     if args.stream:
-        duration = _bind_stream(character, args.stream, args.bind, args.root_motion)
-        if args.duration is not None:
-            duration = args.duration
+        stream = _bind_stream(character, args.stream, args.bind, args.root_motion)
+        duration = stream.duration if args.duration is None else args.duration
         poses = sample_character(character, export_times(duration, args.fps))
+        if args.feet:
+            poses, planted = plant_sampled(character, stream, poses)
+            print(f"feet: {', '.join(planted)} held during the stream's contacts" if planted else
+                  "feet: no leg named LeftUpLeg, LeftLeg, LeftFoot (or Right…) on both sides: nothing planted")
     elif clip is not None:
         poses = poses_from_clip(character, clip)
     elif character.chains:

@@ -12,7 +12,9 @@ from animesh.components import quat
 from animesh.engine.errors import UserError
 from animesh.engine.limits import MAX_EXPORT_KEYS
 from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb, steps_in
+from animesh.systems.fk import forward_kinematics
 from animesh.systems.retarget.chains import animation_at
+from animesh.systems.retarget.feet import plant_feet
 from animesh.systems.retarget.root_motion import root_translations
 
 
@@ -46,6 +48,22 @@ def sample_character(character, times: np.ndarray) -> SampledPoses:
     if trans is None:
         trans = np.broadcast_to(sk.offset, (len(times),) + sk.offset.shape).copy()
     return SampledPoses(times, quat.multiply(base[None], anim), trans)
+
+
+def plant_sampled(character, clip, poses: SampledPoses) -> tuple[SampledPoses, list[str]]:
+    """``poses`` with the character's feet held still during ``clip``'s foot contacts
+    (``systems.retarget.feet``, as ``replay --feet``), written back as local rotations: each
+    joint's world rotation after the pass under its parent's. Returns the new poses and the
+    names of the ankles held."""
+    sk = character.skeleton
+    base = quat.multiply(sk.rest_rotation, character.modeling)
+    anim = quat.multiply(quat.conjugate(base)[None], poses.local_rotations)
+    wp, wr = forward_kinematics(sk, character.modeling, anim, poses.local_translations)
+    _, wr, planted = plant_feet(sk, clip, poses.times, wp, wr)
+    local = np.array(wr)
+    child = sk.parent >= 0
+    local[:, child] = quat.multiply(quat.conjugate(wr[:, sk.parent[child]]), wr[:, child])
+    return SampledPoses(poses.times, local, poses.local_translations), planted
 
 
 def export_character(path, character, fps: float = 30.0, duration: float | None = None,

@@ -54,3 +54,22 @@ def test_feet_hold_still_during_the_sources_contacts():
     off = sk.offset[ankle]
     assert np.allclose(wp[:, knee] + quat.rotate(wr[:, knee], np.broadcast_to(off, wp[:, knee].shape)),
                        wp[:, ankle], atol=1e-6)
+
+
+def test_export_with_feet_writes_the_planted_walk_that_a_bvh_reader_plays(tmp_path):
+    # export --stream --feet: the BVH written, read back and played by its own channels, keeps
+    # each ankle still during the source's contacts, where the export without it slides.
+    from animesh.app.cli import main
+    from animesh.devices.bvh import read_bvh
+
+    target = str(DATA / "dme_rest.bvh")
+    slides = {}
+    for feet in (False, True):
+        out = tmp_path / f"walk_{feet}.bvh"
+        assert main(["export", target, "--stream", str(WALK), "--out", str(out)] + (["--feet"] if feet else [])) == 0
+        back = read_bvh(str(out))
+        wp = forward_kinematics(back.skeleton, None, back.local_rotations, back.local_translations)[0]
+        slides[feet] = contact_slide(load_stream(str(WALK)), back.skeleton, back.times - back.times[0], wp)
+    unit = _per_metre(load_target(target).skeleton)
+    assert slides[False] / unit > 0.03 and slides[True] / unit < 0.01, slides
+    assert main(["export", target, "--feet", "--out", str(tmp_path / "x.bvh")]) == 2  # no stream: one line
