@@ -11,7 +11,7 @@ import sys
 import time
 
 from animesh.app import argtypes
-from animesh.app.audience.publish import Audience, audience_listen, scene_camera
+from animesh.app.audience.publish import Audience, FollowCamera, audience_listen
 from animesh.app.session.core import Session
 from animesh.app.session.runner import AUTOSAVE_NAME, Autosave, GifRecorder, run_commands
 from animesh.app.session.script import read_script, under_folder
@@ -80,13 +80,14 @@ def run(args) -> int:
         state = "ok" if entry["ok"] else entry["error"]
         print(f"animesh session: t {entry['t']:.2f} s {entry['do']}: {state}", file=sys.stderr, flush=True)
     audience = Audience(args.audience) if args.audience is not None else None
+    follow = FollowCamera()  # the scene's camera (or a framing), walking with the character
     if audience is not None:
         print(f"animesh session: the audience view is at {audience.url}", file=sys.stderr, flush=True)
     try:
         ticks = run_commands(session, commands, gif=gif, realtime=args.realtime, autosave=autosave,
                              on_command=say if args.realtime else None,
                              on_tick=None if audience is None else
-                             lambda s: audience.publish(s, camera=scene_camera(s.character)))
+                             lambda s: audience.publish(s, camera=follow(s)))
     finally:
         if audience is not None:
             audience.close()

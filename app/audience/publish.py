@@ -11,8 +11,11 @@ vertex leaves the process after the GLB, and no page's traffic runs under the en
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
+
+import numpy as np
 
 from animesh.app.audience.protocol import frame_message, parse_listen
 from animesh.app.audience.process import ServerProcess
@@ -49,6 +52,42 @@ def scene_camera(character):
     if "eye" not in cam or "target" not in cam:
         return None
     return cam["eye"], cam["target"], cam.get("up", (0.0, 1.0, 0.0)), float(cam.get("fov_deg", 35.0))
+
+
+class FollowCamera:
+    """The camera of a realtime session: the scene's own (:func:`scene_camera`) or, where it
+    names none, the character framed as it first shows (the box of its joints, from the front
+    and a little above, as the page frames a character); either carried along by the root's
+    travel since, so a character that walks stays in view. ``fov_deg`` the framing's vertical
+    field of view; ``margin`` how much wider than the joints' box (the skin reaches past them)."""
+
+    def __init__(self, fov_deg: float = 35.0, margin: float = 1.3) -> None:
+        self.fov_deg, self.margin = float(fov_deg), float(margin)
+        self._character = None
+        self._base = self._root = None
+
+    def __call__(self, session):
+        """(eye, target, up, fov_deg) for the pose ``session`` shows now, or None before it
+        has a character."""
+        ch = session.character
+        if ch is None or session.ce is None:
+            return None
+        joints = session.world.table("joints")
+        pos = np.asarray(joints.columns["display_pos"][joints.rows(session.ce)], np.float64)
+        root = pos[int(ch.skeleton.roots()[0])]
+        if ch is not self._character:
+            self._character, self._root = ch, root.copy()
+            self._base = scene_camera(ch) or self._framing(pos)
+        eye, target, up, fov = self._base
+        travel = root - self._root
+        return tuple(np.add(eye, travel)), tuple(np.add(target, travel)), tuple(up), float(fov)
+
+    def _framing(self, pos: np.ndarray) -> tuple:
+        lo, hi = pos.min(axis=0), pos.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        r = max(0.5 * float(np.linalg.norm(hi - lo)) * self.margin, 1e-3)
+        d = r / math.sin(math.radians(self.fov_deg) / 2)
+        return centre + np.array([0.0, 0.3 * r, d]), centre, (0.0, 1.0, 0.0), self.fov_deg
 
 
 def kiosk_view(director, stages) -> tuple:

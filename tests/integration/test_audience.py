@@ -380,3 +380,43 @@ def test_a_kiosk_with_an_audience_address_streams_its_first_creature(tmp_path):
         assert json.loads(cap[8:8 + int.from_bytes(cap[4:8], "little")])["character"] == ch.name
     finally:
         k.close("test over", 0)
+
+
+@pytest.mark.parametrize("scene_cam", [True, False])
+def test_a_sessions_audience_camera_walks_with_the_character(small_squid, scene_cam):
+    # The walk with root motion carries the squid away; the session's audience camera (the
+    # scene's, or a framing where the scene names none) keeps it in view: it moves with the
+    # squid's root, and a frame message carries it.
+    from animesh.app.audience.protocol import frame_message
+    from animesh.app.audience.publish import FollowCamera, scene_camera
+
+    if not scene_cam:
+        small_squid.meta = {k: v for k, v in small_squid.meta.items() if k not in ("camera", "show_camera")}
+    s = Session()
+    s.open_log(EditLog(small_squid))
+    try:
+        named = scene_camera(s.character)
+        assert (named is not None) == scene_cam
+        assert s.execute("source", {"stream": "walk", "root_motion": "scale"})["ok"]
+        assert s.execute("bind", {"pairs": [f"{LEFT}={','.join(T0)}"]})["ok"]
+        follow = FollowCamera()
+        root = int(s.character.skeleton.roots()[0])
+        rows = s.world.table("joints").rows(s.ce)
+        seen = []
+        for _ in range(480):
+            s.step(draw=True)
+            eye, target, up, fov = follow(s)
+            at = s.world.table("joints").columns["display_pos"][rows][root]
+            seen.append((np.array(eye), np.array(target), at.copy()))
+        eyes, targets, roots = (np.array(x) for x in zip(*seen))
+        if named is not None:  # the scene's own camera where the squid first stood
+            assert np.allclose(eyes[0], named[0]) and np.allclose(targets[0], named[1])
+        assert np.linalg.norm((roots[-1] - roots[0])[[0, 2]]) > 0.3  # the squid walked
+        assert np.allclose(targets - roots, targets[0] - roots[0])    # the camera with it
+        assert np.allclose(eyes - targets, eyes[0] - targets[0])
+        assert eyes[0][2] - targets[0][2] > 0 and fov == 35.0           # from the front
+        frame = read_frame(frame_message(1, s.next_tick, s.time, np.zeros((2, 3, 4), np.float32),
+                                         (eye, target, up, fov)))
+        assert frame["flags"] & 1 and np.allclose(frame["camera"][3:6], target, atol=1e-4)
+    finally:
+        s.close()
