@@ -24,10 +24,17 @@ from animesh.systems.matching.views import needs_mirror
 
 TOP = 64  # matches materialised per body part (filtered by the config and the other performers)
 HYSTERESIS = 0.05  # the highlighted option stays while its score is this close to the best
-SMOOTHING = 0.15   # each frame's score moves the smoothed score this share of the way
+SMOOTHING = 0.15   # each 1/30 s a frame's score moves the smoothed score this share of the way
+SMOOTHING_STEP = 1.0 / 30.0  # (a sensor at another rate, or late frames, settle in the same time)
 FRESH = 0.3       # seconds without a new frame after which the dwell stops counting
 DWELLED = 0.5     # a part the ring filled this far for is what a cycle gesture skips ...
 RECENT = 3.0      # ... for this many seconds
+
+
+def smoothing_share(seconds: float) -> float:
+    """The share of the way a frame ``seconds`` after the one before moves a smoothed score:
+    SMOOTHING per SMOOTHING_STEP, compounded, so n frames 1/n apart move it as one would."""
+    return 1.0 - (1.0 - SMOOTHING) ** (max(float(seconds), 0.0) / SMOOTHING_STEP)
 
 
 @dataclass
@@ -100,9 +107,10 @@ class Chooser:
                 self._patterns[key] = ok
         return ok
 
-    def _rank(self) -> None:
+    def _rank(self, share: float = SMOOTHING) -> None:
         """Rank the newest frame for every body part; the options are what the config allows
-        and nobody else holds, by their score smoothed over the last frames (SMOOTHING): a
+        and nobody else holds, by their score smoothed over the last frames (each moves the
+        smoothed score ``share`` of the way: SMOOTHING per 1/30 s since the frame before): a
         child's pose matches near-equal parts (a left and a right arm) by turns as the sensor
         jitters, and a highlight that flickered could never be held for the dwell."""
         stage = self.stage
@@ -140,7 +148,7 @@ class Chooser:
         floor = min(fresh.values()) - 0.25  # what a part that dropped out of the ranking counts as
         for key in set(self._smooth) | set(fresh):
             old = self._smooth.get(key, fresh.get(key, floor))
-            self._smooth[key] = old + SMOOTHING * (fresh.get(key, floor) - old)
+            self._smooth[key] = old + share * (fresh.get(key, floor) - old)
         best = max(self._smooth.values())
         for key in [k for k, v in self._smooth.items() if v < best - 1.0]:
             del self._smooth[key]
@@ -166,8 +174,9 @@ class Chooser:
             return None
         if self.tap.frames != self._ranked_frames:
             self._ranked_frames = self.tap.frames
+            since = min(max(now - self._fresh_at, 0.0), FRESH)
             self._fresh_at = now
-            self._rank()
+            self._rank(smoothing_share(since))
         if now - self._fresh_at > FRESH:
             # No new frame: the child is hidden or gone; an old frame is not a child holding still.
             self._restart()

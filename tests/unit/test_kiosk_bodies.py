@@ -202,3 +202,18 @@ def test_a_partial_last_frame_keeps_where_the_child_stood():
     side[:, 0] += 1.5
     child.note(SimpleNamespace(positions=side, confidence=conf))
     assert not child.middle
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(0.001, 0.3), st.integers(1, 8), st.floats(-3, 3), st.floats(-3, 3))
+def test_score_smoothing_settles_in_the_same_time_at_any_frame_rate(seconds, n, start, score):
+    # A sensor at n times the rate (frames 1/n as far apart) moves a smoothed score as far in
+    # the same time; at 30 frames a second each frame moves it SMOOTHING of the way.
+    from animesh.app.kiosk.choosing import SMOOTHING, smoothing_share
+
+    one = start + smoothing_share(seconds) * (score - start)
+    many = start
+    for _ in range(n):
+        many += smoothing_share(seconds / n) * (score - many)
+    assert abs(one - many) <= 1e-9 * max(1.0, abs(start), abs(score))
+    assert abs(smoothing_share(1 / 30) - SMOOTHING) < 1e-12 and smoothing_share(0.0) == 0.0
