@@ -12,7 +12,7 @@ import numpy as np
 from animesh.components import quat
 from animesh.systems.matching.reference import rank_entries  # noqa: F401 (the matching twin, kept beside its topic)
 from animesh.systems.modeling.reference import (  # noqa: F401 (the modeling twins, kept beside their topic)
-    best_triangle, knn, ldl, ldl_solve, max_ball_height, nearest_on_sides, permuted_upper, segment_min_distances)
+    best_triangle, knn, ldl, ldl_solve, union_ball_height, nearest_on_sides, permuted_upper, segment_min_distances)
 
 
 def forward_kinematics(parent, translation, rest_rot, modeling, animation):

@@ -8,7 +8,7 @@ turn a stroke into a part within the modeling budget (DESIGN §6: < 100 ms for 2
   supernodes, the general LU's bookkeeping). No pivoting: the matrices are SPD.
 - ``nearest_on_sides``: the distance from points to a polygon given candidate sides.
 - ``best_triangle``: the candidate triangle holding each query, and its barycentrics.
-- ``max_ball_height``: the height of the union of balls over points, from candidate balls.
+- ``union_ball_height``: the height of the union of balls over points.
 - ``segment_min_distances``: each point's distance to each joint's nearest bone segment it
   sees (the skin weights' first step).
 - ``grid_build`` / ``grid_knn`` (through :class:`Grid`): k nearest points in the plane by a
@@ -16,7 +16,7 @@ turn a stroke into a part within the modeling budget (DESIGN §6: < 100 ms for 2
   few thousand points of a part, with the same neighbours.
 
 Twins: ``systems.reference.permuted_upper``, ``ldl`` / ``ldl_solve``, ``nearest_on_sides``, ``best_triangle``,
-``max_ball_height``, ``knn``, ``segment_min_distances``.
+``union_ball_height``, ``knn``, ``segment_min_distances``.
 """
 from __future__ import annotations
 
@@ -207,14 +207,13 @@ def best_triangle(points, triangles, queries, cand, tri, bary):
 
 
 @njit
-def max_ball_height(points, centres, radius, cand, out):
-    """out (N,) = sqrt(max(0, max over each point's candidate balls cand (N, C) int64 of
-    radius² − |point − centre|²)) for points (N, 2), centres (K, 2), radius (K,)."""
+def union_ball_height(points, centres, radius, out):
+    """out (N,) = sqrt(max(0, max over every ball of radius² − |point − centre|²)) for points
+    (N, 2), centres (K, 2), radius (K,): the height of the union of the balls."""
     for n in range(points.shape[0]):
         px, py = points[n, 0], points[n, 1]
         best = -np.inf
-        for c in range(cand.shape[1]):
-            b = cand[n, c]
+        for b in range(centres.shape[0]):
             dx, dy = px - centres[b, 0], py - centres[b, 1]
             h2 = radius[b] * radius[b] - (dx * dx + dy * dy)
             if h2 > best:
@@ -270,7 +269,7 @@ def _warm_points() -> None:
     nearest_on_sides(p, np.zeros((1, 2)), np.ones((1, 2)), np.ones(1), one, np.empty(1), np.empty((1, 2)))
     best_triangle(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), np.array([[0, 1, 2]], np.int64), p, one,
                   np.empty(1, np.int64), np.empty((1, 3)))
-    max_ball_height(p, np.zeros((1, 2)), np.ones(1), one, np.empty(1))
+    union_ball_height(p, np.zeros((1, 2)), np.ones(1), np.empty(1))
     segment_min_distances(np.zeros((1, 3)), np.zeros((1, 3)), np.ones((1, 3)), np.zeros(1, np.int64),
                           np.ones((1, 1), np.bool_), np.zeros(1), np.full((1, 1), np.inf))
 

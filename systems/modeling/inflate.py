@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from animesh.systems.kernels.modeling import Grid, best_triangle, max_ball_height
+from animesh.systems.kernels.modeling import Grid, best_triangle, union_ball_height
 from animesh.systems.modeling.axis import ChordalAxis, OutlineDistance
 from animesh.systems.modeling.solve import spd_solver
 
@@ -308,11 +308,12 @@ def ball_height(points: np.ndarray, axis: ChordalAxis, distance: OutlineDistance
     if not len(axis.nodes):
         return np.zeros(len(points))
     nodes, radius = _ends(axis, distance, spacing)
-    kk = min(16, len(nodes))
-    _, idx = Grid(nodes).query(points, kk)
+    # Every ball, not the nearest few: a larger ball further along often reaches higher (at a
+    # round end, by up to half the largest radius). A part's few hundred balls over its few
+    # thousand points cost a few million steps.
     out = np.empty(len(points))
-    max_ball_height(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(nodes), np.ascontiguousarray(radius),
-                    idx.reshape(len(points), kk).astype(np.int64), out)
+    union_ball_height(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(nodes, np.float64),
+                      np.ascontiguousarray(radius, np.float64), out)
     return out
 
 

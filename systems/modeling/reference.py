@@ -64,11 +64,10 @@ def best_triangle(points, triangles, queries, cand) -> tuple[np.ndarray, np.ndar
     return cand[rows, best], bary[rows, best], low[rows, best] < 0.0
 
 
-def max_ball_height(points, centres, radius, cand) -> np.ndarray:
-    """Twin of ``max_ball_height``: (N,) sqrt(max(0, max over the candidate balls (N, C) of
-    r² − |p − c|²))."""
-    d2 = np.sum((np.asarray(points, np.float64)[:, None] - centres[cand]) ** 2, axis=-1)
-    return np.sqrt(np.maximum((radius[cand] ** 2 - d2).max(axis=1), 0.0))
+def union_ball_height(points, centres, radius) -> np.ndarray:
+    """Twin of ``union_ball_height``: (N,) sqrt(max(0, max over every ball of r² − |p − c|²))."""
+    d2 = np.sum((np.asarray(points, np.float64)[:, None] - np.asarray(centres, np.float64)[None]) ** 2, axis=-1)
+    return np.sqrt(np.maximum((np.asarray(radius, np.float64)[None] ** 2 - d2).max(axis=1), 0.0))
 
 
 def knn(ref, queries, k: int) -> tuple[np.ndarray, np.ndarray]:

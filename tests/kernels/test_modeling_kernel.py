@@ -11,7 +11,7 @@ from animesh.benchmarks.bench_model import star
 from animesh.engine import jit
 from animesh.systems import reference as ref
 from animesh.systems.kernels.modeling import (Grid, best_triangle, ldl_numeric, ldl_solve, ldl_symbolic,
-                                              max_ball_height, nearest_on_sides, permuted_upper,
+                                              nearest_on_sides, permuted_upper, union_ball_height,
                                               segment_min_distances)
 from animesh.systems.modeling.axis import OutlineDistance
 from animesh.systems.modeling.inflate import poisson
@@ -156,14 +156,13 @@ def test_best_triangle_matches_its_twin():
     assert outside == int(t_out.sum()) and 0 < outside < 400
 
 
-def test_max_ball_height_matches_its_twin():
+def test_union_ball_height_matches_its_twin():
     rng = np.random.default_rng(9)
     centres, radius = rng.random((30, 2)), 0.3 * rng.random(30)
     pts = rng.random((300, 2))
-    cand = rng.integers(0, 30, size=(300, 16)).astype(np.int64)
     out = np.empty(300)
-    max_ball_height(pts, centres, radius, cand, out)
-    want = ref.max_ball_height(pts, centres, radius, cand)
+    union_ball_height(pts, centres, radius, out)
+    want = ref.union_ball_height(pts, centres, radius)
     np.testing.assert_allclose(out, want, rtol=1e-12, atol=1e-12)
     assert (out == 0).any() and (out > 0).any()
 
@@ -213,3 +212,22 @@ def test_warmups_are_registered():
     for name in ("ldl", "modeling_points", "grid_knn"):
         assert name in jit.registered()
     jit.warm_up(["ldl", "modeling_points", "grid_knn"])
+
+
+def test_union_ball_height_matches_its_twin_on_a_sketched_star(monkeypatch):
+    # The balls and points a real part inflates with: every ball counts, not only the nearest.
+    import animesh.systems.modeling.inflate as inflate
+
+    seen = []
+
+    def keep(points, centres, radius, out):
+        seen.append((points.copy(), centres.copy(), radius.copy()))
+        union_ball_height(points, centres, radius, out)
+
+    monkeypatch.setattr(inflate, "union_ball_height", keep)
+    sketch_part(star())
+    assert seen
+    for points, centres, radius in seen:
+        out = np.empty(len(points))
+        union_ball_height(points, centres, radius, out)
+        np.testing.assert_allclose(out, ref.union_ball_height(points, centres, radius), rtol=1e-12, atol=1e-12)
