@@ -193,12 +193,24 @@ def _exported(write) -> bytes:
         os.unlink(tmp)
 
 
-def _staged(stage: dict, fmt: str, write) -> str:
-    """The path of a hidden file in the batch's staging folder that ``write(path)`` filled."""
+def _output_bytes(fmt: str, write) -> bytes:
+    """What ``write`` (a path or, for npz, a binary file) writes, as bytes."""
+    if fmt == "npz":
+        buf = io.BytesIO()
+        write(buf)
+        return buf.getvalue()
+    return _exported(write)
+
+
+def _staged(stage: dict, fmt: str, data: bytes) -> str:
+    """The path of a hidden file in the batch's staging folder holding ``data``. Only this
+    creates anything there, and only inside a folder that exists: a task the batch cancelled
+    (the folder removed under it) fails here instead of making the folder again (the
+    exporters' own writes make a missing folder)."""
     fd, tmp = tempfile.mkstemp(prefix=f".{fmt}.", suffix=".tmp", dir=stage["dir"])
-    os.close(fd)
     try:
-        write(tmp)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
     except BaseException:
         os.unlink(tmp)
         raise
@@ -242,26 +254,18 @@ def _outputs(pair: dict, character, res: dict, names: list[str]) -> tuple[dict, 
     """({format: bytes}, {format: staged path}): every output written into the batch's staging
     folder when this process sees it, else its bytes (an output that could not be staged, the
     disk full say, falls back to bytes with the rest: the client then reports the fault)."""
-    writers = _writers(pair, character, res, names)
+    files = {fmt: _output_bytes(fmt, write) for fmt, write in _writers(pair, character, res, names).items()}
     staged: dict[str, str] = {}
     if stage_visible(pair.get("stage")):
         try:
-            for fmt, write in writers.items():
-                staged[fmt] = _staged(pair["stage"], fmt, write)
+            for fmt, data in files.items():
+                staged[fmt] = _staged(pair["stage"], fmt, data)
             return {}, staged
         except OSError:
             discard({"staged": staged})
         except BaseException:  # the pair fails: it leaves nothing staged
             discard({"staged": staged})
             raise
-    files = {}
-    for fmt, write in writers.items():
-        if fmt == "npz":
-            buf = io.BytesIO()
-            write(buf)
-            files[fmt] = buf.getvalue()
-        else:
-            files[fmt] = _exported(write)
     return files, {}
 
 

@@ -122,7 +122,8 @@ def test_ctrl_c_on_an_existing_cluster_stops_the_batch_and_nothing_lands_after_e
     walk_sha = reference_replay(str(WALK), "squid")["poses_sha256"]
     assert {npz_digest(p) for p in npzs} == {walk_sha}
     assert not list(out.rglob(".*.tmp"))
-    assert not list((out / STATE_DIR).glob("staging-*"))  # the workers' staging folder went with the batch
+    left = sorted((out / STATE_DIR).glob("staging-*"))
+    assert not left, [(p.name, sorted(q.name for q in p.iterdir())) for p in left]  # it went with the batch
 
     # The cluster holds nothing of the batch: the scheduler forgot its tasks, and the worker
     # runs none of them (the batch waited for the running ones; it says when it abandoned some).
