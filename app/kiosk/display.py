@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import time
 
 import numpy as np
 from PIL import Image, ImageDraw
@@ -54,11 +55,17 @@ def part_weight(skin, joints: set[int]) -> np.ndarray:
     return (skin.weights * inset[skin.joints]).sum(axis=1)
 
 
+POINTER_IDLE = 3.0  # seconds a moved mouse pointer stays shown (a kiosk that takes pointer input)
+
+
 class Window:
     """The renderer's window made a kiosk: full screen, no cursor, events swallowed but the exit
-    chord. Frames go up as a texture blitted to the screen (letterboxed, bars in ``bar``)."""
+    chord. Frames go up as a texture blitted to the screen (letterboxed, bars in ``bar``).
+    ``pointer``: the kiosk takes pointer input (the drawing station): a mouse that moves shows
+    its pointer, for POINTER_IDLE seconds after it last moved (a touch screen shows it where the
+    finger last was, as briefly), so a person with a real mouse does not tap blind."""
 
-    def __init__(self, renderer: Renderer, fullscreen: bool, exit_keys: str) -> None:
+    def __init__(self, renderer: Renderer, fullscreen: bool, exit_keys: str, pointer: bool = False) -> None:
         from pyglet import gl
         from pyglet.window import key
         self.gl = gl
@@ -68,6 +75,9 @@ class Window:
         if fullscreen:
             self.win.set_fullscreen(True)
         self.win.set_mouse_visible(False)
+        self.takes_pointer = bool(pointer)
+        self.pointer_visible = False
+        self._moved_at = -np.inf
         mods, name = parse_chord(exit_keys)
         names = {"escape": "ESCAPE", "end": "END", "home": "HOME", "delete": "DELETE", "backspace": "BACKSPACE",
                  "space": "SPACE", "tab": "TAB", "return": "RETURN", "insert": "INSERT", "pause": "PAUSE",
@@ -87,12 +97,21 @@ class Window:
         self.pointer: list[tuple[str, float, float]] = []  # (press|drag|release, x, y) in frame pixels
         self._box = (0, 0, 1.0, renderer.width, renderer.height)  # where the frame went: x0, y0, scale, w, h
         self.win.push_handlers(
+            on_mouse_motion=lambda x, y, *a: self._mouse("move", x, y),
             on_mouse_press=lambda x, y, *a: self._mouse("press", x, y),
             on_mouse_drag=lambda x, y, *a: self._mouse("drag", x, y),
             on_mouse_release=lambda x, y, *a: self._mouse("release", x, y))
 
     def _mouse(self, kind: str, x: float, y: float) -> bool:
-        """A mouse (or touch screen) event, from window points to frame pixels (y down)."""
+        """A mouse (or touch screen) event, from window points to frame pixels (y down); a move
+        only shows the pointer."""
+        if self.takes_pointer:
+            self._moved_at = time.monotonic()
+            if not self.pointer_visible:
+                self.win.set_mouse_visible(True)
+                self.pointer_visible = True
+        if kind == "move":
+            return True
         x0, y0, scale, w, h = self._box
         ww, wh = self.win.get_size()
         fw, fh = self.size
@@ -147,10 +166,14 @@ class Window:
         self.win.flip()
         self.size = (fw, fh)
         self._box = (x0, y0, scale, w, h)
-        self.win.dispatch_events()
+        self.events()
 
     def events(self) -> None:
+        """Handle the window's events; hide a pointer that has been still for POINTER_IDLE."""
         self.win.dispatch_events()
+        if self.pointer_visible and time.monotonic() - self._moved_at > POINTER_IDLE:
+            self.win.set_mouse_visible(False)
+            self.pointer_visible = False
 
 
 class Display:
@@ -158,7 +181,7 @@ class Display:
     must exist; else frames are only composed). ``invitation``: the attract line."""
 
     def __init__(self, width: int, height: int, window: bool, fullscreen: bool = True,
-                 exit_keys: str = "ctrl+shift+q", invitation: str = "Come and play!") -> None:
+                 exit_keys: str = "ctrl+shift+q", invitation: str = "Come and play!", pointer: bool = False) -> None:
         self.w, self.h = int(width), int(height)
         self.renderer = Renderer(self.w, self.h, headless=None if window else True)
         self.window = None
@@ -167,7 +190,7 @@ class Display:
                 why = self.renderer.why_not or f"the renderer has no window ({self.renderer.backend})"
                 self.renderer.close()
                 raise UserError(f"no window: {why}")
-            self.window = Window(self.renderer, fullscreen, exit_keys)
+            self.window = Window(self.renderer, fullscreen, exit_keys, pointer)
         self.invitation_text = invitation
         self.pictures = pics.Pictures(self.w, self.h)
         self.frame: np.ndarray | None = None

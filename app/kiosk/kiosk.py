@@ -113,7 +113,8 @@ class Kiosk:
         self.display = None
         if draw:
             sc = cfg.screen
-            self.display = Display(sc.width, sc.height, window, sc.fullscreen, sc.exit_keys, sc.invitation)
+            self.display = Display(sc.width, sc.height, window, sc.fullscreen, sc.exit_keys, sc.invitation,
+                                   pointer=self.drawn is not None)
         if self.drawn is not None:
             self.director.drawing = self.display.drawing = self.drawn.station
         self.director.update(self.now)
@@ -287,6 +288,8 @@ class Kiosk:
                 "frame_ms_max": round(float(fs.max()), 2) if fs.size else None,
                 "logs": self.logs.sizes(), "log_bound_bytes": self.logs.bound(),
                 "backend": self.display.renderer.backend if self.display is not None else None,
+                "pointer_visible": bool(self.display is not None and self.display.window is not None
+                                        and self.display.window.pointer_visible),
                 **({"drawing": self.drawn.status()} if self.drawn is not None else {})}
 
     def _publish(self, force: bool = False) -> None:

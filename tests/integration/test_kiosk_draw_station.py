@@ -133,11 +133,14 @@ def test_a_child_draws_a_creature_on_the_kiosk_screen_then_drives_it_with_their_
             return not wrong(shots[name], st)
         assert wait_until(lambda: shows("attract", button_wrong), timeout=30, step=0.2), \
             button_wrong(shots["attract"], st)
+        assert status(http)["pointer_visible"] is False  # a kiosk shows no pointer until one moves
         # The child touches the button in the corner: the drawing screen.
         press(xvfb, st.invite_box)
         assert wait_until(lambda: (status(http) or {}).get("screen") == "drawing" or kiosk.poll() is not None,
                           timeout=30, step=0.2), f"the button did not open the drawing screen: {status(http)}"
         alive()
+        assert wait_until(lambda: (status(http) or {}).get("pointer_visible"), timeout=30, step=0.2), \
+            "a mouse moved on a kiosk that takes pointer input, and its pointer stayed hidden"
         strokes = creature_strokes(st)
         for i, points in enumerate(strokes):
             draw_stroke(xvfb, points)
@@ -153,6 +156,8 @@ def test_a_child_draws_a_creature_on_the_kiosk_screen_then_drives_it_with_their_
         alive()
         s = status(http)
         assert not s["drawing"]["open"] and s["screen"] in ("attract", "waiting")
+        assert wait_until(lambda: (status(http) or {}).get("pointer_visible") is False, timeout=60, step=0.2), \
+            "the pointer stayed up with the mouse still"
         assert [c["name"] for c in s["creatures"]] == ["squid", "drawn-1"]
         # The child who drew it steps up: arms out, held, then swung.
         peer = subprocess.Popen([sys.executable, str(PEER), str(udp), "drawn"])
