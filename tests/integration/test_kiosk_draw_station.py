@@ -133,7 +133,9 @@ def test_a_child_draws_a_creature_on_the_kiosk_screen_then_drives_it_with_their_
             return not wrong(shots[name], st)
         assert wait_until(lambda: shows("attract", button_wrong), timeout=30, step=0.2), \
             button_wrong(shots["attract"], st)
-        assert status(http)["pointer_visible"] is False  # a kiosk shows no pointer until one moves
+        # No pointer on a kiosk while the mouse is still (the window appearing under it may
+        # count as a move, which shows it for a moment).
+        assert wait_until(lambda: (status(http) or {}).get("pointer_visible") is False, timeout=60, step=0.2)
         # The child touches the button in the corner: the drawing screen.
         press(xvfb, st.invite_box)
         assert wait_until(lambda: (status(http) or {}).get("screen") == "drawing" or kiosk.poll() is not None,
