@@ -56,7 +56,7 @@ class LiveMatch(MatchState):
 
     def __init__(self, world, source: int, character: int, *, view=None, top: int = 8,
                  source_joints=None, bind_view=DEFAULT_VIEW, bind_up=DEFAULT_UP,
-                 mirror: bool = True, source_view=None) -> None:
+                 mirror: bool = True, source_view=None, runner_ups: bool = True) -> None:
         world.apply_commands()
         src = world.get("source", source)
         ch = world.get("character", character)
@@ -74,7 +74,8 @@ class LiveMatch(MatchState):
         self._target_key = None
         super().__init__(ch.skeleton.parent, character_positions(ch), sk.parent,
                          target_names=ch.skeleton.names, source_names=sk.names,
-                         source_joints=source_joints, view=view, top=top, mirror=mirror, source_view=source_view)
+                         source_joints=source_joints, view=view, top=top, mirror=mirror, source_view=source_view,
+                         runner_ups=runner_ups)
         self._target_key = self._key(ch)
 
     @staticmethod

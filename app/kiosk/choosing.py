@@ -73,8 +73,10 @@ class Chooser:
         self.se = slot.se
         topo = person.topology
         mirror = needs_mirror(topo.forward, None)
+        # No runner-ups: an option is a sub-tree (its key), so the same branches paired another
+        # way would be the same option, ranked for nothing every frame.
         self.states = {b: ms.LiveMatch(stage.world, slot.se, stage.ce, top=TOP, source_joints=person.bmap.parts[b],
-                                       mirror=mirror) for b in self.drive}
+                                       mirror=mirror, runner_ups=False) for b in self.drive}
         for b, state in self.states.items():
             # Two arms (or two legs) are a chain: root it where the body has its root, not at
             # whichever elbow is nearest the centre this frame.

@@ -257,7 +257,8 @@ def _entry_mask(hierarchy: Hierarchy, ok, table, comb_off, entry_off, count: int
 
 def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None = 10,
          names_source=None, names_target=None, use_reference: bool = False,
-         every_level: bool = False, mirror: bool = True, source_view=None, bindable=None) -> Ranking:
+         every_level: bool = False, mirror: bool = True, source_view=None, bindable=None,
+         runner_ups: bool = True) -> Ranking:
     """Rank every (candidate, m-subset) entry of every level of ``hierarchy`` for ``source``.
 
     view : anything :func:`as_view` accepts; top : how many matches to materialise (None: all);
@@ -269,7 +270,9 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
     source_view : the view the source is projected with (None: ``view``), e.g. the device's
     natural view (a Leap hand from above) while the target is seen from the front;
     bindable (B,) bool per hierarchy branch (:func:`bindable_branches`): given, only the entries
-    whose branches all bind are ranked (see the module docstring)."""
+    whose branches all bind are ranked (see the module docstring); runner_ups : when fewer
+    entries rank than ``top``, offer each again with its branches paired another way
+    (:func:`_runner_ups`; False: a caller that only wants the ranked sub-trees, every frame)."""
     t0 = time.perf_counter()
     v = as_view(view)
     proj = v.matrix()
@@ -321,9 +324,10 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
             order = order[mask[order]]
     # A sub-tree whose branches have no length at all (joints on top of each other) is not
     # seen end-on from this view but from every view: say which it is.
-    reach = np.array([np.linalg.norm(hierarchy.tip_pos[a:b] - hierarchy.root_pos[c], axis=1).max(initial=0.0)
-                      for c, (a, b) in enumerate(zip(hierarchy.branch_offsets[:-1], hierarchy.branch_offsets[1:]))])
-    flat = np.asarray(degenerate, bool) & ~(reach > 0)
+    flat = np.zeros(len(degenerate), bool)
+    for c in np.flatnonzero(degenerate):
+        a, b = hierarchy.branch_offsets[c], hierarchy.branch_offsets[c + 1]
+        flat[c] = not np.linalg.norm(hierarchy.tip_pos[a:b] - hierarchy.root_pos[c], axis=1).max(initial=0.0) > 0
     ndeg, nflat = int((degenerate & ~flat).sum()), int(flat.sum())
     if ndeg:
         notes.append(f"{ndeg} candidate sub-tree{' is' if ndeg == 1 else 's are'} seen entirely end-on and "
@@ -350,11 +354,11 @@ def rank(hierarchy: Hierarchy, source: SourceShape, view=None, top: int | None =
         eo = tuple(bool(endon[b0 + t]) for _, t in pairs)
         matches.append(Match(r, float(scores[e]), cand.level, cand.root, cand, sub, pairs, eo, float(ssd[e])))
         for (_, t), flag in zip(pairs, eo):
-            length = float(np.linalg.norm(np.subtract(cand.branches[t].end, cand.root_position)))
             if flag:
+                length = float(np.linalg.norm(np.subtract(cand.branches[t].end, cand.root_position)))
                 notes.append(f"match {r}: target branch ending at {tname(cand.branches[t].tip)} "
                              + ("is seen end-on" if length > 0 else "has no length"))
-    if top is not None and len(matches) < int(top) and m >= 2 and matches:
+    if runner_ups and top is not None and len(matches) < int(top) and m >= 2 and matches:
         matches += _runner_ups(hierarchy, matches, proj, src, unit, perms, best_perm, order, entry_cand,
                                entry_off, comb_off, table, int(top) - len(matches), notes)
     return Ranking(matches, len(order), notes, time.perf_counter() - t0, source, v, scores[order], mirror)
@@ -465,12 +469,14 @@ class MatchState:
     source_joints restricts the source (names or indices); source_root roots a source that
     simplifies to a chain (see :func:`simplify_source`); view as :func:`as_view` accepts;
     mirror : rank the source as seen in a mirror (default; see :func:`rank`); source_view : the
-    view the source is seen from (None: ``view``; see :func:`source_view_for`)."""
+    view the source is seen from (None: ``view``; see :func:`source_view_for`); runner_ups as
+    :func:`rank` has it."""
 
     def __init__(self, target_parent, target_positions, source_parent, *, target_names=None,
                  source_names=None, source_joints=None, view=None, top: int = 8,
-                 mirror: bool = True, source_view=None, source_root=None) -> None:
+                 mirror: bool = True, source_view=None, source_root=None, runner_ups: bool = True) -> None:
         self.mirror = bool(mirror)
+        self.runner_ups = bool(runner_ups)
         self.source_view = None if source_view is None else as_view(source_view)
         self.source_root = source_root
         self.source_parent = np.asarray(source_parent, np.int64)
@@ -515,7 +521,8 @@ class MatchState:
             return self.ranking
         self.ranking = rank(self.hierarchy, source, self.view, self.top, self.source_names, self.target_names,
                             mirror=self.mirror, source_view=self.source_view,
-                            bindable=bindable_branches(self.hierarchy, self.target_parent, self.target_positions))
+                            bindable=bindable_branches(self.hierarchy, self.target_parent, self.target_positions),
+                            runner_ups=self.runner_ups)
         keys = [mt.key() for mt in self.ranking.matches]
         if keep in keys:
             self.cursor = keys.index(keep)

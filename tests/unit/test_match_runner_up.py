@@ -105,6 +105,8 @@ def test_runner_ups_follow_the_ranked_entries_unchanged_and_bind():
     assert all(m.subset == exact.matches[0].subset and m.pairs != exact.matches[0].pairs for m in again)
     assert len({m.key() for m in more.matches}) == len(more.matches)
     assert any("another way" in n for n in more.notes)
+    # A caller that wants only the ranked sub-trees (the kiosk, every frame) gets no runner-ups.
+    assert rank(h, source, "front", top=5, bindable=ok, runner_ups=False).matches == exact.matches
     for m in again:
         pairs = bindable_pairs([([src_sk.names[i] for i in s], [sk.names[i] for i in t])
                                 for s, t in chains_for(m, source, sk.parent, pos)], sk)
