@@ -8,8 +8,9 @@ world translation): the whole character travels rigidly, its joint rotations unt
 
 Modes: ``copy`` (scale 1: joint-by-joint driving of the same rig, names and units agree; the
 mover's namesake on the target is put where the file has it, its first frame included),
-``scale`` (the ratio of the target's hip height to the source's: each mover's rest height
-above its skeleton's lowest joint, or the skeletons' rest heights where a mover is the lowest;
+``scale`` (the ratio of the target's hip height to the source's: the rest height above its
+skeleton's lowest joint of the source's mover and of its namesake on the target, or the
+target's root where it has none; both skeletons' rest heights where either is the lowest joint;
 chain retargeting between bodies of any size and unit), ``off`` (nothing stored: every pose
 exactly as without root motion). The default picks ``copy`` for joint-by-joint driving and
 ``scale`` for chains.
@@ -92,24 +93,45 @@ def same_rig_start(clip, character, pairs, joint: int) -> np.ndarray:
     return (np.asarray(start, np.float64) - np.asarray(rest, np.float64)) if np.isfinite(start).all() else np.zeros(3)
 
 
-def _hip_height(positions: np.ndarray, joint: int) -> float:
-    """Rest height of ``joint`` above the skeleton's lowest joint, else the skeleton's height."""
+def _hip_height(positions: np.ndarray, joint: int) -> float | None:
+    """Rest height of ``joint`` above the skeleton's lowest joint; None where it is (about)
+    the lowest (a root node on the floor)."""
     h = float(positions[joint, 1] - positions[:, 1].min())
-    if h > 1e-9 * max(float(np.ptp(positions, axis=0).max()), 1e-300):
-        return h
+    return h if h > 1e-9 * max(float(np.ptp(positions, axis=0).max()), 1e-300) else None
+
+
+def _height(positions: np.ndarray) -> float:
     return float(np.ptp(positions[:, 1])) or float(np.ptp(positions, axis=0).max())
 
 
-def travel_scale(clip, character, joint: int) -> float:
-    """Target hip height over source hip height (see the module docstring)."""
-    src = forward_kinematics(clip.skeleton)[0] if clip.world_positions is None else \
-        np.nan_to_num(clip.world_positions[0])
-    tgt = forward_kinematics(character.skeleton, character.modeling)[0]
-    hs = _hip_height(np.asarray(src, np.float64), joint)
-    ht = _hip_height(np.asarray(tgt, np.float64), int(character.skeleton.roots()[0]))
+def target_hip(source_skeleton, mover: int, character) -> int:
+    """The target joint whose height stands for the target's hips: the mover's namesake where
+    the target has one, else the target skeleton's root (which the travel moves)."""
+    name = source_skeleton.names[mover]
+    names = character.skeleton.names
+    return names.index(name) if name in names else int(character.skeleton.roots()[0])
+
+
+def hip_scale(source_positions, mover: int, target_positions, target_joint: int) -> float:
+    """Target hip height over source hip height, each above its skeleton's lowest joint; where
+    either is (about) the lowest joint, the skeletons' heights instead, for both (a ratio of a
+    hip height to a whole height would be neither). 1.0 when there is nothing to measure."""
+    src = np.asarray(source_positions, np.float64)
+    tgt = np.asarray(target_positions, np.float64)
+    hs, ht = _hip_height(src, mover), _hip_height(tgt, target_joint)
+    if hs is None or ht is None:
+        hs, ht = _height(src), _height(tgt)
     if not (hs > 0 and ht > 0 and np.isfinite(hs) and np.isfinite(ht)):
         return 1.0
     return ht / hs
+
+
+def travel_scale(clip, character, joint: int) -> float:
+    """Target hip height over source hip height (:func:`hip_scale`; see the module docstring)."""
+    src = forward_kinematics(clip.skeleton)[0] if clip.world_positions is None else \
+        np.nan_to_num(clip.world_positions[0])
+    tgt = forward_kinematics(character.skeleton, character.modeling)[0]
+    return hip_scale(src, joint, tgt, target_hip(clip.skeleton, joint, character))
 
 
 def attach_root_motion(character, clip, pairs, mode: str | None = None) -> str | None:
@@ -232,8 +254,8 @@ class LiveRootMotion:
         self.mode = mode
         self.skeleton = source_skeleton
         self.mover = int(source_skeleton.roots()[0]) if mover is None else int(mover)
-        tgt = forward_kinematics(character.skeleton, character.modeling)[0]
-        self._target_height = _hip_height(np.asarray(tgt, np.float64), int(character.skeleton.roots()[0]))
+        self._target = forward_kinematics(character.skeleton, character.modeling)[0]
+        self._target_hip = target_hip(source_skeleton, self.mover, character)
         self.roots = np.asarray(character.skeleton.roots(), np.int64)
         self.rest_offsets = character.skeleton.offset[self.roots].copy()
         self.first: np.ndarray | None = None
@@ -251,9 +273,7 @@ class LiveRootMotion:
             self.first = p.copy()
             if self.mode == "scale":
                 rest = forward_kinematics(self.skeleton)[0] if rotations_source else np.nan_to_num(world_positions)
-                hs = _hip_height(np.asarray(rest, np.float64), self.mover)
-                ok = hs > 0 and self._target_height > 0 and np.isfinite(hs) and np.isfinite(self._target_height)
-                self.scale = self._target_height / hs if ok else 1.0
+                self.scale = hip_scale(rest, self.mover, self._target, self._target_hip)
         self.travel = self.start + (p - self.first) * self.scale
         if self.box is not None:
             self.travel = np.clip(self.travel, -self.box, self.box)

@@ -114,3 +114,28 @@ def test_root_translations_move_every_joint_as_the_replay_shift_does(travel, sca
     base, _ = forward_kinematics(squid.skeleton, squid.modeling)
     np.testing.assert_allclose(wp, shift_positions(squid, times, np.broadcast_to(base, wp.shape)), atol=1e-9)
     np.testing.assert_allclose(wp[-1] - base, np.broadcast_to(np.array(travel[-1]) * scale, base.shape), atol=1e-9)
+
+
+def test_chain_retargeting_onto_the_same_rig_scales_the_travel_by_one():
+    # The Fox walk bound onto the Fox by matching (chains, so "scale"): the Fox's root node sits
+    # on the floor, so its hips are what the walk's hips are measured against, and the travel
+    # is the file's own (it was 1.41 times it, the Fox's whole height over the walk's hips).
+    from animesh.systems.matching.ranking import match_pairs_for_replay
+    from animesh.systems.retarget.root_motion import attach_root_motion
+
+    clip = load_stream(str(data_file("animation/fox_walk_animation.glb")))
+    fox = load_target(str(data_file("gltf/Fox.glb")))
+    pairs = match_pairs_for_replay(clip, fox, 0)
+    note = attach_root_motion(fox, clip, pairs)
+    assert fox.meta[KEY]["mode"] == "scale" and "scale" in note
+    assert abs(fox.meta[KEY]["scale"] - 1.0) < 0.02
+
+
+def test_a_hip_on_the_floor_compares_whole_heights_on_both_sides():
+    from animesh.systems.retarget.root_motion import hip_scale
+
+    body = np.array([[0, 1.0, 0], [0, 0.0, 0], [0, 1.7, 0]])        # hips, a foot, the head
+    floor_root = np.array([[0, 0.0, 0], [0, 3.4, 0], [0, 2.0, 0]])  # a root on the floor, 3.4 tall
+    assert hip_scale(body, 0, floor_root, 0) == pytest.approx(3.4 / 1.7)
+    tall = body * 2.0
+    assert hip_scale(body, 0, tall, 0) == pytest.approx(2.0)        # hips over hips
