@@ -373,3 +373,27 @@ def test_head_only_messages_first_never_narrow_the_full_bundles_after(spec):
     finally:
         sock.close()
         b.close()
+
+
+def test_a_bridge_killed_in_the_middle_of_a_frame_under_a_child_mid_view_is_taking_a_nap():
+    """OSCeleton sends a frame as one message per joint; killed between two of them, it leaves
+    a partial frame that the decoder flushes, without the hips. That frame says nothing about
+    where the child stood: the silence after it, with the child last seen mid-view, is the
+    bridge that stopped."""
+    route = BodyRoute(0, "osceleton", port=0, nap_after=1.0, now_fn=time.monotonic, device_clock=time.monotonic)
+    c = udp_client.SimpleUDPClient("127.0.0.1", route.source.port)
+    try:
+        c.send_message("/new_user", 1)
+        for k in range(10):
+            for name, xyz in pose(k).items():
+                c.send_message("/joint", [name, 1, *map(float, xyz)])
+            time.sleep(1 / 30)  # the bridge's own pace (30 frames a second)
+        assert wait_until(lambda: route.update(time.monotonic(), set()) or
+                          (route.persons.get("0:1") is not None and route.persons["0:1"].middle), 5.0)
+        for name, xyz in list(pose(10).items())[:2]:  # head and neck, then the bridge is gone
+            c.send_message("/joint", [name, 1, *map(float, xyz)])
+        assert wait_until(lambda: route.update(time.monotonic(), set()) or route.down, 10.0), \
+            (route.persons["0:1"].middle, route.state())
+        assert "went silent" in route.reason and "mid-view" in route.reason
+    finally:
+        route.close()
