@@ -54,7 +54,9 @@ def segment_distance(px: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
 
 
 def check_highlight(r: StudioRun) -> tuple[list[str], np.ndarray]:
-    """Screenshot the candidate being shown; its highlighted pixels must sit on its bones."""
+    """Screenshot the candidate being shown; its highlighted pixels must sit on its bones. The
+    screenshot falls between two statuses while the walk moves the bones (further apart on a
+    busy machine): a pixel counts where it is on the bones as either status has them."""
     for _ in range(10):  # the shown candidate may change between a status and a screenshot
         before = r.frames_pass(2)
         img = r.screenshot()
@@ -67,22 +69,27 @@ def check_highlight(r: StudioRun) -> tuple[list[str], np.ndarray]:
     names = s["joints"]
     hl = [names.index(n) for n in s["highlight"]]
     pts = project(s, np.asarray(s["joints_world"])[hl])
+    was = project(before, np.asarray(before["joints_world"])[hl])
     vx, vy, vw, vh = (int(v) for v in s["viewport"])
     mask = colour_mask(img, HIGHLIGHT)
     view = np.zeros_like(mask)
     view[vy:vy + vh, vx:vx + vw] = True
     ys, xs = np.nonzero(mask & view)
     assert len(xs) > 20 * len(hl) * 0.5, f"only {len(xs)} highlight pixels for {len(hl)} joints"
-    # every highlighted joint has highlight pixels on it ...
-    for (px, py), n in zip(pts, s["highlight"]):
-        near = (np.abs(xs - px) <= 4) & (np.abs(ys - py) <= 4)
-        assert near.any(), f"no highlight pixel at {n} ({px:.0f}, {py:.0f})"
+    px_all = np.stack([xs, ys], 1).astype(float)
+    # every highlighted joint has highlight pixels on it (where it was at the screenshot) ...
+    for k, n in enumerate(s["highlight"]):
+        near = segment_distance(px_all, was[k][None], pts[k][None]) <= 4.0
+        assert near.any(), f"no highlight pixel at {n} ({pts[k][0]:.0f}, {pts[k][1]:.0f})"
     # ... and the highlight pixels lie on the candidate's bones (or its joints' discs)
     par = s["parents"]
     bones = [(hl.index(par[j]), k) for k, j in enumerate(hl) if par[j] in hl]
-    a = np.array([pts[i] for i, _ in bones]) if bones else pts
-    b = np.array([pts[k] for _, k in bones]) if bones else pts
-    d = segment_distance(np.stack([xs, ys], 1).astype(float), np.vstack([a, pts]), np.vstack([b, pts]))
+
+    def off(p):
+        a = np.array([p[i] for i, _ in bones]) if bones else p
+        b = np.array([p[k] for _, k in bones]) if bones else p
+        return segment_distance(px_all, np.vstack([a, p]), np.vstack([b, p]))
+    d = np.minimum(off(pts), off(was))
     assert np.mean(d <= 6.0) >= 0.97, f"{np.mean(d > 6):.1%} of the highlight is away from the candidate"
     return s["highlight"], img
 
