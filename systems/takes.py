@@ -103,6 +103,16 @@ class Timeline:
             self.anchor_tick = int(tick)
             self.playing = True
 
+    def wraps(self, p: float, start: float, end: float) -> bool:
+        """Whether playhead ``p`` is past the loop's out point ``end`` and goes back to ``start``."""
+        return self.loop and self.recording is None and end > start and p > end + 1e-9
+
+    def shown_at(self, tick: int, start: float, end: float) -> float:
+        """The playhead tick ``tick`` will have, loop wrap included (what a timeline shows
+        before that tick runs: never past the loop's out point)."""
+        p = self.at_tick(tick)
+        return start if self.wraps(p, start, end) else p
+
     def pause(self, tick: int) -> None:
         if self.recording is not None:
             raise UserError("pause: stop recording first")
@@ -122,7 +132,7 @@ def timeline(world) -> None:
     tl.end = max((ch.timeline_end() for ch in chars), default=0.0)
     start, end = chars[0].loop_points() if chars else (0.0, tl.end)
     p = tl.at_tick(clock.tick)
-    if tl.loop and tl.recording is None and end > start and p > end + 1e-9:
+    if tl.wraps(p, start, end):
         tl.anchor_time, tl.anchor_tick = start, clock.tick
         p = start
     tl.playhead = p

@@ -70,7 +70,11 @@ class TakeActions:
 
     @property
     def playhead(self) -> float:
-        return round(float(self.timeline.at_tick(self.session.next_tick)), 6)
+        """Where the next tick's playhead is, wrapped at the loop's out point as the timeline
+        system will wrap it (a status between two ticks never shows it past the loop)."""
+        ch = self.character
+        start, end = ch.loop_points() if ch is not None else (0.0, self.timeline.end)
+        return round(float(self.timeline.shown_at(self.session.next_tick, start, end)), 6)
 
 
     def record(self) -> dict | None:

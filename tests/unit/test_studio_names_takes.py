@@ -87,7 +87,8 @@ def test_rename_split_trim_and_loop_points_undo_each_and_replay_headless(tmp_pat
     st.loop_toggle()
     st.command("play")
     t, seen = play(st, 3.0, t)
-    assert max(seen) <= 1.25 + 2 / 30 and min(seen[10:]) >= 0.25 - 1e-9 and min(seen[10:]) < 0.25 + 2 / 30
+    # (never past the out point, even read between two ticks: the next one wraps)
+    assert max(seen) <= 1.25 + 1e-6 and min(seen[10:]) >= 0.25 - 1e-9 and min(seen[10:]) < 0.25 + 2 / 30
     # the session log replays headless to the same takes and names
     session, _ = replay_log(st.session.entries, tmp_path / "replay")
     assert [t.name for t in session.character.takes] == ["wave", "wave (2)"]
