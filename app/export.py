@@ -12,7 +12,7 @@ from animesh.components import quat
 from animesh.engine.errors import UserError
 from animesh.engine.limits import MAX_EXPORT_KEYS
 from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb, steps_in
-from animesh.systems.fk import forward_kinematics
+from animesh.systems.fk import forward_kinematics, local_rotations
 from animesh.systems.retarget.chains import animation_at
 from animesh.systems.retarget.feet import plant_feet
 from animesh.systems.retarget.root_motion import root_translations
@@ -60,10 +60,7 @@ def plant_sampled(character, clip, poses: SampledPoses) -> tuple[SampledPoses, l
     anim = quat.multiply(quat.conjugate(base)[None], poses.local_rotations)
     wp, wr = forward_kinematics(sk, character.modeling, anim, poses.local_translations)
     _, wr, planted = plant_feet(sk, clip, poses.times, wp, wr)
-    local = np.array(wr)
-    child = sk.parent >= 0
-    local[:, child] = quat.multiply(quat.conjugate(wr[:, sk.parent[child]]), wr[:, child])
-    return SampledPoses(poses.times, local, poses.local_translations), planted
+    return SampledPoses(poses.times, local_rotations(sk.parent, wr), poses.local_translations), planted
 
 
 def export_character(path, character, fps: float = 30.0, duration: float | None = None,

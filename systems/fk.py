@@ -50,3 +50,12 @@ def skin_matrices(world_pos, world_rot, inverse_bind, out=None):
     skin_matrices_kernel(np.ascontiguousarray(world_pos, np.float64), np.ascontiguousarray(world_rot, np.float64),
                    np.ascontiguousarray(inverse_bind, np.float64), out)
     return out
+
+
+def local_rotations(parent: np.ndarray, world_rot: np.ndarray) -> np.ndarray:
+    """World rotations (T, J, 4) → full local rotations (T, J, 4): each joint's rotation
+    relative to its parent's world rotation (a root's is its world rotation)."""
+    local = np.array(world_rot, dtype=np.float64, copy=True)
+    child = np.flatnonzero(parent >= 0)
+    local[:, child] = quat.multiply(quat.conjugate(world_rot[:, parent[child]]), world_rot[:, child])
+    return local

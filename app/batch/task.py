@@ -34,11 +34,11 @@ from numba.core import event as numba_event
 from animesh.app.batch.outputs import discard, stage_visible
 from animesh.app.cmd_match import view_options
 from animesh.app.replay import poses_digest, replay_batch, resolve_pairs
-from animesh.components import quat
 from animesh.engine.errors import UserError
 from animesh.engine.jit import warm_up
 from animesh.scenes.gltf_export import SampledPoses, export_bvh, export_glb
 from animesh.scenes.loaders import load_stream, load_target, parse_bind
+from animesh.systems.fk import local_rotations
 from animesh.systems.matching.ranking import match_pairs_for_replay
 from animesh.systems.retarget.root_motion import root_translations
 
@@ -151,16 +151,6 @@ class WarmKernels(WorkerPlugin):
 
     def setup(self, worker=None) -> None:
         warm_process()
-
-
-def local_rotations(parent: np.ndarray, world_rot: np.ndarray) -> np.ndarray:
-    """World rotations (T, J, 4) → full local rotations (T, J, 4): each joint's rotation
-    relative to its parent's world rotation (a root's is its world rotation)."""
-    local = np.array(world_rot, dtype=np.float64, copy=True)
-    child = np.flatnonzero(parent >= 0)
-    local[:, child] = quat.multiply(quat.conjugate(world_rot[:, parent[child]]), world_rot[:, child])
-    return local
-
 
 
 def _bindings(pair: dict, character, clip):

@@ -43,14 +43,13 @@ def candidate_vectors(root_pos, tip_pos, branch_offsets, c: int, proj) -> tuple[
     return v / longest, unit
 
 
-def ranked_pairings(root_pos, tip_pos, branch_offsets, c: int, subset, proj, src, unit,
-                    perms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ranked_pairings(v, u, subset, src, unit, perms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every assignment of the source's m branches to ``subset`` (m candidate branch indices) of
-    candidate ``c``: (P,) permutation indices best first, with (P,) scores and (P,) length errors
-    by permutation index. ``perms`` (P, m) int64, row p pairing source branch i with
-    ``subset[perms[p, i]]``. Ordering as the kernel's: score descending (within ``TIE`` equal),
-    then the smaller length error, then the first."""
-    v, u = candidate_vectors(root_pos, tip_pos, branch_offsets, c, proj)
+    a candidate whose branches are ``v``, ``u`` (:func:`candidate_vectors`): (P,) permutation
+    indices best first, with (P,) scores and (P,) length errors by permutation index. ``perms``
+    (P, m) int64, row p pairing source branch i with ``subset[perms[p, i]]``. Ordering as the
+    kernel's: score descending (within ``TIE`` equal), then the smaller length error, then the
+    first."""
     paired = np.asarray(subset, np.int64)[perms]           # (P, m) candidate branch per source branch
     scores = np.einsum("pmk,mk->p", u[paired], np.asarray(unit, np.float64))
     ssd = ((v[paired] - np.asarray(src, np.float64)[None]) ** 2).sum(axis=(1, 2))
@@ -68,11 +67,11 @@ def runner_up_pairing(root_pos, tip_pos, branch_offsets, c: int, subset, proj, s
     next-best pairing as seen. Scores are as the pairing is seen. None when m < 2."""
     if len(perms) < 2:
         return None
-    order, scores, ssd = ranked_pairings(root_pos, tip_pos, branch_offsets, c, subset, proj,
-                                         mirror_screen(src), mirror_screen(unit), perms)
+    v, u = candidate_vectors(root_pos, tip_pos, branch_offsets, c, proj)
+    order, scores, ssd = ranked_pairings(v, u, subset, mirror_screen(src), mirror_screen(unit), perms)
     p = int(order[0])
     if p != int(best):
         return p, float(scores[p]), float(ssd[p]), True
-    order, scores, ssd = ranked_pairings(root_pos, tip_pos, branch_offsets, c, subset, proj, src, unit, perms)
+    order, scores, ssd = ranked_pairings(v, u, subset, src, unit, perms)
     p = int(order[order != int(best)][0])
     return p, float(scores[p]), float(ssd[p]), False
