@@ -244,18 +244,21 @@ def overlay_primitives(screen: np.ndarray, visible: np.ndarray, parents: np.ndar
     scale : multiplies bone widths and joint radii (thin skeletons over thin limbs).
     Returns a list of ``(kind, a (2,), b (2,), size, rgb)``: kind "bar" is a flat-ended bar of
     half-width ``size`` from a to b, kind "disc" a disc of radius ``size`` centred on a.
-    Dark outlines come first so the fills sit on top of every outline."""
+    Dark outlines come first so the fills sit on top of every outline; the highlighted bones and
+    joints are filled last, so a candidate stays visible where other joints fall on it (an arm's
+    root seen end-on behind the body's other roots)."""
     hl = set(int(i) for i in (highlight if highlight is not None else ()))
     bones = [(int(p), j) for j, p in enumerate(parents) if p >= 0 and visible[j] and visible[p]]
     joints = [j for j in range(len(parents)) if visible[j]]
     radius = {j: scale * (HIGHLIGHT_RADIUS if j in hl else JOINT_RADIUS) for j in joints}
     half, outline = scale * BONE_HALF_WIDTH, scale * OUTLINE
+    lit_bones = [(p, j) for p, j in bones if p in hl and j in hl]
     prims = [("bar", screen[p], screen[j], half + outline, OUTLINE_COLOR) for p, j in bones]
     prims += [("disc", screen[j], screen[j], radius[j] + outline, OUTLINE_COLOR) for j in joints]
-    prims += [("bar", screen[p], screen[j], half,
-               HIGHLIGHT_COLOR if (p in hl and j in hl) else BONE_COLOR) for p, j in bones]
-    prims += [("disc", screen[j], screen[j], radius[j], HIGHLIGHT_COLOR if j in hl else JOINT_COLOR)
-              for j in joints]
+    prims += [("bar", screen[p], screen[j], half, BONE_COLOR) for p, j in bones if (p, j) not in lit_bones]
+    prims += [("disc", screen[j], screen[j], radius[j], JOINT_COLOR) for j in joints if j not in hl]
+    prims += [("bar", screen[p], screen[j], half, HIGHLIGHT_COLOR) for p, j in lit_bones]
+    prims += [("disc", screen[j], screen[j], radius[j], HIGHLIGHT_COLOR) for j in joints if j in hl]
     return prims
 
 

@@ -131,6 +131,24 @@ def test_skeleton_drawn_through_the_mesh(which, request):
     assert not _near(img, (W / 2 - 40, H / 2 + 30), rs.BONE_COLOR, radius=3)
 
 
+@pytest.mark.parametrize("which", [pytest.param("gl", marks=pytest.mark.gl), "soft"])
+def test_a_highlighted_joint_shows_over_the_joints_that_fall_on_it(which, request):
+    # Joint 3 (not highlighted, drawn after joint 2) lies straight behind joint 2 along the
+    # view: on screen its disc covers joint 2's centre unless the highlight is filled last.
+    r = request.getfixturevalue(which)
+    v, n, t = _sphere()
+    eye, j2 = np.array([0.0, 0.0, 4.0]), np.array([0.5, 0.45, 0.0])
+    jp = np.array([[0.0, -0.6, 0.0], [0.0, 0.0, 0.0], j2, eye + 1.1 * (j2 - eye)])
+    par = np.array([-1, 0, 1, 1], np.int16)
+    cam = _camera()
+    px = cam.project(jp, W, H)
+    assert np.linalg.norm(px[3] - px[2]) < 2.0
+    img = r.render(v, n, t[:0], jp, par, cam, highlight_joints=[1, 2])
+    assert _near(img, px[2], rs.HIGHLIGHT_COLOR, radius=0)
+    assert _near(img, 0.5 * (px[1] + px[2]), rs.HIGHLIGHT_COLOR, radius=0)
+    assert _near(img, px[0], rs.JOINT_COLOR)
+
+
 @pytest.mark.gl
 def test_software_fallback_matches_gl_silhouette(gl, soft):
     v, n, t = _sphere(radius=0.7, centre=(0.4, -0.2, 0.3))
