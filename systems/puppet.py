@@ -36,7 +36,7 @@ from animesh.systems.retarget.chains import DEFAULT_UP, DEFAULT_VIEW, chain_basi
 from animesh.systems.retarget.joints import is_joint_pair
 from animesh.systems.retarget.live import LiveChain, LiveLibrary, LiveRows, source_world_pose
 from animesh.systems.retarget.root_motion import KEY as ROOT_MOTION
-from animesh.systems.retarget.root_motion import LiveRootMotion, source_mover, travel_at
+from animesh.systems.retarget.root_motion import LiveRootMotion, TravelGlide, source_mover, travel_at
 from animesh.systems.retarget.symmetry import symmetric_copies
 from animesh.systems.skinning import RUNS_PARALLEL_THRESHOLD, compact_layout, skin_compact
 from animesh.systems.takes import Timeline, record, timeline
@@ -277,6 +277,34 @@ def ingest(world) -> None:
 
 
 TRAVELLED = "travelled"  # resource: the characters whose roots carried travel last tick
+GLIDES = "travel_glides"  # resource: character entity -> TravelGlide of a travel let go
+
+
+def takes_travel(world, character_entity: int) -> np.ndarray:
+    """(3,) the travel a character's own takes and clips give it at the playhead (zeros when
+    they carry none): where it stands when no live link drives it."""
+    ch = world.get("character", character_entity)
+    if ch.meta.get(ROOT_MOTION) or any(t.root is not None and not t.muted for t in ch.takes):
+        return travel_at(ch, world.resource(TIMELINE).playhead_array)[0]
+    return np.zeros(3)
+
+
+def glide_home(world, character_entity: int, travel, seconds: float) -> None:
+    """Let a character that a released link left at ``travel`` (3,) ease back to where its
+    takes put it over ``seconds`` of engine time, instead of jumping there on the next tick."""
+    now = float(world.resource(TIMELINE).engine_array[0])
+    offset = np.asarray(travel, np.float64) - takes_travel(world, character_entity)
+    glides = world.resource(GLIDES) or {}
+    glides[character_entity] = TravelGlide(offset, now, seconds)
+    world.insert_resource(GLIDES, glides)
+
+
+def gliding_travel(world, character_entity: int) -> np.ndarray | None:
+    """(3,) the travel shown now by a character easing home (:func:`glide_home`), else None:
+    where a link that takes it over starts from."""
+    glide = (world.resource(GLIDES) or {}).get(character_entity)
+    offset = None if glide is None else glide.at(float(world.resource(TIMELINE).engine_array[0]))
+    return None if offset is None else takes_travel(world, character_entity) + offset
 
 
 def retarget(world) -> None:
@@ -290,6 +318,7 @@ def retarget(world) -> None:
     bind_table = world.table("bindings")
     offsets = joints.columns["offset"]
     travel = {}  # character entity -> (3,) world travel its skeleton roots carry this tick
+    live = set()  # characters a live link moves this tick
     for e, ch in world.each("character"):
         if ch.meta.get(ROOT_MOTION) or any(t.root is not None and not t.muted for t in ch.takes):
             # a retargeted clip's stored travel and the takes' recorded travel, as replay and
@@ -316,6 +345,14 @@ def retarget(world) -> None:
             # The performer drives the root: live travel replaces the takes' (a take being
             # recorded keeps this, so it replays what was shown).
             travel[link.character] = link.root_motion.travel
+            live.add(link.character)
+    glides = world.resource(GLIDES)
+    for e, glide in list((glides or {}).items()):
+        offset = None if e in live else glide.at(float(tl.engine_array[0]))
+        if offset is None:  # home, or driven live again
+            del glides[e]
+        else:
+            travel[e] = travel.get(e, 0.0) + offset
     # The skeleton roots carry the travel: the whole character moves, rotations untouched. A
     # character that travelled last tick and does not now goes back to rest (a released link's
     # travel or a muted take's does not linger); one that never travels is not written.
@@ -412,7 +449,7 @@ def puppet_schedule(with_skin: bool = True) -> Schedule:
     # record keeps what the live tracks showed at this tick; retarget then poses from them.
     s.add(retarget, "fixed", after=("ingest", "timeline", "record"),
           reads=(TIMELINE, "character", "motion", "bindings", "joints", "link"),
-          writes=("joints.animation", "joints.offset", TRAVELLED))
+          writes=("joints.animation", "joints.offset", TRAVELLED, GLIDES))
     s.add(fk, "fixed", after=("retarget",), reads=("joints",),
           writes=("joints.world_pos", "joints.world_rot", "joints.prev_pos", "joints.prev_rot", "joints.fresh"))
     s.add(interpolate, "interpolate", reads=("joints", "clock"), writes=("joints.display_pos", "joints.display_rot"))

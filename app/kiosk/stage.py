@@ -13,7 +13,8 @@ kiosk does, so every kiosk action is a logged session command that replays headl
 - ``record_part`` (``performer``): start a take of their chains (``record_stop`` ends it);
 - ``leave`` (``performer``): their source entity goes, and with it the live link: the part is free;
   when they walked the creature about, the performer who joined first among those still
-  driving takes the travel over from where the creature stands;
+  driving takes the travel over from where the creature stands; with nobody left it eases back
+  to its place over ``HOME_GLIDE_SECONDS`` (a child who joins meanwhile walks it on from there);
 - ``keep_takes`` (``count``): keep the creature's own takes and the newest ``count`` visitor
   takes, one after another on the timeline; the edit log starts afresh;
 - ``stage`` (``root_motion``, ``half_width``): the first performer's travel moves the creature
@@ -40,6 +41,8 @@ from animesh.systems.editing.take_ops import AddTake
 from animesh.systems.retarget.chains import DEFAULT_UP, DEFAULT_VIEW
 from animesh.systems.retarget.root_motion import MODES as ROOT_MOTION_MODES
 from animesh.systems.takes import start_recording
+
+HOME_GLIDE_SECONDS = 1.5  # a creature nobody drives any more eases back to its place in this
 
 KIOSK_COMMANDS = {
     **COMMANDS,
@@ -196,7 +199,8 @@ class KioskSession(Session):
         link = puppet.link_source(self.world, slot.se, self.ce, src, parsed, view=DEFAULT_VIEW, up=DEFAULT_UP)
         others = [self.link_of(p) for p in self.performers if p != performer]
         if self.stage_root_motion != "off" and not any(o is not None and o.root_motion for o in others):
-            self._walk(link, src)  # the first performer walks the creature about
+            # the first performer walks the creature about, from where it is easing home
+            self._walk(link, src, puppet.gliding_travel(self.world, self.ce))
         slot.chains = [list(t) for t in link.targets]
         slot.claimed = part
         slot.body = body or ""
@@ -237,6 +241,8 @@ class KioskSession(Session):
         heir = self._hand_travel_on(travel) if walked else None
         if heir is not None:
             out["travel_to"] = heir
+        elif walked:  # nobody drives: it walks home rather than jumping there
+            puppet.glide_home(self.world, self.ce, travel, HOME_GLIDE_SECONDS)
         return out
 
     def _hand_travel_on(self, travel: np.ndarray) -> str | None:

@@ -281,3 +281,24 @@ class LiveRootMotion:
     def setting(self) -> dict:
         """What a project stores of it."""
         return {"mode": self.mode, "source_joint": self.skeleton.names[self.mover], "scale": float(self.scale)}
+
+
+class TravelGlide:
+    """A released travel easing back to where the takes put the character: the shown travel
+    minus the takes' at release (``offset`` (3,)) fades out with a smoothstep over ``seconds``
+    of engine time from ``start``, so a creature nobody drives any more walks home instead of
+    jumping (the kiosk, when the last child leaves)."""
+
+    def __init__(self, offset, start: float, seconds: float) -> None:
+        if not seconds > 0:
+            raise UserError(f"travel glide: seconds must be > 0, got {seconds!r}")
+        self.offset = np.asarray(offset, np.float64).reshape(3).copy()
+        self.start, self.seconds = float(start), float(seconds)
+
+    def at(self, t: float) -> np.ndarray | None:
+        """The offset (3,) still shown at engine time ``t``; None once home."""
+        s = (float(t) - self.start) / self.seconds
+        if s >= 1.0:
+            return None
+        s = min(max(s, 0.0), 1.0)
+        return self.offset * (1.0 - s * s * (3.0 - 2.0 * s))

@@ -135,8 +135,51 @@ def test_when_the_child_who_walks_the_creature_leaves_the_next_one_walks_it_on_f
         after.append(pose_rows(s)[0][root].copy())
     assert np.abs(after[0] - where[-1]).max() <= 2 * step + 1e-9  # no jump back
     assert np.linalg.norm((after[-1] - after[0])[[0, 2]]) > 0.3  # p2 walks it on
-    # The last one to leave: nobody drives, the creature goes back to rest.
+    # The last one to leave: nobody drives, the creature walks back to rest, no jump, always
+    # nearer, and there once the glide's time is up.
+    from animesh.app.kiosk.stage import HOME_GLIDE_SECONDS
     e = s.execute("leave", {"performer": "p2"})
     assert e["ok"] and "travel_to" not in e["result"]
+    left_at = pose_rows(s)[0][root].copy()
+    home = []
+    for _ in range(int(round(HOME_GLIDE_SECONDS / s.dt)) + 2):
+        s.step()
+        home.append(np.linalg.norm(pose_rows(s)[0][root] - rest))
+    assert home[0] <= np.linalg.norm(left_at - rest) and home[0] > 0.9 * np.linalg.norm(left_at - rest)
+    assert all(b <= a + 1e-12 for a, b in zip(home, home[1:]))
+    assert home[-1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_child_who_joins_while_the_creature_walks_home_walks_it_on_from_there(small_squid):
+    import numpy as np
+
+    from animesh.app.session.core import pose_rows
+    from animesh.devices.bvh import read_bvh
+    from animesh.devices.clip_source import ClipSource
+    from support.paths import WALK
+
+    leg = "LeftUpLeg,LeftLeg,LeftFoot,LeftToeBase"
+    people = {"a": ClipSource(read_bvh(WALK))}
+    people["a"].open()
+    s = stage(small_squid, people)
+    assert s.execute("stage", {"root_motion": "scale", "half_width": 50.0})["ok"]
+    root = int(s.character.skeleton.roots()[0])
+    rest = pose_rows(s)[0][root].copy()
+    assert s.execute("join", {"performer": "p1", "person": "a"})["ok"]
+    assert s.execute("take_part", {"performer": "p1", "pairs": [f"{leg}={T0}"]})["ok"]
+    where = []
+    for _ in range(240):
+        s.step()
+        where.append(pose_rows(s)[0][root].copy())
+    step = np.abs(np.diff(where, axis=0)).max()
+    assert s.execute("leave", {"performer": "p1"})["ok"]
+    for _ in range(20):  # part of the way home
+        s.step()
+    half_way = pose_rows(s)[0][root].copy()
+    assert 0 < np.linalg.norm(half_way - rest) < np.linalg.norm(where[-1] - rest)
+    people["b"] = ClipSource(read_bvh(WALK), start=s.time)  # seen from when they come
+    people["b"].open()
+    assert s.execute("join", {"performer": "p2", "person": "b"})["ok"]
+    assert s.execute("take_part", {"performer": "p2", "pairs": [f"{leg}={A2}"]})["ok"]
     s.step()
-    assert np.allclose(pose_rows(s)[0][root], rest)
+    assert np.abs(pose_rows(s)[0][root] - half_way).max() <= 2 * step + 1e-9  # no jump
