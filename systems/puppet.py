@@ -280,11 +280,16 @@ TRAVELLED = "travelled"  # resource: the characters whose roots carried travel l
 GLIDES = "travel_glides"  # resource: character entity -> TravelGlide of a travel let go
 
 
+def carries_travel(character) -> bool:
+    """Whether a character's own clip or unmuted takes move its roots."""
+    return bool(character.meta.get(ROOT_MOTION)) or any(t.root is not None and not t.muted for t in character.takes)
+
+
 def takes_travel(world, character_entity: int) -> np.ndarray:
     """(3,) the travel a character's own takes and clips give it at the playhead (zeros when
     they carry none): where it stands when no live link drives it."""
     ch = world.get("character", character_entity)
-    if ch.meta.get(ROOT_MOTION) or any(t.root is not None and not t.muted for t in ch.takes):
+    if carries_travel(ch):
         return travel_at(ch, world.resource(TIMELINE).playhead_array)[0]
     return np.zeros(3)
 
@@ -320,7 +325,7 @@ def retarget(world) -> None:
     travel = {}  # character entity -> (3,) world travel its skeleton roots carry this tick
     live = set()  # characters a live link moves this tick
     for e, ch in world.each("character"):
-        if ch.meta.get(ROOT_MOTION) or any(t.root is not None and not t.muted for t in ch.takes):
+        if carries_travel(ch):
             # a retargeted clip's stored travel and the takes' recorded travel, as replay and
             # export sample them
             travel[e] = travel_at(ch, tl.playhead_array)[0]

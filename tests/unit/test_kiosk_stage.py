@@ -102,25 +102,36 @@ def test_keep_takes_keeps_the_newest_visitor_takes_one_after_another(small_squid
     assert len(s.log.ops) == 2  # the edit log starts afresh: memory stays bounded
 
 
+LEG = "LeftUpLeg,LeftLeg,LeftFoot,LeftToeBase"
+
+
+def walker(start: float = 0.0):
+    """A visitor who walks (the CMU walk as a source), seen from engine time ``start``."""
+    from animesh.devices.bvh import read_bvh
+    from animesh.devices.clip_source import ClipSource
+    from support.paths import WALK
+    source = ClipSource(read_bvh(WALK), start=start)
+    source.open()
+    return source
+
+
+def walking_stage(character, people) -> KioskSession:
+    s = stage(character, people)
+    assert s.execute("stage", {"root_motion": "scale", "half_width": 50.0})["ok"]
+    return s
+
+
 def test_when_the_child_who_walks_the_creature_leaves_the_next_one_walks_it_on_from_there(small_squid):
     import numpy as np
 
     from animesh.app.session.core import pose_rows
-    from animesh.devices.bvh import read_bvh
-    from animesh.devices.clip_source import ClipSource
-    from support.paths import WALK
 
-    leg = "LeftUpLeg,LeftLeg,LeftFoot,LeftToeBase"
-    people = {"a": ClipSource(read_bvh(WALK)), "b": ClipSource(read_bvh(WALK))}
-    for source in people.values():
-        source.open()
-    s = stage(small_squid, people)
-    assert s.execute("stage", {"root_motion": "scale", "half_width": 50.0})["ok"]
+    s = walking_stage(small_squid, {"a": walker(), "b": walker()})
     root = int(s.character.skeleton.roots()[0])
     rest = pose_rows(s)[0][root].copy()
     for p, key, part in (("p1", "a", T0), ("p2", "b", A2)):
         assert s.execute("join", {"performer": p, "person": key})["ok"]
-        assert s.execute("take_part", {"performer": p, "pairs": [f"{leg}={part}"]})["ok"]
+        assert s.execute("take_part", {"performer": p, "pairs": [f"{LEG}={part}"]})["ok"]
     where = []
     for _ in range(240):
         s.step()
@@ -154,19 +165,13 @@ def test_a_child_who_joins_while_the_creature_walks_home_walks_it_on_from_there(
     import numpy as np
 
     from animesh.app.session.core import pose_rows
-    from animesh.devices.bvh import read_bvh
-    from animesh.devices.clip_source import ClipSource
-    from support.paths import WALK
 
-    leg = "LeftUpLeg,LeftLeg,LeftFoot,LeftToeBase"
-    people = {"a": ClipSource(read_bvh(WALK))}
-    people["a"].open()
-    s = stage(small_squid, people)
-    assert s.execute("stage", {"root_motion": "scale", "half_width": 50.0})["ok"]
+    people = {"a": walker()}
+    s = walking_stage(small_squid, people)
     root = int(s.character.skeleton.roots()[0])
     rest = pose_rows(s)[0][root].copy()
     assert s.execute("join", {"performer": "p1", "person": "a"})["ok"]
-    assert s.execute("take_part", {"performer": "p1", "pairs": [f"{leg}={T0}"]})["ok"]
+    assert s.execute("take_part", {"performer": "p1", "pairs": [f"{LEG}={T0}"]})["ok"]
     where = []
     for _ in range(240):
         s.step()
@@ -177,9 +182,8 @@ def test_a_child_who_joins_while_the_creature_walks_home_walks_it_on_from_there(
         s.step()
     half_way = pose_rows(s)[0][root].copy()
     assert 0 < np.linalg.norm(half_way - rest) < np.linalg.norm(where[-1] - rest)
-    people["b"] = ClipSource(read_bvh(WALK), start=s.time)  # seen from when they come
-    people["b"].open()
+    people["b"] = walker(start=s.time)  # seen from when they come
     assert s.execute("join", {"performer": "p2", "person": "b"})["ok"]
-    assert s.execute("take_part", {"performer": "p2", "pairs": [f"{leg}={A2}"]})["ok"]
+    assert s.execute("take_part", {"performer": "p2", "pairs": [f"{LEG}={A2}"]})["ok"]
     s.step()
     assert np.abs(pose_rows(s)[0][root] - half_way).max() <= 2 * step + 1e-9  # no jump
