@@ -57,6 +57,15 @@ def fast_forward(session, tick: int) -> None:
         session._ticks = tick
 
 
+DRAWN_PREFIX = "drawn-"  # a drawn creature's name: the prefix and its number of the day
+
+
+def drawn_creature_cfg(kiosk_cfg, name: str, path: str):
+    """The ``[[creature]]``-like settings of a drawn creature saved at ``path``."""
+    return SimpleNamespace(name=name, target=path, performers=kiosk_cfg.kiosk.performers,
+                           drive=kiosk_cfg.draw.drive, extend=False, attract_stream="", attract_bind=[], drawn=True)
+
+
 def _forget(path: str) -> None:
     """Remove a drawn creature's file; one that will not go is logged, never an error."""
     try:
@@ -87,10 +96,6 @@ class DrawnCreatures:
     @staticmethod
     def _today() -> str:
         return datetime.date.fromtimestamp(time.time()).isoformat()
-
-    def _creature_cfg(self, name: str, path: str):
-        return SimpleNamespace(name=name, target=path, performers=self.kiosk.cfg.kiosk.performers,
-                               drive=self.cfg.drive, extend=False, attract_stream="", attract_bind=[], drawn=True)
 
     def _session(self, name: str) -> KioskSession:
         session = KioskSession(self.kiosk.people, name=name, on_entry=lambda s, e: self.kiosk.logs.session(s.name, e))
@@ -123,7 +128,7 @@ class DrawnCreatures:
                 if f.endswith(".animesh") and path not in wanted:
                     _forget(path)
         for path in wanted:
-            name = "drawn-" + os.path.splitext(os.path.basename(path))[0].rpartition("-")[2]
+            name = DRAWN_PREFIX + os.path.splitext(os.path.basename(path))[0].rpartition("-")[2]
             session = self._session(name)
             entry = session.execute("load", {"target": path})
             if not entry["ok"]:
@@ -132,7 +137,7 @@ class DrawnCreatures:
                 continue
             session.own_takes = 0  # a drawing comes with no takes: any it has are children's
             fast_forward(session, top)
-            stages.append(Stage(name, session, self._creature_cfg(name, path)))
+            stages.append(Stage(name, session, drawn_creature_cfg(self.kiosk.cfg, name, path)))
         if stages:
             log.info("drawn creatures of today back on the stage: %s", ", ".join(s.name for s in stages))
         return stages
@@ -185,9 +190,10 @@ class DrawnCreatures:
         Returns "" or, when waited for, why it could not be made (logged, nothing on the stage
         changes)."""
         used = {int(p.rpartition("-")[2].split(".")[0]) for p in self.saved_today()}
-        used |= {int(s.name[6:]) for s in self.kiosk.stages if s.name[6:].isdigit() and s.name.startswith("drawn-")}
+        k = len(DRAWN_PREFIX)
+        used |= {int(s.name[k:]) for s in self.kiosk.stages if s.name[k:].isdigit() and s.name.startswith(DRAWN_PREFIX)}
         n = max(used, default=0) + 1
-        name = f"drawn-{n}"
+        name = f"{DRAWN_PREFIX}{n}"
         # The session is the job's alone until it is placed: nothing else touches its World.
         job = SimpleNamespace(name=name, session=self._session(name), outlines=outlines, why="",
                               path=os.path.join(self.folder, f"{self._today()}-{n}.animesh"),
@@ -231,7 +237,7 @@ class DrawnCreatures:
             return
         session.own_takes = 0
         self.made += 1
-        stage = Stage(job.name, session, self._creature_cfg(job.name, job.path))
+        stage = Stage(job.name, session, drawn_creature_cfg(self.kiosk.cfg, job.name, job.path))
         self._make_room()
         self.kiosk.stages.append(stage)
         st.close()

@@ -109,7 +109,7 @@ class Kiosk:
             for st in self.stages:
                 self.director.enter_attract(st, self.now)
         else:
-            self.director = LogPlayer(self.stages, self.routes, replay)
+            self.director = LogPlayer(self, replay)
         self.display = None
         if draw:
             sc = cfg.screen

@@ -2,7 +2,9 @@
 session commands, at the ticks they ran, against the same visitors — the rules are not run
 again, the log is the record. A simulated day (``--simulate SEED``) replays to the same poses
 bit for bit (each session's ``poses_sha256``); a live day's log replays its commands, but the
-children are not in it: the kiosk never keeps raw capture.
+children are not in it: the kiosk never keeps raw capture. A creature drawn at the drawing
+station that day is made again from its logged sketch edits at the tick it was made (or, when
+the day started with it loaded from its file, from that file, if it is still there).
 """
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import json
 import logging
 
 from animesh.app.kiosk.director import Stage
+from animesh.app.kiosk.drawn import DRAWN_PREFIX, drawn_creature_cfg, fast_forward
 from animesh.app.kiosk.stage import KioskSession
 from animesh.engine.errors import UserError
 
@@ -61,22 +64,65 @@ def replay_stage(kiosk, c, entries: list[dict]) -> Stage:
     return Stage(c.name, session, c, pending=pending)
 
 
+def made_at(entries: list[dict]) -> int:
+    """The tick a drawn creature came on the stage: its first command after its ``stage``
+    setting (the sketch edits), or 0 when it was loaded from its file at the start."""
+    first = next((e for e in entries if e["do"] != "stage"), None)
+    return 0 if first is None or first["do"] == "load" else int(first["tick"])
+
+
+def drawn_stage(kiosk, name: str, entries: list[dict], tick: int) -> tuple[Stage | None, str]:
+    """Creature ``name`` drawn that day, made again as the run made it: its settings and file
+    load at tick 0, then at ``tick`` (the other creatures' tick) the rest of its entries wait
+    in ``stage.pending``. Returns (the stage, "") or (None, why it could not be made)."""
+    session = KioskSession(kiosk.people, name=name)
+    pending = list(entries)
+    path = next((e.get("path") or e.get("target") for e in entries if e["do"] in ("save", "load")), "")
+    while pending and pending[0]["tick"] == 0 and pending[0]["do"] in ("stage", "load"):
+        e = pending.pop(0)
+        done = session.execute(e["do"], arguments(e))
+        if not done["ok"]:
+            session.close()
+            return None, f"{e['do']}: {done['error']}"
+    fast_forward(session, tick)
+    session.own_takes = 0  # as the run had it: a drawing comes with no takes of its own
+    return Stage(name, session, drawn_creature_cfg(kiosk.cfg, name, path), pending=pending), ""
+
+
 class LogPlayer:
     """Stands in for the Director: each frame, the device routes as the run had them, then each
-    creature's logged commands due at its next tick. ``mismatches`` counts entries whose outcome
-    (ok or not) differs from the log's."""
+    creature's logged commands due at its next tick; a creature drawn that day comes on the
+    stage at the tick it did. ``mismatches`` counts entries whose outcome (ok or not) differs
+    from the log's, and drawn creatures that could not be made again."""
 
-    def __init__(self, stages: list[Stage], routes: list, replay: dict) -> None:
-        self.stages, self.routes = stages, routes
+    def __init__(self, kiosk, replay: dict) -> None:
+        self.kiosk = kiosk
+        self.stages, self.routes = kiosk.stages, kiosk.routes
         self.performers: dict = {}
         self.screen = "replay"
         self.joined: dict[tuple, str] = {}
         self.mismatches = 0
+        names = {st.name for st in self.stages}
+        self.undrawn = {n: e for n, e in replay.items() if n.startswith(DRAWN_PREFIX) and n not in names and e}
+
+    def _draw_due(self) -> None:
+        tick = max(st.session.next_tick for st in self.stages)
+        for name, entries in list(self.undrawn.items()):
+            if made_at(entries) > tick:
+                continue
+            del self.undrawn[name]
+            stage, why = drawn_stage(self.kiosk, name, entries, tick)
+            if stage is None:
+                self.mismatches += 1
+                log.warning("replay %s: the drawn creature could not be made again: %s", name, why)
+            else:
+                self.stages.append(stage)
 
     def update(self, now: float) -> str:
         assigned = set(self.joined.values())
         for r in self.routes:
             r.update(now, assigned)
+        self._draw_due()
         for st in self.stages:
             s = st.session
             while st.pending and st.pending[0]["tick"] <= s.next_tick:
@@ -95,8 +141,8 @@ class LogPlayer:
         return self.screen
 
     def done(self) -> bool:
-        return not any(st.pending for st in self.stages)
+        return not self.undrawn and not any(st.pending for st in self.stages)
 
     def status(self, now: float) -> dict:
-        return {"screen": self.screen, "pending": sum(len(st.pending) for st in self.stages),
-                "mismatches": self.mismatches}
+        return {"screen": self.screen, "pending": sum(len(st.pending) for st in self.stages)
+                + sum(len(e) for e in self.undrawn.values()), "mismatches": self.mismatches}

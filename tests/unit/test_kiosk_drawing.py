@@ -233,3 +233,29 @@ def test_a_real_time_kiosk_makes_the_creature_off_the_frame_loop(tmp_path):
         assert k.stages[1].name == "drawn-1" and not st.active and k.director.update(k.now) == "attract"
     finally:
         k.close()
+
+
+def test_a_days_log_replays_the_drawn_creature_to_the_same_poses(tmp_path):
+    from animesh.app.kiosk.kiosk import Kiosk
+    from animesh.app.kiosk.replay import read_session_log
+    from animesh.app.kiosk.visitors import VisitPlan
+
+    k, _ = draw_then_play(tmp_path / "a")
+    want = {st.name: st.session.poses_sha256() for st in k.stages}
+    ticks = k.stages[0].session.next_tick
+    k.close()
+    assert list(want) == ["squid", "drawn-1"]
+    entries = read_session_log(tmp_path / "a" / "state" / "kiosk-sessions.jsonl")
+    cfg = kiosk_config(tmp_path / "b" / "state", screen={"width": W, "height": H}, draw={"enabled": True},
+                       creature=[{"target": "squid", "attract_stream": ""}], kiosk={"attract_after_seconds": 2.0})
+    plan = VisitPlan([child(1, 4.0, "wide", play=3.0)], [], 76.0)
+    k2 = Kiosk(cfg, plan=plan, window=False, draw=False, status=False, watchdog=False, stderr=False, replay=entries)
+    try:
+        k2.run_simulated(16.0)
+        assert k2.stages[0].session.next_tick == ticks
+        got = {st.name: st.session.poses_sha256() for st in k2.stages}
+        assert k2.director.done() and k2.director.mismatches == 0
+        assert not (tmp_path / "b" / "state" / "drawn").exists()  # a replay writes no files
+    finally:
+        k2.close()
+    assert got == want
