@@ -210,9 +210,17 @@ def test_every_package_folder_is_installed_under_animesh():
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     want = {"animesh." + ".".join(p.parent.relative_to(ROOT).parts)
             for top in PACKAGES for p in (ROOT / top).rglob("__init__.py")}
-    assert set(cfg["packages"]) == want
+    listed = set(cfg["packages"])
+    assert want <= listed
     for pkg in want:
         assert cfg["package-dir"][pkg] == pkg[len("animesh."):].replace(".", "/")
+    # The rest are folders of data files only, inside a package (listed so setuptools does not
+    # warn about importable folders it was not told of).
+    for data in listed - want:
+        parent = max((p for p in want if data.startswith(p + ".")), key=len, default=None)
+        assert parent is not None, data
+        folder = ROOT / cfg["package-dir"][parent] / data[len(parent) + 1:].replace(".", "/")
+        assert folder.is_dir() and not list(folder.rglob("*.py")), data
 
 
 def test_our_code_never_imports_the_bare_folder_names():
