@@ -103,7 +103,9 @@ class LogPlayer:
         self.joined: dict[tuple, str] = {}
         self.mismatches = 0
         names = {st.name for st in self.stages}
-        self.undrawn = {n: e for n, e in replay.items() if n.startswith(DRAWN_PREFIX) and n not in names and e}
+        # A drawing whose sketch edits were refused never came on the stage.
+        self.undrawn = {n: e for n, e in replay.items() if n.startswith(DRAWN_PREFIX) and n not in names and e
+                        and all(x["ok"] for x in e if x["do"] == "edit")}
 
     def _draw_due(self) -> None:
         tick = max(st.session.next_tick for st in self.stages)

@@ -259,3 +259,35 @@ def test_a_days_log_replays_the_drawn_creature_to_the_same_poses(tmp_path):
     finally:
         k2.close()
     assert got == want
+
+
+def test_a_refused_drawing_stays_off_the_stage_in_the_replay_too(tmp_path):
+    from animesh.app.kiosk.kiosk import Kiosk
+    from animesh.app.kiosk.replay import read_session_log
+    from animesh.app.kiosk.visitors import VisitPlan
+
+    def settings(folder):
+        return kiosk_config(folder, screen={"width": W, "height": H}, draw={"enabled": True},
+                            creature=[{"target": "squid", "attract_stream": ""}])
+    tried = []
+
+    def on_frame(k):
+        if k.now > 1.0 and not tried:
+            st = k.drawn.station
+            body, _ = body_and_arms(st)
+            inner = ellipse(*body.mean(axis=0), 0.03 * H, 0.02 * H)  # wholly inside the body
+            tried.append(k.drawn.add([st.metres(body), st.metres(inner)], k.now))
+    k = run_plan(settings(tmp_path / "a"), [], seconds=3.0, on_frame=on_frame, draw=True, lazy=True)
+    names = [s.name for s in k.stages]
+    k.close()
+    assert tried and tried[0] and names == ["squid"]
+    entries = read_session_log(tmp_path / "a" / "kiosk-sessions.jsonl")
+    assert "drawn-1" in entries
+    k2 = Kiosk(settings(tmp_path / "b"), plan=VisitPlan([], [], 63.0), window=False, draw=False, status=False,
+               watchdog=False, stderr=False, replay=entries)
+    try:
+        k2.run_simulated(3.0)
+        assert [s.name for s in k2.stages] == ["squid"]
+        assert k2.director.done() and k2.director.mismatches == 0
+    finally:
+        k2.close()
