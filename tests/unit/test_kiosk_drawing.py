@@ -37,13 +37,18 @@ def body_and_arms(st: DrawingStation, longer: int = 0):
     return body, arms
 
 
+def drawing_config(folder, **kiosk):
+    """A kiosk on the squid with the drawing station on, its state in ``folder``."""
+    return kiosk_config(folder, screen={"width": W, "height": H}, draw={"enabled": True},
+                        creature=[{"target": "squid", "attract_stream": ""}],
+                        kiosk={"attract_after_seconds": 2.0, **kiosk})
+
+
 def draw_then_play(tmp_path, longer: int = 0, seconds: float = 16.0, **kiosk):
     """A kiosk on the squid whose drawing station gets a body and two arms at 1 s; a child
     arrives at 4 s, arms out (``kiosk``: more [kiosk] keys). Returns the kiosk (not closed) and
     its config."""
-    cfg = kiosk_config(tmp_path / "state", screen={"width": W, "height": H},
-                       draw={"enabled": True}, creature=[{"target": "squid", "attract_stream": ""}],
-                       kiosk={"attract_after_seconds": 2.0, **kiosk})
+    cfg = drawing_config(tmp_path / "state", **kiosk)
     made = {}
 
     def on_frame(k):
@@ -246,8 +251,7 @@ def test_a_days_log_replays_the_drawn_creature_to_the_same_poses(tmp_path):
     k.close()
     assert list(want) == ["squid", "drawn-1"]
     entries = read_session_log(tmp_path / "a" / "state" / "kiosk-sessions.jsonl")
-    cfg = kiosk_config(tmp_path / "b" / "state", screen={"width": W, "height": H}, draw={"enabled": True},
-                       creature=[{"target": "squid", "attract_stream": ""}], kiosk={"attract_after_seconds": 2.0})
+    cfg = drawing_config(tmp_path / "b" / "state")
     plan = VisitPlan([child(1, 4.0, "wide", play=3.0)], [], 76.0)
     k2 = Kiosk(cfg, plan=plan, window=False, draw=False, status=False, watchdog=False, stderr=False, replay=entries)
     try:
@@ -266,9 +270,6 @@ def test_a_refused_drawing_stays_off_the_stage_in_the_replay_too(tmp_path):
     from animesh.app.kiosk.replay import read_session_log
     from animesh.app.kiosk.visitors import VisitPlan
 
-    def settings(folder):
-        return kiosk_config(folder, screen={"width": W, "height": H}, draw={"enabled": True},
-                            creature=[{"target": "squid", "attract_stream": ""}])
     tried = []
 
     def on_frame(k):
@@ -277,13 +278,13 @@ def test_a_refused_drawing_stays_off_the_stage_in_the_replay_too(tmp_path):
             body, _ = body_and_arms(st)
             inner = ellipse(*body.mean(axis=0), 0.03 * H, 0.02 * H)  # wholly inside the body
             tried.append(k.drawn.add([st.metres(body), st.metres(inner)], k.now))
-    k = run_plan(settings(tmp_path / "a"), [], seconds=3.0, on_frame=on_frame, draw=True, lazy=True)
+    k = run_plan(drawing_config(tmp_path / "a"), [], seconds=3.0, on_frame=on_frame, draw=True, lazy=True)
     names = [s.name for s in k.stages]
     k.close()
     assert tried and tried[0] and names == ["squid"]
     entries = read_session_log(tmp_path / "a" / "kiosk-sessions.jsonl")
     assert "drawn-1" in entries
-    k2 = Kiosk(settings(tmp_path / "b"), plan=VisitPlan([], [], 63.0), window=False, draw=False, status=False,
+    k2 = Kiosk(drawing_config(tmp_path / "b"), plan=VisitPlan([], [], 63.0), window=False, draw=False, status=False,
                watchdog=False, stderr=False, replay=entries)
     try:
         k2.run_simulated(3.0)
