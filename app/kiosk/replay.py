@@ -108,6 +108,8 @@ class LogPlayer:
                         and all(x["ok"] for x in e if x["do"] == "edit")}
 
     def _draw_due(self) -> None:
+        if not self.undrawn:
+            return
         tick = max(st.session.next_tick for st in self.stages)
         for name, entries in list(self.undrawn.items()):
             if made_at(entries) > tick:

@@ -72,10 +72,7 @@ class TakeActions:
     def playhead(self) -> float:
         """Where the next tick's playhead is, wrapped at the loop's out point as the timeline
         system will wrap it (a status between two ticks never shows it past the loop)."""
-        ch = self.character
-        start, end = ch.loop_points() if ch is not None else (0.0, self.timeline.end)
-        return round(float(self.timeline.shown_at(self.session.next_tick, start, end)), 6)
-
+        return round(float(self.timeline.shown_at(self.session.next_tick, *self.loop_points())), 6)
 
     def record(self) -> dict | None:
         """Start a take after the count-in (or at once), or stop the one being recorded; while

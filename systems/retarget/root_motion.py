@@ -300,5 +300,5 @@ class TravelGlide:
         s = (float(t) - self.start) / self.seconds
         if s >= 1.0:
             return None
-        s = min(max(s, 0.0), 1.0)
+        s = max(s, 0.0)
         return self.offset * (1.0 - s * s * (3.0 - 2.0 * s))
